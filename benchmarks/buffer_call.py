@@ -3,7 +3,7 @@
 The tick is the plant's shape (DESIGN.md, section 6) at a toy's cost: an SX RK4 step of a
 chain of damped, coupled pendulums (``--states`` states, ``--inputs`` inputs), called 5
 times by an MX function. It is evaluated (a) uncompiled with numpy arguments, (b) compiled
-with numpy arguments, (c) compiled through :class:`slungload.model.codegen.BufferedCall`,
+with numpy arguments, (c) compiled through :class:`slungload.core.codegen.BufferedCall`,
 and for reference (d) uncompiled through BufferedCall.
 The three are timed side by side, interleaved in rounds, each round timing a batch of
 calls; the figures are medians over rounds. The library is compiled afresh into a
@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from slungload.model.codegen import BufferedCall, compile_function
+from slungload.core.codegen import BufferedCall, compile_function
 
 
 def toy_tick(n_states: int, n_inputs: int, n_steps: int = 5, dt: float = 0.002) -> ca.Function:

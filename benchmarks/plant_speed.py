@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from slungload.model.codegen import compile_function
+from slungload.core.codegen import compile_function
 from slungload.model.plant import build_plant
 from slungload.model.simulator import PlantSimulator
 from slungload.model.trim import trim

@@ -9,8 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from slungload.model import codegen
-from slungload.model.codegen import BufferedCall, cache_dir, compile_function, densify_function
+from slungload.core import codegen
+from slungload.core.codegen import BufferedCall, cache_dir, compile_function, densify_function
 
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc not found")

@@ -763,7 +763,7 @@ _MAX_SYSTEMS = 32  # closed loops kept in a worker (~2.5 MB each) before the mem
 
 def _warm_worker(base: Scenario) -> dict:
     """Build (compile, or load from the disk cache) the base scenario's closed loop."""
-    from slungload.model.codegen import cache_dir
+    from slungload.core.codegen import cache_dir
     from slungload.sim.compiled_loop import build_closed_loop
 
     t0 = time.perf_counter()
@@ -984,7 +984,7 @@ def _cores() -> int:
 def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
-    from slungload.model.codegen import cache_dir
+    from slungload.core.codegen import cache_dir
 
     if scheduler is not None:
         try:

@@ -1,7 +1,7 @@
 """Step the plant's compiled 100 Hz tick from numpy buffers, and stop it when it diverges.
 
 :class:`PlantSimulator` compiles :attr:`Plant.tick` once (through the content-hashed cache
-of :mod:`slungload.model.codegen`, or uncompiled with a warning when no C compiler is
+of :mod:`slungload.core.codegen`, or uncompiled with a warning when no C compiler is
 present), binds numpy arrays to its inputs and outputs, and checks each tick:
 
 * a command or wind that is not finite stops it before the tick ("NaN in a command");
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slungload.model.codegen import BufferedCall, CompiledFunction, compile_function
+from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.model.plant import MONITOR_NAMES, Plant, plant_parameters, vehicle_slices
 
 __all__ = ["PlantSimulator", "SimulationDiverged", "SimulationRecord", "nonfinite_inputs",

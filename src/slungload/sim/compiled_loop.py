@@ -28,7 +28,7 @@ plant's :data:`~slungload.model.plant.MONITOR_NAMES` after the tick, plus an ala
 (1 when any of :class:`~slungload.model.simulator.PlantSimulator`'s checks might fire:
 the Python loop then runs them exactly, with the same messages).
 
-The function is compiled once through :func:`~slungload.model.codegen.compile_function`
+The function is compiled once through :func:`~slungload.core.codegen.compile_function`
 (content-hashed disk cache) and kept in memory per build key; the run loop only copies
 the tick's noise, wind and time into the bound input buffers, calls, and copies X_next
 and the log row (no numpy <-> DM conversion).
@@ -55,7 +55,7 @@ import numpy as np
 from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains, cascade_function
 from slungload.control.setpoint import SetpointSmoother
 from slungload.estimation.payload_mass import mass_quadratic
-from slungload.model.codegen import BufferedCall, CompiledFunction, compile_function
+from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.model.multirotor import N_ROTORS
 from slungload.model.plant import (
     MONITOR_NAMES,
