@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from slungload.analysis.indicators import (
+from slungload.sim.indicators import (
     Indicators,
     average_swing_deg,
     compute_indicators,

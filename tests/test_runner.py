@@ -77,21 +77,33 @@ def test_a_shorter_run_is_the_start_of_a_longer_one():
 
 def test_plain_python_plug_ins_replace_the_filter_and_the_controller():
     """A trivial estimator (the raw measurement, zero rate) and a controller that records
-    its calls: both are used, and the run differs from the standard one."""
+    what it is given: both are used, with the documented inputs, in the stepped engine."""
     calls = []
 
     class RawMeasurement:
-        def step(self, z, u):
-            return np.array([z, 0.0])
+        def step(self, inputs):
+            return {"x_hat": np.array([inputs["z_rad"][0], 0.0])}
 
-    def pd_on_raw(x_hat, r_own, r_other, agent):
-        calls.append(agent)
-        return np.zeros(3)
+    class Recorder:
+        def reset(self, context):
+            calls.append(("reset", context.scenario.name))
+
+        def step(self, inputs):
+            calls.append(inputs)
+            return {"a_pc_1": np.zeros(3), "a_pc_2": np.zeros(3)}
 
     sc = load_scenario("case2")
     r = run_scenario(sc, True, duration_s=1.0, estimator=RawMeasurement(),
-                     payload_controller=pd_on_raw)  # fmt: skip
+                     payload_controller=Recorder())  # fmt: skip
     s = r.series
+    assert r.summary["engine"] == "stepped"
     assert np.array_equal(s["zeta_hat_rad"], s["zeta_m_rad"])
-    assert calls.count(1) == calls.count(2) == 100
+    assert calls[0] == ("reset", sc.name) and len(calls) == 101
     assert np.all(np.isnan(s["trace_E"]))
+    # what the controller got: the time, agent 1's estimate, both agents' views
+    k = 50
+    got = calls[1 + k]
+    assert got["t_s"][0] == pytest.approx(k * 0.01)
+    assert np.array_equal(got["x_hat_1"], [s["zeta_m_rad"][k], 0.0])
+    assert np.allclose(got["r1_1"], s["r1_ned_m"][k], atol=0.5)  # sensed: 0.074 m noise
+    assert np.allclose(got["r_sp_1"] - got["r_sp_2"], sc.formation.gamma_bar)

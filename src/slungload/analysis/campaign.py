@@ -741,7 +741,7 @@ def load_campaign(source: str | Path | Mapping[str, Any],
 
 def _check_controllers(spec: CampaignSpec) -> None:
     """Each controller must be able to run the first point (e.g. PC needs a filter mass)."""
-    from slungload.sim.runner import check_run_options
+    from slungload.sim.context import check_run_options
 
     first = spec.points()[0][0] if spec.n_points else {}
     try:
@@ -764,13 +764,13 @@ _MAX_SYSTEMS = 32  # closed loops kept in a worker (~2.5 MB each) before the mem
 def _warm_worker(base: Scenario) -> dict:
     """Build (compile, or load from the disk cache) the base scenario's closed loop."""
     from slungload.core.codegen import cache_dir
-    from slungload.sim.compiled_loop import build_closed_loop
+    from slungload.sim.runner import warm_build
 
     t0 = time.perf_counter()
-    loop = build_closed_loop(base)
+    info = warm_build(base)
     _SYSTEMS_SEEN.add(base.system.model_dump_json())
-    return {"seconds": time.perf_counter() - t0, "compiled": loop.compiled.compiled,
-            "from_cache": loop.compiled.from_cache, "cache_dir": str(cache_dir()),
+    return {"seconds": time.perf_counter() - t0, "compiled": info.compiled,
+            "from_cache": info.from_cache, "cache_dir": str(cache_dir()),
             "pid": os.getpid()}  # fmt: skip
 
 
@@ -781,7 +781,7 @@ def _float(value: Any) -> float:
 def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
     """Run one planned run (on a worker); returns its table row. Never raises for the
     run's own errors: those are the row's ``status = "failed"`` and ``error``."""
-    from slungload.sim.compiled_loop import clear_build_cache
+    from slungload.sim.engine import clear_build_cache
     from slungload.sim.runner import run_scenario
 
     t0 = time.perf_counter()

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from slungload.analysis.indicators import measurement_noise_variance, rms_error_deg
 from slungload.estimation.fgdf import FGDF, sweep_fading_factor
+from slungload.sim.indicators import measurement_noise_variance, rms_error_deg
 
 __all__ = ["DEFAULT_BETAS", "DEFAULT_Q", "KalmanSweep", "TuningResult", "RecordingFGDF",
            "kalman_sweep", "tune_fgdf", "plot_tuning"]  # fmt: skip
@@ -44,21 +44,24 @@ TRANSIENT_S = 5.0
 
 
 class RecordingFGDF:
-    """An FGDF plug-in estimator that records what it is fed (``z`` rad, ``u`` NED N)."""
+    """An FGDF plug-in estimator (the plain-Python estimator protocol) that records what it
+    is fed (``z`` rad, ``u`` NED N)."""
 
     def __init__(self, fgdf: FGDF) -> None:
         self.fgdf = fgdf
         self.z: list[float] = []
         self.u: list[np.ndarray] = []
 
-    def step(self, z, u):
-        self.z.append(float(z))
-        self.u.append(np.array(u, dtype=float))
-        return self.fgdf.step(z, u)
+    def reset(self, context) -> None:
+        self.fgdf.reset()
+        self.z.clear()
+        self.u.clear()
 
-    @property
-    def trace_E(self) -> float:
-        return self.fgdf.trace_E
+    def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        z, u = float(inputs["z_rad"][0]), np.array(inputs["u_ned_n"], dtype=float)
+        self.z.append(z)
+        self.u.append(u)
+        return {"x_hat": self.fgdf.step(z, u), "trace_E": np.array([self.fgdf.trace_E])}
 
 
 @dataclass(frozen=True)

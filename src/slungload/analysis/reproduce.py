@@ -47,12 +47,12 @@ from pathlib import Path
 
 import numpy as np
 
-from slungload.analysis.indicators import (
+from slungload.analysis.plots import FIGURE_FILES, case_figures
+from slungload.sim.indicators import (
     average_swing_deg,
     propulsive_energy_kj,
     swing_integral_deg_s,
 )
-from slungload.analysis.plots import FIGURE_FILES, case_figures
 
 __all__ = [
     "EXPLANATIONS",

@@ -22,8 +22,8 @@ One 100 Hz tick, from what the flight computer measures to the eight motor comma
    reported in the outputs.
 
 Everything is a CasADi SX Function of (controller state, measurements, set points), so the
-standard flight software compiles into the tick with the plant; :class:`CascadeController`
-wraps it with ``reset``/``step`` for plain-Python use.
+standard flight software compiles into the tick with the plant (:func:`cascade_component`);
+:class:`CascadeController` wraps it with ``reset``/``step`` for plain-Python use.
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from slungload.core.component import Component
+from slungload.core.layout import Layout
 from slungload.model.environment import geopotential_altitude_m, isa_density_kg_m3
 from slungload.model.multirotor import effectiveness_matrix, octarotor_geometry
 from slungload.model.rotor import hover_solution
@@ -45,6 +47,7 @@ __all__ = [
     "CASCADE_STATE_NAMES",
     "CASCADE_OUTPUT_NAMES",
     "cascade_function",
+    "cascade_component",
     "CascadeController",
 ]
 
@@ -240,6 +243,28 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float) -> 
     outs = [omega_cmd, state_next, a_sp, a_i, thrust, q_sp, w_sp,
             ca.vertcat(rotor_sat, tilt_sat)]  # fmt: skip
     return ca.Function("cascade", ins, outs, names, list(CASCADE_OUTPUT_NAMES))
+
+
+_CASCADE_INPUTS = Layout.of(("r", 3), ("v", 3), ("q", 4), ("omega", 3), ("r_sp", 3), ("v_ff", 3),
+                            ("a_extra", 3), ("u_ff", 3), ("yaw_sp", 1))
+_CASCADE_OUTPUTS = Layout.of(("omega_cmd", 8), ("a_sp", 3), ("a_vc_i", 3), ("thrust_n", 1),
+                             ("q_sp", 4), ("omega_sp", 3), ("saturated", 9))
+
+
+def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float) -> Component:
+    """:func:`cascade_function` as a flight-software component: state
+    :data:`CASCADE_STATE_NAMES` (one field ``state``), the same inputs and outputs by name
+    (``state_next`` is the component's next state). Its gains are constants of the build."""
+    fn = cascade_function(system, gains, dt_s)
+
+    def body(s, u, _p):
+        res = fn(s["state"], *(u[n] for n in _CASCADE_INPUTS.names))
+        out = dict(zip(CASCADE_OUTPUT_NAMES, res, strict=True))
+        return {"state": out.pop("state_next")}, out
+
+    return Component.define("cascade", state=Layout.of(("state", len(CASCADE_STATE_NAMES))),
+                            inputs=_CASCADE_INPUTS, outputs=_CASCADE_OUTPUTS, params=Layout(),
+                            body=body)  # fmt: skip
 
 
 @dataclass

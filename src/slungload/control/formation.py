@@ -19,7 +19,11 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-__all__ = ["formation_offsets", "potential", "potential_gradient", "collision_avoidance"]
+from slungload.core.component import Component
+from slungload.core.layout import Layout
+
+__all__ = ["formation_offsets", "potential", "potential_gradient", "collision_avoidance",
+           "collision_avoidance_component", "collision_avoidance_parameters"]
 
 CacLaw = Literal["descent", "as_printed"]
 
@@ -58,3 +62,29 @@ def collision_avoidance(gamma_m, gamma_bar_m, r_sph_m: float, k_a_m2_s2: float,
     sign = -1.0 if law == "descent" else 1.0
     a1 = sign * k_a_m2_s2 * grad
     return a1, -a1
+
+
+def _cac_body(_s, u, p):
+    grad = potential_gradient(u["gamma_m"], p["gamma_bar_m"], p["r_sph_m"])
+    return {}, {"a_cac_1": p["k_signed"] * grad}
+
+
+def collision_avoidance_component() -> Component:
+    """Agent 1's a_CAC for ``gamma_m`` = r1 - r2 as an agent sees it (agent 2's is its
+    negative): parameters ``gamma_bar_m``, ``r_sph_m`` and ``k_signed`` (from
+    :func:`collision_avoidance_parameters`). Stateless."""
+    return Component.define(
+        "collision_avoidance", state=Layout(), inputs=Layout.of(("gamma_m", 3)),
+        outputs=Layout.of(("a_cac_1", 3)),
+        params=Layout.of(("gamma_bar_m", 3), ("r_sph_m", 1), ("k_signed", 1)),
+        body=_cac_body)  # fmt: skip
+
+
+def collision_avoidance_parameters(gamma_bar_m, r_sph_m: float, k_a_m2_s2: float,
+                                   law: CacLaw = "descent") -> dict:  # fmt: skip
+    """The component's parameters: ``k_signed`` = -K_a for ``"descent"``, +K_a as printed."""
+    if law not in ("descent", "as_printed"):
+        raise ValueError(f"law = {law!r}: must be 'descent' or 'as_printed'")
+    sign = -1.0 if law == "descent" else 1.0
+    return {"gamma_bar_m": np.asarray(gamma_bar_m, float), "r_sph_m": r_sph_m,
+            "k_signed": sign * k_a_m2_s2}

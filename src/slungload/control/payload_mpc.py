@@ -79,6 +79,7 @@ from pydantic import Field
 from slungload.control.cascade import CascadeGains
 from slungload.control.payload_pd import payload_pd
 from slungload.control.setpoint import SetpointSmoother
+from slungload.core.plugin import Plugin
 from slungload.model.environment import wgs84_gravity_m_s2
 from slungload.model.linear import LinearModel, discretize, linearize
 from slungload.params import (
@@ -98,6 +99,7 @@ __all__ = [
     "stage_weights",
     "terminal_weight",
     "make_payload_controller",
+    "MPC_PLUGIN",
     "PAYLOAD_CONTROLLERS",
 ]
 
@@ -482,8 +484,9 @@ class PayloadMPC:
         self._nz = nz
 
     # ---- run
-    def reset(self) -> None:
-        """Back to tick 0 (observer, set-point replica, commitments, statistics)."""
+    def reset(self, context=None) -> None:
+        """Back to tick 0 (observer, set-point replica, commitments, statistics); the
+        protocol's ``context`` is not needed (the object is built for its scenario)."""
         s = self._smoother_template
         self._smoothers = SetpointSmoother(**{k: getattr(s, k) for k in (
             "dt_s", "bandwidth_rad_s", "acc_xy_max_m_s2", "speed_xy_max_m_s",
@@ -573,13 +576,24 @@ class PayloadMPC:
     def _pd(self, x_hat, r1, r2) -> np.ndarray:
         return np.asarray(payload_pd(x_hat[0], x_hat[1], r1, r2, self.k_p, self.k_d), float)
 
-    def _agent1(self, x_hat, r1, r2_rx) -> np.ndarray:
+    def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One tick of the payload-controller protocol (:mod:`slungload.control.interface`):
+        agent 1's plan on agent 1's data and set points, then agent 2's share."""
+        setpoints = (np.asarray(inputs["r_sp_1"], float), np.asarray(inputs["r_sp_2"], float),
+                     np.asarray(inputs["v_sp"], float))  # fmt: skip
+        a1 = self._agent1(np.asarray(inputs["x_hat_1"], float), np.asarray(inputs["r1_1"], float),
+                          np.asarray(inputs["r2_1"], float), setpoints)  # fmt: skip
+        a2 = self._agent2(np.asarray(inputs["x_hat_2"], float), np.asarray(inputs["r2_2"], float),
+                          np.asarray(inputs["r1_2"], float))  # fmt: skip
+        return {"a_pc_1": a1, "a_pc_2": a2}
+
+    def _agent1(self, x_hat, r1, r2_rx, setpoints=None) -> np.ndarray:
         t0 = time.perf_counter()
         self._k += 1
         k = self._k
         d = self.delay_ticks
         t = k * self.dt_s
-        r1_sp, r2_sp, v_sp = self._setpoints(t)
+        r1_sp, r2_sp, v_sp = self._setpoints(t) if setpoints is None else setpoints
         self._sp_hist.append(r2_sp)
         r2_sp_then = self._sp_hist[0]
         # observer: predict with last tick's increments, update with this tick's data
@@ -702,3 +716,11 @@ def make_payload_controller(name: str, scenario, **kwargs):
         return make_mpc(scenario, **kwargs)
     raise ParameterError(f"payload controller = {name!r}: must be one of "
                          f"{', '.join(PAYLOAD_CONTROLLERS)}")
+
+
+def _mpc_for_run(context) -> PayloadMPC:
+    return make_mpc(context.scenario, gains=context.gains, smoother=context.smoother)
+
+
+MPC_PLUGIN = Plugin("mpc", "payload_controller", "linear MPC on OSQP (plain Python)",
+                    python=_mpc_for_run)

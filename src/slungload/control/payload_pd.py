@@ -3,6 +3,8 @@
 The same horizontal acceleration offset for both agents (NED m/s^2), along
 x_H(r1, r2) of Eq. 3 built from the exchanged positions, from the swing estimate
 (zeta rad, zeta_dot rad/s). Defaults k_p = 9 m/(rad s^2), k_d = 2 m/(rad s).
+:data:`PD_PLUGIN` is the flight software's form (the payload-controller protocol of
+:mod:`slungload.control.interface`), each agent on what it knows.
 """
 
 from __future__ import annotations
@@ -10,14 +12,19 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["x_h", "payload_pd"]
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+from slungload.core.component import Component
+from slungload.core.layout import Layout
+from slungload.core.plugin import Plugin
+
+__all__ = ["x_h", "payload_pd", "pd_component", "PD_PLUGIN"]
 
 
 def x_h(r1_ned_m, r2_ned_m):
-    """x_H = [r_y1 - r_y2, r_x2 - r_x1, 0] / beta (NumPy or CasADi)."""
+    """x_H = [r_y1 - r_y2, r_x2 - r_x1, 0] / beta (NumPy or CasADi; beta by hypot)."""
     d = r1_ned_m - r2_ned_m
     if isinstance(d, (ca.SX, ca.MX)):
-        return ca.vertcat(d[1], -d[0], 0) / ca.sqrt(d[0] ** 2 + d[1] ** 2)
+        return ca.vertcat(d[1], -d[0], 0) / ca.hypot(d[0], d[1])
     d = np.asarray(d, dtype=float)
     return np.array([d[1], -d[0], 0.0]) / np.hypot(d[0], d[1])
 
@@ -26,3 +33,26 @@ def payload_pd(zeta_rad, zeta_dot_rad_s, r1_ned_m, r2_ned_m, k_p: float = 9.0,
                k_d: float = 2.0):  # fmt: skip
     """a_PC of Eq. 47, NED m/s^2."""
     return (k_p * zeta_rad + k_d * zeta_dot_rad_s) * x_h(r1_ned_m, r2_ned_m)
+
+
+def _body(_s, u, p):
+    kp, kd = p["k_p"], p["k_d"]
+    x1, x2 = u["x_hat_1"], u["x_hat_2"]
+    return {}, {"a_pc_1": (kp * x1[0] + kd * x1[1]) * x_h(u["r1_1"], u["r2_1"]),
+                "a_pc_2": (kp * x2[0] + kd * x2[1]) * x_h(u["r1_2"], u["r2_2"])}
+
+
+def pd_component() -> Component:
+    """Eq. 47 for both agents; parameters ``k_p`` (m/(rad s^2)), ``k_d`` (m/(rad s))."""
+    return Component.define("payload_pd", state=Layout(), inputs=PAYLOAD_CONTROL_INPUTS,
+                            outputs=PAYLOAD_CONTROL_OUTPUTS,
+                            params=Layout.of(("k_p", 1), ("k_d", 1)), body=_body)
+
+
+def _parameters(context) -> dict:
+    pc = context.scenario.payload_control
+    return {"k_p": pc.k_p_m_rad_s2, "k_d": pc.k_d_m_rad_s}
+
+
+PD_PLUGIN = Plugin("pd", "payload_controller", "the paper's PD law (Eq. 47)",
+                   component=pd_component, parameters=_parameters)

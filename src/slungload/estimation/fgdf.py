@@ -48,10 +48,16 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from slungload.core.component import Component
+from slungload.core.layout import Layout
+from slungload.core.plugin import Plugin
+from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.model.linear import LinearModel
 from slungload.params import ParameterError
 
 __all__ = [
+    "FGDF_PLUGIN",
+    "fgdf_component",
     "H_SWING",
     "DEFAULT_BETA",
     "DEFAULT_R_STAR_RAD2",
@@ -550,3 +556,55 @@ class FGDF:
         """Steady gain K (1, 1/s), from the discrete Riccati equation with Q = 0 on
         Phi / sqrt(beta)."""
         return self.steady_state().gain
+
+
+# --------------------------------------------------------------------------- the component
+def _fgdf_body(s, u, p):
+    """One tick of :meth:`FGDF.step` (update with z, skipped when z is not finite; then
+    predict with u)."""
+    xp, e_prior = s["x_prior"], ca.reshape(s["E_prior"], 2, 2).T
+    c = e_prior[:, 0]
+    s_inn = c[0] + p["r_star"]
+    gain = c / s_inn
+    z = u["z_rad"]
+    x_upd = xp + gain * (z - xp[0])
+    e_upd = e_prior - ca.mtimes(c, c.T) / s_inn
+    z_ok = ca.fabs(z) < ca.inf
+    x_hat = ca.if_else(z_ok, x_upd, xp)
+    e_post = ca.if_else(z_ok, e_upd, e_prior)
+    phi = ca.reshape(p["phi"], 2, 2).T
+    psi = ca.reshape(p["psi"], -1, 2).T
+    xp_next = phi @ x_hat + psi @ u["u_ned_n"]
+    e_pred = ca.mtimes(ca.mtimes(phi, e_post), phi.T)
+    e_pred = 0.5 * (e_pred + e_pred.T) / p["beta"]
+    return ({"x_prior": xp_next, "E_prior": ca.reshape(e_pred.T, 4, 1)},
+            {"x_hat": x_hat, "trace_E": e_post[0, 0] + e_post[1, 1]})  # fmt: skip
+
+
+def fgdf_component() -> Component:
+    """The FGDF as a flight-software component (the estimator protocol of
+    :mod:`slungload.estimation.interface`). State ``x_prior`` (2), ``E_prior`` (4,
+    row-major); parameters ``phi`` (4) and ``psi`` (12), row-major, ``r_star`` (rad^2),
+    ``beta``."""
+    return Component.define(
+        "fgdf", state=Layout.of(("x_prior", 2), ("E_prior", 4)), inputs=ESTIMATOR_INPUTS,
+        outputs=ESTIMATOR_OUTPUTS,
+        params=Layout.of(("phi", 4), ("psi", 12), ("r_star", 1), ("beta", 1)),
+        body=_fgdf_body)  # fmt: skip
+
+
+def _fgdf_parameters(context) -> dict:
+    est = context.scenario.estimation
+    return {"phi": context.linear.Phi.ravel(), "psi": context.linear.Psi.ravel(),
+            "r_star": _check_r_star(est.r_star_rad2), "beta": _check_beta(est.beta)}
+
+
+def _fgdf_initial_state(context) -> dict:
+    est = context.scenario.estimation
+    return {"x_prior": _check_vector("x0", est.x0, 2),
+            "E_prior": _check_spd("e_minus0", np.diag(est.e_minus0)).ravel()}
+
+
+FGDF_PLUGIN = Plugin("fgdf", "estimator", "Fading Gaussian Deterministic Filter (the paper's)",
+                     component=fgdf_component, parameters=_fgdf_parameters,
+                     initial_state=_fgdf_initial_state)  # fmt: skip

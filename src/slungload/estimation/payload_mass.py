@@ -7,14 +7,20 @@ positive; the vehicles share the true root, so :func:`estimate_mass` uses both t
 and says when it cannot.
 
 Forces in NED, N; angles in rad; gamma_bar = r1 - r2 horizontal, NED, m.
+
+:func:`mass_component` is the flight software's form on agent 1: the paper's "+" root
+from the measured attitude and a disturbance estimate, low-pass filtered.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from slungload.core.component import Component
+from slungload.core.layout import Layout
 from slungload.model.linear import equilibrium_force
 from slungload.params import ParameterError, PointMassParams
 
@@ -26,6 +32,8 @@ __all__ = [
     "equilibrium_attitude_rad",
     "single_vehicle_mass",
     "estimate_mass",
+    "mass_component",
+    "mass_parameters",
 ]
 
 
@@ -194,3 +202,46 @@ def estimate_mass(q1: MassQuadratic, q2: MassQuadratic, rel_tol: float = 0.02) -
     return MassEstimate(
         mass, True, f"vehicles agree within {100 * mismatch:.2g} %", r1, r2
     )
+
+
+def _mass_body(s, u, p):
+    eta, f_d = u["eta_rad"], u["f_d_ned_n"]
+    alpha = ca.acos(ca.fmin(ca.fmax(ca.cos(eta[0]) * ca.cos(eta[1]), -1.0), 1.0))
+    t2 = ca.tan(alpha) ** 2
+    fx, fy, fz = f_d[0], f_d[1], f_d[2]
+    fzmg = fz + p["mg"]
+    qa = p["g2_4"] * (p["span_ratio"] - t2)
+    qb = p["neg_g"] * ((fx * p["gx"] + fy * p["gy"]) / p["root"] + fzmg * t2)
+    qc = fx**2 + fy**2 - fzmg**2 * t2
+    root = (-qb + ca.sqrt(qb**2 - 4 * qa * qc)) / (2 * qa)
+    lp = s["mass_lp_kg"]
+
+    def finite(x):
+        return ca.fabs(x) < ca.inf
+
+    lp_next = ca.if_else(finite(root), ca.if_else(finite(lp), lp + p["lp_gain"] * (root - lp),
+                                                  root), lp)  # fmt: skip
+    return {"mass_lp_kg": lp_next}, {"root_kg": root, "mass_kg": lp_next}
+
+
+def mass_component() -> Component:
+    """Theorem 1 on vehicle 1 (the "+" root, :attr:`MassQuadratic.paper_root`) from the
+    measured attitude ``eta_rad`` and the disturbance force ``f_d_ned_n``, then a first-order
+    low-pass (state ``mass_lp_kg``, NaN until the first real root). Outputs ``root_kg`` and
+    the filtered ``mass_kg``. Parameters from :func:`mass_parameters`."""
+    return Component.define(
+        "payload_mass", state=Layout.of(("mass_lp_kg", 1)),
+        inputs=Layout.of(("eta_rad", 3), ("f_d_ned_n", 3)),
+        outputs=Layout.of(("root_kg", 1), ("mass_kg", 1)),
+        params=Layout.of(("mg", 1), ("neg_g", 1), ("g2_4", 1), ("span_ratio", 1), ("gx", 1),
+                         ("gy", 1), ("root", 1), ("lp_gain", 1)), body=_mass_body)  # fmt: skip
+
+
+def mass_parameters(gamma_bar_m, cable_length_m: float, vehicle_mass_kg: float,
+                    g_m_s2: float, lowpass_gain: float) -> dict[str, float]:  # fmt: skip
+    """The component's parameters (Eqs. 25-27's constants for vehicle 1); ``lowpass_gain``
+    = dt / tau."""
+    gx, gy, span2, root = _gamma_terms(gamma_bar_m, cable_length_m)
+    return {"mg": vehicle_mass_kg * g_m_s2, "neg_g": -g_m_s2, "g2_4": g_m_s2**2 / 4,
+            "span_ratio": span2 / root**2, "gx": gx, "gy": gy, "root": root,
+            "lp_gain": lowpass_gain}

@@ -10,6 +10,8 @@ a1 - alpha_1 ([r1; r2] - [r1; r2]_bar) - beta_1 (u - u_bar), projected on the cu
 x_H(r1, r2): it keeps its accuracy when the formation is off its equilibrium heading. On
 the equilibrium x_H both forms agree exactly, because x_H_bar^T (alpha_1 [r1; r2]_bar +
 beta_1 u_bar) = 0.
+
+:func:`swing_measurement_component` is the paper form as the flight software runs it.
 """
 
 from __future__ import annotations
@@ -17,11 +19,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import casadi as ca
 import numpy as np
 
+from slungload.core.component import Component
+from slungload.core.layout import Layout
 from slungload.model.linear import LinearModel
 
-__all__ = ["SwingMeasurement", "current_x_h"]
+__all__ = ["SwingMeasurement", "current_x_h", "swing_measurement_component",
+           "swing_measurement_parameters"]
 
 
 def current_x_h(r1_ned_m: np.ndarray, r2_ned_m: np.ndarray) -> np.ndarray:
@@ -62,3 +68,30 @@ class SwingMeasurement:
             residual = a1 - (r - lin.y_bar[0:6]) @ lin.alpha1.T - (u - lin.u_bar) @ lin.beta1.T
         zeta_m = self.gain_rad_per_m_s2 * np.sum(x_h * residual, axis=-1)
         return float(zeta_m) if np.ndim(zeta_m) == 0 else zeta_m
+
+
+def _body(_s, u, p):
+    alpha1 = ca.reshape(p["alpha1"], -1, 3).T
+    beta1 = ca.reshape(p["beta1"], -1, 3).T
+    residual = (u["a1_ned_m_s2"] - alpha1 @ ca.vertcat(u["r1_ned_m"], u["r2_ned_m"])
+                - beta1 @ u["u_ned_n"])  # fmt: skip
+    prod = p["x_h_bar"] * residual
+    return {}, {"z_rad": p["gain"] * (prod[0] + prod[1] + prod[2])}
+
+
+def swing_measurement_component() -> Component:
+    """Eq. 38 (the paper form): inputs ``a1_ned_m_s2``, ``r1_ned_m``, ``r2_ned_m``,
+    ``u_ned_n`` (6); output ``z_rad``; parameters ``alpha1``, ``beta1`` (3x6, row-major),
+    ``x_h_bar`` (3) and ``gain`` (2 m / (g m_l), rad per m/s^2)."""
+    return Component.define(
+        "swing_measurement", state=Layout(),
+        inputs=Layout.of(("a1_ned_m_s2", 3), ("r1_ned_m", 3), ("r2_ned_m", 3), ("u_ned_n", 6)),
+        outputs=Layout.of(("z_rad", 1)),
+        params=Layout.of(("alpha1", 18), ("beta1", 18), ("x_h_bar", 3), ("gain", 1)),
+        body=_body)  # fmt: skip
+
+
+def swing_measurement_parameters(linear: LinearModel) -> dict:
+    """The component's parameters for ``linear``."""
+    return {"alpha1": linear.alpha1.ravel(), "beta1": linear.beta1.ravel(),
+            "x_h_bar": linear.x_h_bar, "gain": SwingMeasurement(linear).gain_rad_per_m_s2}

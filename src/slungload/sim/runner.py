@@ -1,72 +1,47 @@
-"""The closed loop of Sec. 4: plant, sensors, two flight computers, FGDF, mass estimate.
+"""Run a scenario in closed loop (Sec. 4): plant, sensors, two flight computers.
 
-Each 100 Hz tick k (t = k dt):
+:func:`run_scenario` prepares the run (:func:`~slungload.sim.context.prepare_run`),
+selects the estimator and payload controller (scenario, arguments or plug-in objects;
+:mod:`slungload.sim.registry`), runs the composed flight software
+(:mod:`slungload.sim.flight_software`) in the chosen engine (:mod:`slungload.sim.engine`)
+and computes the indicators of Sec. 4.4 from the log.
 
-1. the plant's true outputs give both agents' measurements (:mod:`slungload.sim.sensors`);
-2. what the agents exchange (Fig. 3) passes a delay line of t_d (4 ticks): agent 2 sends
-   its position and reconstructed input force u^_2 to agent 1; agent 1 sends the swing
-   estimate x^ = [zeta, zeta_dot] (and its position) to agent 2;
-3. agent 1 forms Eq. 38's zeta_m from its accelerometer (rotated to NED with the measured
-   attitude, gravity added back), its position and u^_1, all delayed by t_d so that they
-   match agent 2's (the estimator's path: local processing), and agent 2's position and
-   u^_2 as received; the FGDF updates with it and predicts with [u^_1; u^_2]. The estimate
-   (of time t - t_d) drives agent 1's payload control at once and reaches agent 2 t_d
-   later;
-4. each agent's cascade (:mod:`slungload.control.cascade`) gets r_sp = r_r + d_bar_i, the
-   reference velocity fed forward, a_extra = a_CAC + a_PC + the scenario's disturbance
-   (Eq. 43), and the equilibrium force u_bar_i (Eq. 22) fed forward with the feed-forward
-   payload mass (DESIGN section 5);
-5. agent 1 solves Theorem 1 from its measured attitude and f_d~ = -m a_VC|_I, low-pass
-   filtered (tau 0.5 s), reported as the mean of the last 10 s;
-6. the plant advances one tick with the sixteen motor commands and the wind.
-
-This module's loop runs the flight software as plain Python objects (about 0.8 ms a
-tick); :mod:`slungload.sim.compiled_loop` runs the same arithmetic compiled into the tick
-and is what :func:`run_scenario` uses by default.
-
-Timing conventions: Eq. 38 at tick k pairs agent 1's acceleration with the forces
-reconstructed at the previous tick (the latest available: this tick's need this tick's
-cascade output), and the FGDF predicts with the same forces. The data reach the
-estimator t_d late, yet the measurement lines up best with the current swing (see
-:func:`finish_run`).
+Per agent and 100 Hz tick (t = k dt): the plant's outputs give both agents'
+measurements with the Sec. 4.3 noise; agent 2 sends its position and reconstructed force
+to agent 1 and agent 1 the swing estimate to agent 2, each t_d late; agent 1 forms
+Eq. 38 from its own data delayed by t_d (so it matches agent 2's) and runs the estimator;
+each cascade gets r_sp = r_r + d_bar_i through the set-point generator, the reference
+velocity and acceleration fed forward, a_CAC + a_PC + the scenario's disturbance
+(Eq. 43) and u_bar_i (Eq. 22) fed forward; agent 1 solves Theorem 1 from its measured
+attitude and f_d~ = -m a_VC|_I, low-pass filtered; the plant advances one tick.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from dataclasses import fields as dataclass_fields
 from pathlib import Path
 
 import numpy as np
 
-from slungload.analysis.indicators import (
+from slungload.control.cascade import CascadeGains
+from slungload.control.setpoint import SetpointSmoother
+from slungload.core.plugin import Plugin, PluginKind
+from slungload.params import ParameterError
+from slungload.sim import registry
+from slungload.sim.context import prepare_run
+from slungload.sim.engine import ENGINES, get_build, run_loop
+from slungload.sim.flight_software import LOG_LAYOUT
+from slungload.sim.indicators import (
     Indicators,
     compute_indicators,
     measurement_noise_variance,
     rms_error_deg,
 )
-from slungload.control.cascade import CascadeController, CascadeGains
-from slungload.control.formation import collision_avoidance
-from slungload.control.payload_pd import payload_pd
-from slungload.control.setpoint import SetpointSmoother
-from slungload.estimation.fgdf import FGDF
-from slungload.estimation.forces import reconstructed_input
-from slungload.estimation.payload_mass import mass_quadratic, tilt_angle_rad
-from slungload.estimation.swing_measurement import SwingMeasurement
-from slungload.model.environment import wind_series
-from slungload.model.linear import equilibrium_force, linearize
-from slungload.model.plant import PAYLOAD_R, build_plant, plant_parameters, vehicle_slices
-from slungload.model.rotation import euler_to_dcm, quat_to_dcm
-from slungload.model.simulator import PlantSimulator
-from slungload.model.trim import initial_state, trim
-from slungload.params import Formation, ParameterError, PointMassParams
 from slungload.sim.scenario import Scenario
-from slungload.sim.sensors import DelayLine, draw_sensor_noise, measure
 
-__all__ = ["RunResult", "run_scenario", "check_run_options", "finish_run", "smoother_settings"]
+__all__ = ["RunResult", "run_scenario", "finish_run", "resolve_plugin", "warm_build"]
 
-TICK_S = 0.01  # the plant's tick (PlantOptions: 5 RK4 steps at 500 Hz)
 TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
 
 
@@ -94,6 +69,7 @@ class RunResult:
     indicators: Indicators
     mass_estimate_kg: float | None
     summary: dict = field(default_factory=dict)
+    plugins: dict = field(default_factory=dict, repr=False)
 
     def to_pandas(self):
         """The scalar series as a pandas DataFrame indexed by time (needs pandas)."""
@@ -117,39 +93,6 @@ class RunResult:
         np.savez_compressed(d / "series.npz", **self.series)
         (d / "summary.json").write_text(json.dumps(self.summary, indent=2))
         return d
-
-
-def _u_bar(m_l: float, gamma_bar, g: float, m: float, cable_length: float) -> np.ndarray:
-    return equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_l,
-                                             cable_length_m=cable_length, g_m_s2=g),
-                             gamma_bar)  # fmt: skip
-
-
-def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: str,
-                      smoother: SetpointSmoother | None) -> bool:
-    """Validate the options of a run; returns whether payload control is on."""
-    if pc_law not in ("paper", "feedforward"):
-        raise ParameterError(f"pc_law = {pc_law!r}: must be 'paper' or 'feedforward'")
-    pc = scenario.payload_control.enabled if payload_control is None else payload_control
-    if pc and scenario.estimation.payload_mass_kg is None:
-        raise ParameterError("payload control needs the filter's payload mass "
-                             "(scenario.estimation.payload_mass_kg is not set)")
-    if pc and pc_law == "feedforward" and smoother is not None and not math.isfinite(
-            smoother.bandwidth_rad_s):
-        raise ParameterError("pc_law = 'feedforward' feeds a_PC through the set-point "
-                             "generator: it needs a finite smoother bandwidth_rad_s")
-    rate = scenario.sensors.rate_hz
-    if abs(rate * TICK_S - 1.0) > 1e-9:
-        raise ParameterError(f"Scenario.sensors.rate_hz = {rate!r}: the plant's tick is "
-                             f"{TICK_S} s, so the flight computer must run at 100 Hz")
-    return pc
-
-
-def smoother_settings(template: SetpointSmoother | None, dt_s: float) -> dict:
-    """The set-point generator's settings (not its state), at the flight computer's dt."""
-    template = template or SetpointSmoother()
-    return {f.name: getattr(template, f.name) for f in dataclass_fields(template)} | {
-        "dt_s": dt_s}
 
 
 def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dict,
@@ -196,78 +139,24 @@ def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dic
     return RunResult(scenario, pc, series, ind, mass, summary)
 
 
-@dataclass(frozen=True)
-class RunSetup:
-    """What both loops start a run from (see :func:`prepare_run`).
-
-    pc : payload control on; seed; n : ticks; dt_s; x0 : plant state; trimmed : the trim
-    it starts from; yaw_rad (2); g_fc : the flight computer's gravity, m/s^2; noise : the
-    run's sensor noise; winds : (n, 3) NED m/s; m_ff : payload mass fed forward, kg;
-    u_ff : u_bar(m_ff) (6, NED N); lin : the filter's linear model (None without a
-    filter); fgdf : a fresh FGDF on it (None without a filter); swing_measurement : Eq. 38
-    on it (None without a filter).
-    """
-
-    pc: bool
-    seed: int
-    n: int
-    dt_s: float
-    x0: np.ndarray
-    trimmed: object
-    yaw_rad: np.ndarray
-    g_fc: float
-    noise: object
-    winds: np.ndarray
-    m_ff: float
-    u_ff: np.ndarray
-    lin: object
-    fgdf: FGDF | None
-    swing_measurement: SwingMeasurement | None
+_PYTHON_PART = {kind: Plugin("python", kind, "a plain-Python plug-in object",
+                             python=lambda _context: None)
+                for kind in ("estimator", "payload_controller")}  # fmt: skip
 
 
-def prepare_run(scenario: Scenario, plant, trim_fn, payload_control, *, seed, duration_s,
-                pc_law, smoother, feedforward_payload_kg) -> RunSetup:  # fmt: skip
-    """Validate a run's options and build what it starts from. ``trim_fn(r1, r2, yaw,
-    wind, p)`` trims ``plant`` with the plant parameters p = [m_l, L, K, C] (the compiled
-    loop caches it)."""
-    pc = check_run_options(scenario, payload_control, pc_law, smoother)
-    sysp = scenario.system
-    est = scenario.estimation
-    seed = scenario.seed if seed is None else seed
-    dt = scenario.sensors.dt_s
-    n = round((scenario.duration_s if duration_s is None else duration_s) / dt)
-    m = sysp.vehicle.mass_kg
-    gamma_bar = scenario.formation.gamma_bar
-    wind = np.asarray(sysp.environment.wind_ned_m_s, float)
-    p = plant_parameters(sysp)
-    ini = scenario.initial
-    yaw = np.radians(scenario.reference.yaw_setpoint_deg)
-    trimmed = trim_fn(ini.r1_ned_m, ini.r2_ned_m, yaw, wind, p)
-    eta0 = None if ini.eta1_deg is None else np.radians([ini.eta1_deg, ini.eta2_deg])
-    zeta0 = None if ini.zeta_deg is None else math.radians(ini.zeta_deg)
-    x = initial_state(plant, trimmed, zeta_rad=zeta0, eta_rad=eta0)
-    for i, v0 in ((1, ini.v1_ned_m_s), (2, ini.v2_ned_m_s)):
-        x[vehicle_slices(i)["v"]] = v0
-    y0 = plant.output_dict(np.array(plant.outputs(x, trimmed.u, wind, p)).ravel())
-    g_fc = float(y0["gravity_1"][0])  # the flight computer knows the local gravity
-    noise = draw_sensor_noise(scenario.sensors, n, seed)
-    winds = wind_series(sysp.environment, n, dt, airspeed_m_s=float(np.linalg.norm(wind)),
-                        altitude_m=-float(ini.r1_ned_m[2]))  # fmt: skip
-    m_filter = est.payload_mass_kg
-    m_ff = feedforward_payload_kg
-    if m_ff is None:
-        m_ff = m_filter if m_filter is not None else sysp.payload.mass_kg
-    u_ff = _u_bar(m_ff, gamma_bar, g_fc, m, sysp.cable.length_m)
-    lin = fgdf = swing_meas = None
-    if m_filter is not None:
-        lin = linearize(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_filter,
-                                        cable_length_m=sysp.cable.length_m, g_m_s2=g_fc),
-                        Formation(gamma_bar_m=tuple(gamma_bar)), dt)  # fmt: skip
-        fgdf = FGDF.from_linear(lin, beta=est.beta, r_star=est.r_star_rad2,
-                                e_minus0=np.diag(est.e_minus0), x0=est.x0)  # fmt: skip
-        swing_meas = SwingMeasurement(lin)
-    return RunSetup(pc, seed, n, dt, x, trimmed, yaw, g_fc, noise, winds, m_ff, u_ff, lin,
-                    fgdf, swing_meas)  # fmt: skip
+def resolve_plugin(kind: PluginKind, choice) -> tuple[Plugin, object | None]:
+    """(registry entry, plain-Python object or None) for a name, a
+    :class:`~slungload.core.plugin.Plugin` or a plug-in object (``step(inputs)``)."""
+    if isinstance(choice, str):
+        return registry.lookup(kind, choice), None
+    if isinstance(choice, Plugin):
+        if choice.kind != kind:
+            raise ParameterError(f"plug-in {choice.name!r} is a {choice.kind}, not a {kind}")
+        return choice, None
+    if callable(getattr(choice, "step", None)):
+        return _PYTHON_PART[kind], choice
+    raise ParameterError(f"{kind.replace('_', ' ')} = {choice!r}: give a registered name, a "
+                         "Plugin or an object with step(inputs)")
 
 
 def run_scenario(
@@ -280,191 +169,77 @@ def run_scenario(
     pc_law: str = "paper",
     estimator=None,
     payload_controller=None,
-    compiled: bool = True,
+    engine: str | None = None,
     feedforward_payload_kg: float | None = None,
     duration_s: float | None = None,
     progress=None,
 ) -> RunResult:
-    """Run ``scenario`` (PC as the scenario says unless ``payload_control`` is given).
+    """Run ``scenario`` (payload control as the scenario says unless ``payload_control``).
 
-    ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward; default the
-    filter's mass (``scenario.estimation.payload_mass_kg``) or, when that is to be
-    estimated (Case 1), the true mass (see the note on Theorem 1 in the README).
-    ``smoother``: the set-point generator of the reference point (default
-    :class:`SetpointSmoother`'s values; pass ``SetpointSmoother(bandwidth_rad_s=inf)``
-    for the raw reference). ``pc_law``: ``"paper"`` adds Eq. 47's a_PC to a_sp only
-    (Eq. 43 as printed: the position and velocity loops see it as a disturbance to
-    reject); ``"feedforward"`` feeds it through each agent's set-point generator, so r_sp,
-    v_sp and the acceleration feed-forward carry it consistently and the loops stop
-    fighting it (DESIGN section 8). ``progress``: optional callable(k, n) called every
-    100 ticks.
+    ``estimator``, ``payload_controller``: a registered name (:mod:`slungload.sim.registry`),
+    a :class:`~slungload.core.plugin.Plugin`, or a plain-Python object following
+    :class:`~slungload.estimation.interface.Estimator` /
+    :class:`~slungload.control.interface.PayloadController`; default the scenario's
+    ``estimation.estimator`` and ``payload_control.controller``. One given explicitly that
+    cannot run is an error (an estimator where the on-board payload mass is unknown, a
+    payload controller with payload control off).
 
-    ``compiled`` (default): the standard flight software runs compiled into the tick with
-    the plant (:func:`slungload.sim.compiled_loop.run_compiled`, the same results to
-    round-off, ~40 times faster); ``compiled=False`` or any plug-in runs this module's
-    plain-Python loop.
-
-    Plug-ins (plain Python, slower than the standard software): ``estimator`` replaces the
-    FGDF on agent 1: an object with ``step(z_rad, u_ned_n) -> [zeta, zeta_dot]`` called
-    once a tick with Eq. 38's measurement and the six input forces (an optional
-    ``trace_E`` attribute is logged); it is reset by constructing it. ``payload_controller``
-    replaces Eq. 47: a callable ``(x_hat, r_own_ned_m, r_other_ned_m, agent) -> a_PC``
-    (NED m/s^2), called for each agent with what that agent knows.
+    ``engine``: ``"compiled"`` (everything in one C call per tick) or ``"stepped"`` (the
+    same stage functions called one by one, plain-Python plug-ins in between); default
+    compiled unless a plug-in is plain Python. ``pc_law``: ``"paper"`` adds a_PC to Eq. 43
+    (the position and velocity loops see it as a disturbance to reject);
+    ``"feedforward"`` feeds it through each agent's set-point generator, so r_sp, v_sp and
+    the acceleration feed-forward carry it consistently. ``smoother``: the set-point
+    generator's settings (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw
+    reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward
+    (default the on-board mass, or the true mass when that is unknown). ``progress``:
+    optional callable(k, n) called every 100 ticks.
     """
-    if compiled and estimator is None and payload_controller is None:
-        from slungload.sim.compiled_loop import run_compiled
-
-        return run_compiled(scenario, payload_control, seed=seed, gains=gains,
-                            smoother=smoother, pc_law=pc_law,
-                            feedforward_payload_kg=feedforward_payload_kg,
-                            duration_s=duration_s, progress=progress)  # fmt: skip
-    sysp = scenario.system
-    est = scenario.estimation
+    est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
+    pc_choice = payload_controller or scenario.payload_control.controller
+    pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)
+    if engine is None:
+        engine = ("stepped" if est_plugin.component is None or pc_plugin.component is None
+                  else "compiled")  # fmt: skip
+    if engine not in ENGINES:
+        raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
     gains = gains or CascadeGains()
-    plant = build_plant(sysp)
-    sim = PlantSimulator(plant)
-    p = plant_parameters(sysp)
-
-    def trim_fn(r1, r2, yaw_rad, wind_ned, p_plant):
-        return trim(plant, r1, r2, yaw_rad=yaw_rad, wind_ned_m_s=wind_ned, p=p_plant)
-
-    setup = prepare_run(scenario, plant, trim_fn, payload_control, seed=seed,
-                        duration_s=duration_s, pc_law=pc_law, smoother=smoother,
-                        feedforward_payload_kg=feedforward_payload_kg)  # fmt: skip
-    pc, seed, n, dt = setup.pc, setup.seed, setup.n, setup.dt_s
-    x, trimmed, yaw, g_fc = setup.x0, setup.trimmed, setup.yaw_rad, setup.g_fc
-    noise, winds, m_ff, u_ff = setup.noise, setup.winds, setup.m_ff, setup.u_ff
-    fgdf = None if setup.fgdf is None else (estimator or setup.fgdf)
-    swing_meas = setup.swing_measurement
-    m = sysp.vehicle.mass_kg
-    cable_length = sysp.cable.length_m
-    gamma_bar = scenario.formation.gamma_bar
-    wind = np.asarray(sysp.environment.wind_ned_m_s, float)
-    ini = scenario.initial
-    delay = scenario.sensors.delay_samples
-    ctrls = [CascadeController(sysp, gains, dt) for _ in (1, 2)]
-    for c, i in zip(ctrls, (1, 2), strict=True):
-        c.reset(v0_ned_m_s=x[vehicle_slices(i)["v"]])
-
-    kp, kd = scenario.payload_control.k_p_m_rad_s2, scenario.payload_control.k_d_m_rad_s
-
-    def eq47(x_est, r_own, r_other, agent):
-        r1_, r2_ = (r_own, r_other) if agent == 1 else (r_other, r_own)
-        return payload_pd(x_est[0], x_est[1], r1_, r2_, kp, kd)
-
-    pc_fn = payload_controller or eq47
-    to_agent1, to_agent2, own1 = DelayLine(delay), DelayLine(delay), DelayLine(delay)
-    x_hat = np.zeros(2)
-    u_hat = [u_ff[0:3].copy(), u_ff[3:6].copy()]
-    mass_lp = math.nan
-    tau_lp = est.mass_lowpass_tau_s
-    sim.reset(x, u0=trimmed.u, wind_ned_m_s=winds[0] if n else wind)
-    u_cmd = trimmed.u.copy()
-
-    log = {k: np.full(n, np.nan) for k in ("t_s", "zeta_rad", "zeta_dot_rad_s", "zeta_m_rad",
-           "zeta_hat_rad", "zeta_dot_hat_rad_s", "trace_E", "e_r", "e_rs", "gamma_error_m",
-           "mass_estimate_kg", "power_1_w", "energy_1_j")}  # fmt: skip
-    for k3 in ("r1_ned_m", "r2_ned_m", "tension_n", "u_hat_1_n", "u_true_1_n", "eta_1_rad",
-               "f_c_hat_1_n", "f_c_true_1_n", "f_d_hat_1_n", "f_d_true_1_n"):
-        log[k3] = np.full((n, 2 if k3 == "tension_n" else 3), np.nan)
-    energy = 0.0
-    ref = scenario.reference
-    settings = smoother_settings(smoother, dt)
-    smoothers = [SetpointSmoother(**settings) for _ in (1, 2)]
-    r_mid0 = (np.asarray(ini.r1_ned_m) + np.asarray(ini.r2_ned_m)) / 2
-    v_mid0 = (np.asarray(ini.v1_ned_m_s) + np.asarray(ini.v2_ned_m_s)) / 2
-    for sm in smoothers:
-        sm.reset(r_mid0, v_mid0)
-    smooth = math.isfinite(settings["bandwidth_rad_s"])
-    for k in range(n):
-        t = k * dt
-        y = plant.output_dict(np.array(plant.outputs(sim.x, u_cmd, winds[k], p)).ravel())
-        meas = measure(y, noise, k)
-        r_r, v_r = ref.position(t), ref.velocity(t)
-        # exchange (Fig. 3), t_d late
-        r2_rx, u2_rx = to_agent1.push((meas[1].r_ned_m, u_hat[1]))
-        a1_ned = (euler_to_dcm(meas[0].eta_rad) @ meas[0].specific_force_b_m_s2
-                  + np.array([0.0, 0.0, g_fc]))  # fmt: skip
-        a1_d, r1_d, u1_d = own1.push((a1_ned, meas[0].r_ned_m, u_hat[0]))
-        zeta_m = math.nan
-        if fgdf is not None:
-            u_both = np.concatenate([u1_d, u2_rx])
-            zeta_m = swing_meas(a1_d, r1_d, r2_rx, u_both)
-            x_hat = np.asarray(fgdf.step(zeta_m, u_both), dtype=float)
-        x_hat_rx, r1_rx = to_agent2.push((x_hat.copy(), meas[0].r_ned_m))
-        # agent 1's view and agent 2's view of the formation
-        gamma_1 = meas[0].r_ned_m - r2_rx
-        gamma_2 = r1_rx - meas[1].r_ned_m
-        cac1, _ = collision_avoidance(gamma_1, gamma_bar, scenario.formation.r_sph_m,
-                                      scenario.formation.k_a_m2_s2)  # fmt: skip
-        _, cac2 = collision_avoidance(gamma_2, gamma_bar, scenario.formation.r_sph_m,
-                                      scenario.formation.k_a_m2_s2)  # fmt: skip
-        pcs = [np.zeros(3), np.zeros(3)]
-        if pc:
-            pcs[0] = pc_fn(x_hat, meas[0].r_ned_m, r2_rx, 1)
-            pcs[1] = pc_fn(x_hat_rx, meas[1].r_ned_m, r1_rx, 2)
-        cmds = []
-        for j, (c, ms, cac) in enumerate(zip(ctrls, meas, (cac1, cac2), strict=True)):
-            agent = j + 1
-            through = pcs[j] if pc_law == "feedforward" else None
-            if smooth:
-                r_s, v_s, a_ff = smoothers[j].step(r_r, v_r, through)
-            else:
-                r_s, v_s, a_ff = r_r, v_r, np.zeros(3)
-            pc_direct = pcs[j] if pc_law == "paper" else np.zeros(3)
-            a_extra = a_ff + cac + pc_direct + scenario.disturbance_ned_m_s2(agent, t)
-            r_sp = r_s + scenario.formation.offset_m(agent)
-            cmds.append(c.step(ms.r_ned_m, ms.v_ned_m_s, ms.q, ms.omega_b_rad_s,
-                               r_sp, v_s, a_extra, u_ff[3 * j: 3 * j + 3], yaw[j]))
-            u_hat[j] = reconstructed_input(ms.eta_rad, float(c.last["thrust_n"][0]),
-                                           c.last["a_vc_i"], m)  # fmt: skip
-        # Theorem 1 on agent 1 (the paper's "+" root), low-pass filtered
-        f_d1 = -m * ctrls[0].last["a_vc_i"]
-        q1 = mass_quadratic(1, tilt_angle_rad(meas[0].eta_rad[0], meas[0].eta_rad[1]), f_d1,
-                            gamma_bar, cable_length, m, g_fc)  # fmt: skip
-        root = q1.paper_root
-        if root is not None and np.isfinite(root):
-            mass_lp = root if math.isnan(mass_lp) else mass_lp + dt / tau_lp * (root - mass_lp)
-        u_cmd = np.concatenate(cmds)
-        # log the state this tick's decisions were made on
-        log["t_s"][k] = t
-        log["zeta_rad"][k] = y["zeta"][0]
-        log["zeta_dot_rad_s"][k] = y["zeta_dot"][0]
-        log["zeta_m_rad"][k] = zeta_m
-        log["zeta_hat_rad"][k], log["zeta_dot_hat_rad_s"][k] = x_hat
-        log["trace_E"][k] = getattr(fgdf, "trace_E", math.nan) if fgdf is not None else math.nan
-        d1, d2 = scenario.formation.offset_m(1), scenario.formation.offset_m(2)
-        delta1, delta2 = d1 - (y["r_1"] - r_r), d2 - (y["r_2"] - r_r)
-        eps1, eps2 = v_r - y["v_1"], v_r - y["v_2"]
-        log["e_r"][k] = np.linalg.norm(np.concatenate([delta1, eps1, delta2, eps2]))
-        log["e_rs"][k] = np.linalg.norm(np.concatenate([eps1, eps2]))
-        log["gamma_error_m"][k] = np.linalg.norm(gamma_bar - (y["r_1"] - y["r_2"]))
-        log["mass_estimate_kg"][k] = mass_lp
-        log["r1_ned_m"][k], log["r2_ned_m"][k] = y["r_1"], y["r_2"]
-        log["tension_n"][k] = [y["tension_1"][0], y["tension_2"][0]]
-        log["power_1_w"][k] = y["agent_power_1"][0]
-        log["energy_1_j"][k] = energy
-        log["u_hat_1_n"][k] = u_hat[0]
-        u_true = (m * y["accel_ned_1"] - m * np.array([0, 0, y["gravity_1"][0]])
-                  - _cable_force_1(y, plant, sim.x))  # fmt: skip
-        f_c_true = euler_to_dcm(y["eta_1"]) @ np.array([0.0, 0.0, -np.sum(y["thrust_1"])])
-        log["u_true_1_n"][k] = u_true
-        log["f_c_true_1_n"][k] = f_c_true
-        log["f_d_true_1_n"][k] = u_true - f_c_true
-        log["f_d_hat_1_n"][k] = f_d1
-        log["f_c_hat_1_n"][k] = u_hat[0] - f_d1
-        log["eta_1_rad"][k] = y["eta_1"]
-        sim.step(u_cmd, winds[k])
-        energy += float(sim.energy_j[0])
-        if progress is not None and k % 100 == 0:
-            progress(k, n)
-
-    return finish_run(scenario, pc, seed, m_ff, log, fgdf is not None)
+    build = get_build(scenario, gains, est_plugin, pc_plugin)
+    ctx = prepare_run(scenario, build.software.plant, build.trim, payload_control, gains=gains,
+                      seed=seed, duration_s=duration_s, pc_law=pc_law, smoother=smoother,
+                      feedforward_payload_kg=feedforward_payload_kg)  # fmt: skip
+    if estimator is not None and not ctx.has_estimator:
+        raise ParameterError(f"estimator {est_plugin.name!r} cannot run in scenario "
+                             f"{scenario.name!r}: the on-board payload mass "
+                             "(estimation.payload_mass_kg) is not set, so there is no swing "
+                             "model")  # fmt: skip
+    if payload_controller is not None and not ctx.pc:
+        raise ParameterError(f"payload controller {pc_plugin.name!r} given with payload "
+                             "control off")  # fmt: skip
+    if engine == "compiled" and (est_plugin.component is None or pc_plugin.component is None):
+        raise ParameterError("a plain-Python plug-in runs in the stepped engine only "
+                             "(engine='stepped')")  # fmt: skip
+    if est_obj is None and est_plugin.component is None and ctx.has_estimator:
+        est_obj = est_plugin.python(ctx)
+    if pc_obj is None and pc_plugin.component is None and ctx.pc:
+        pc_obj = pc_plugin.python(ctx)
+    log = run_loop(build, ctx, engine, estimator=est_obj, payload_controller=pc_obj,
+                   progress=progress)  # fmt: skip
+    series = {}
+    for name, sl in LOG_LAYOUT.slices.items():
+        col = log[:, sl]
+        series[name] = np.ascontiguousarray(col[:, 0] if sl.stop - sl.start == 1 else col)
+    result = finish_run(scenario, ctx.pc, ctx.seed, ctx.m_ff, series, ctx.has_estimator)
+    result.summary |= {"estimator": est_plugin.name, "payload_controller": pc_plugin.name,
+                       "engine": engine, "pc_law": pc_law}
+    result.plugins = {"estimator": est_obj, "payload_controller": pc_obj}
+    return result
 
 
-def _cable_force_1(y, plant, x) -> np.ndarray:
-    """Cable force on vehicle 1, NED N (towards the payload)."""
-    sl = vehicle_slices(1)
-    hook = x[sl["r"]] + quat_to_dcm(x[sl["q"]]) @ plant.geometry.hook_b
-    c = x[PAYLOAD_R] - hook
-    return y["tension_1"][0] * c / np.linalg.norm(c)
+def warm_build(scenario: Scenario, gains: CascadeGains | None = None):
+    """Build and compile (or load from the disk cache) the tick of ``scenario``'s default
+    plug-ins; returns the :class:`~slungload.core.codegen.CompiledFunction` record."""
+    est, _ = resolve_plugin("estimator", scenario.estimation.estimator)
+    pc, _ = resolve_plugin("payload_controller", scenario.payload_control.controller)
+    build = get_build(scenario, gains or CascadeGains(), est, pc)
+    return build.compile("tick" if build.software.tick is not None else "fsw_sense")

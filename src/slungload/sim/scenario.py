@@ -293,15 +293,28 @@ class PayloadControlSpec(Record):
         both ways for the paper's with/without comparisons.
     k_p_m_rad_s2 : k_p, m/(rad s^2) (paper 9).
     k_d_m_rad_s : k_d, m/(rad s) (paper 2).
-    controller : which payload controller ``enabled`` switches on: ``"pd"`` (Eq. 47) or
-        ``"mpc"`` (the model-predictive controller of the ``[mpc]`` section); the command
-        line's ``--payload-controller`` overrides it.
+    controller : which payload controller ``enabled`` switches on, by its name in
+        :mod:`slungload.sim.registry`: ``"pd"`` (Eq. 47), ``"mpc"`` (the model-predictive
+        controller of the ``[mpc]`` section), ``"damper"`` or one you registered; the
+        command line's ``--payload-controller`` overrides it.
     """
 
     enabled: bool = False
     k_p_m_rad_s2: NonNegative = 9.0
     k_d_m_rad_s: NonNegative = 2.0
-    controller: Literal["pd", "mpc"] = "pd"
+    controller: str = "pd"
+
+    @model_validator(mode="after")
+    def _registered(self) -> PayloadControlSpec:
+        _check_registered("payload_controller", "controller", self.controller)
+        return self
+
+
+def _check_registered(kind: str, field: str, name: str) -> None:
+    from slungload.sim.registry import names
+
+    if name not in names(kind):
+        _raise([_issue(field, name, f"must be one of {', '.join(names(kind))}")])
 
 
 class EstimationSpec(Record):
@@ -324,6 +337,12 @@ class EstimationSpec(Record):
         solution, s (paper 0.5).
     mass_average_last_s : the estimate is the mean of the filtered value over the last
         this many seconds of the run, s (paper 10).
+    estimator : the swing estimator by its name in :mod:`slungload.sim.registry`:
+        ``"fgdf"`` (the paper's), ``"kf"`` (Kalman filter with process noise), ``"ideal"``
+        (the true swing t_d late, simulation only) or one you registered.
+    kf_q_rad2_s4 : the ``kf`` estimator's process noise, white angular acceleration of
+        this spectral density, rad^2/s^4.
+    kf_r_rad2 : the ``kf`` estimator's measurement variance, rad^2 (None: ``r_star_rad2``).
     """
 
     beta: Annotated[float, Field(gt=0.0, le=1.0)] = 0.998
@@ -333,6 +352,14 @@ class EstimationSpec(Record):
     payload_mass_kg: Positive | None = None
     mass_lowpass_tau_s: Positive = 0.5
     mass_average_last_s: Positive = 10.0
+    estimator: str = "fgdf"
+    kf_q_rad2_s4: Positive = 1e-4
+    kf_r_rad2: Positive | None = None
+
+    @model_validator(mode="after")
+    def _registered(self) -> EstimationSpec:
+        _check_registered("estimator", "estimator", self.estimator)
+        return self
 
 
 class SensorSpec(Record):

@@ -9,6 +9,10 @@ reads the specific force at the on-board computer (WL -0.1 m), so it feels the r
 terms omega_dot x r and omega x (omega x r) (the plant's ``specific_force_computer_b_i``).
 
 :class:`DelayLine` holds a value for a whole number of ticks (the fixed delay t_d).
+
+The flight software's forms of both, composed into the compiled tick: the
+:func:`measurement_component` (plant outputs plus a tick's noise to what each agent
+senses) and the :func:`delay_line_component` (a shift register).
 """
 
 from __future__ import annotations
@@ -16,11 +20,16 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from slungload.core.component import Component
+from slungload.core.layout import Layout
 from slungload.model.rotation import euler_to_quat
 
-__all__ = ["SensorNoise", "draw_sensor_noise", "Measurement", "measure", "DelayLine"]
+__all__ = ["SensorNoise", "draw_sensor_noise", "Measurement", "measure", "DelayLine",
+           "NOISE_KINDS", "NOISE_LAYOUT", "MEASUREMENT_LAYOUT", "noise_vectors",
+           "measurement_component", "delay_line_component"]
 
 
 @dataclass(frozen=True)
@@ -102,3 +111,60 @@ class DelayLine:
             self._queue.extend([value] * self.n_ticks)
         self._queue.append(value)
         return self._queue.popleft()
+
+
+NOISE_KINDS = ("attitude_rad", "rate_rad_s", "acc_m_s2", "position_m", "velocity_m_s")
+NOISE_LAYOUT = Layout.of(*[(f"{kind}_{i}", 3) for kind in NOISE_KINDS for i in (1, 2)])
+"""One tick's noise: per kind of :class:`SensorNoise`, agent 1's then agent 2's (3 each)."""
+
+_TRUE_LAYOUT = Layout.of(*[(f"{k}_{i}", 3) for i in (1, 2) for k in (
+    "eta", "r", "v", "omega_b", "specific_force_computer_b")])
+MEASUREMENT_LAYOUT = Layout.of(*[(f"{k}_{i}", n) for i in (1, 2) for k, n in (
+    ("r", 3), ("v", 3), ("eta", 3), ("q", 4), ("omega", 3), ("f", 3))])
+"""Agent i's measurement: r (NED m), v (NED m/s), eta (ZYX rad), q (body to NED), omega
+(body rad/s), f (accelerometer, body m/s^2): the fields of :class:`Measurement`."""
+
+
+def noise_vectors(noise: SensorNoise) -> np.ndarray:
+    """(n_ticks, NOISE_LAYOUT.size) C-contiguous: each tick's noise in NOISE_LAYOUT order."""
+    stacked = np.stack([getattr(noise, k) for k in NOISE_KINDS], axis=1)  # (n, kind, agent, 3)
+    return np.ascontiguousarray(stacked.reshape(stacked.shape[0], NOISE_LAYOUT.size))
+
+
+def _measure_body(_s, u, _p):
+    out = {}
+    for i in (1, 2):
+        eta = u[f"eta_{i}"] + u[f"attitude_rad_{i}"]
+        out |= {f"r_{i}": u[f"r_{i}"] + u[f"position_m_{i}"],
+                f"v_{i}": u[f"v_{i}"] + u[f"velocity_m_s_{i}"], f"eta_{i}": eta,
+                f"q_{i}": euler_to_quat(eta),
+                f"omega_{i}": u[f"omega_b_{i}"] + u[f"rate_rad_s_{i}"],
+                f"f_{i}": u[f"specific_force_computer_b_{i}"] + u[f"acc_m_s2_{i}"]}  # fmt: skip
+    return {}, out
+
+
+def measurement_component() -> Component:
+    """:func:`measure` as a component: inputs the plant's true ``eta_i``, ``r_i``, ``v_i``,
+    ``omega_b_i``, ``specific_force_computer_b_i`` and the tick's noise (NOISE_LAYOUT);
+    outputs MEASUREMENT_LAYOUT. Stateless, no parameters."""
+    return Component.define("measurement", state=Layout(), inputs=_TRUE_LAYOUT + NOISE_LAYOUT,
+                            outputs=MEASUREMENT_LAYOUT, params=Layout(), body=_measure_body)
+
+
+def delay_line_component(name: str, width: int, n_ticks: int) -> Component:
+    """:class:`DelayLine` as a component: a shift register of ``n_ticks`` values of
+    ``width`` (oldest first) and a flag ``first`` (1 until the first push, which fills the
+    register with the first value). Input and output ``value``; no parameters."""
+
+    def body(s, u, _p):
+        value = u["value"]
+        if n_ticks == 0:
+            return {"first": ca.SX(0.0)}, {"value": value}
+        buf, first = s["buffer"], s["first"]
+        out = ca.if_else(first, value, buf[0:width])
+        nxt = ca.if_else(first, ca.repmat(value, n_ticks, 1), ca.vertcat(buf[width:], value))
+        return {"buffer": nxt, "first": ca.SX(0.0)}, {"value": out}
+
+    return Component.define(name, state=Layout.of(("buffer", width * n_ticks), ("first", 1)),
+                            inputs=Layout.of(("value", width)), outputs=Layout.of(("value", width)),
+                            params=Layout(), body=body)  # fmt: skip

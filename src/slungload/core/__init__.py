@@ -1,0 +1,1 @@
+"""Infrastructure: C code generation and its cache, vector layouts, components, plug-ins."""

@@ -1,0 +1,44 @@
+"""A named, registrable flight-software part: its compiled form, its Python form, or both.
+
+The scenario TOML, the command line, comparisons and campaigns select estimators and
+payload controllers by name from one registry (:mod:`slungload.sim.registry`); each entry
+is a :class:`Plugin`. ``component`` builds the CasADi
+:class:`~slungload.core.component.Component` (then the part is compiled into the tick);
+``parameters`` and ``initial_state`` fill its parameter and state vectors from the run's
+context; ``python`` makes a plain-Python object (``reset(context)``, ``step(inputs)``)
+for the stepped engine, where a part has no CasADi form or the user wants one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from slungload.core.component import Component
+
+__all__ = ["Plugin", "PluginKind"]
+
+PluginKind = Literal["estimator", "payload_controller"]
+
+
+def _nothing(_context) -> dict:
+    return {}
+
+
+@dataclass(frozen=True)
+class Plugin:
+    """One registry entry (see the module docstring)."""
+
+    name: str
+    kind: PluginKind
+    description: str
+    component: Callable[[], Component] | None = None
+    parameters: Callable[[object], dict] = _nothing
+    initial_state: Callable[[object], dict] = _nothing
+    python: Callable[[object], object] | None = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the part has a CasADi form (it can run in the compiled engine)."""
+        return self.component is not None

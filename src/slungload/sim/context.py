@@ -1,0 +1,145 @@
+"""What a run starts from: the options checked, the trim, the noise, the on-board models.
+
+:func:`prepare_run` builds a :class:`RunContext` from a scenario and the run's options.
+Plug-ins receive it in ``reset(context)`` and in their ``parameters(context)``: it holds
+everything the flight software may know (the scenario, the tick, the delay, the local
+gravity, the payload mass fed forward and the point-mass linearisation the on-board
+estimator uses), and the simulation's start (trim, initial state, noise, wind).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
+
+import numpy as np
+
+from slungload.control.cascade import CascadeGains
+from slungload.control.setpoint import SetpointSmoother
+from slungload.model.environment import wind_series
+from slungload.model.linear import LinearModel, equilibrium_force, linearize
+from slungload.model.plant import Plant, plant_parameters, vehicle_slices
+from slungload.model.trim import TrimResult, initial_state
+from slungload.params import Formation, ParameterError, PointMassParams
+from slungload.sim.scenario import Scenario
+from slungload.sim.sensors import SensorNoise, draw_sensor_noise
+
+__all__ = ["RunContext", "PC_LAWS", "TICK_S", "prepare_run", "smoother_settings"]
+
+TICK_S = 0.01  # the plant's tick (PlantOptions: 5 RK4 steps at 500 Hz)
+PC_LAWS = ("paper", "feedforward")
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """One run's start and what the flight software knows.
+
+    scenario; gains : the cascade's; smoother : the set-point generator's settings;
+    pc : payload control on; pc_law : ``"paper"`` or ``"feedforward"``; seed; n_ticks;
+    dt_s : the flight computer's tick, s; delay_ticks : t_d in ticks; x0 : plant state;
+    trimmed : the trim it starts from; yaw_rad (2); g_fc : the flight computer's gravity,
+    m/s^2; noise : the run's sensor noise; winds : (n_ticks, 3) NED m/s;
+    m_ff : payload mass fed forward, kg; u_ff : u_bar(m_ff) (6, NED N); linear : the
+    on-board point-mass linearisation (None when the payload mass is not known on board:
+    then no swing estimator runs).
+    """
+
+    scenario: Scenario
+    gains: CascadeGains
+    smoother: SetpointSmoother
+    pc: bool
+    pc_law: str
+    seed: int
+    n_ticks: int
+    dt_s: float
+    delay_ticks: int
+    x0: np.ndarray
+    trimmed: TrimResult
+    yaw_rad: np.ndarray
+    g_fc: float
+    noise: SensorNoise
+    winds: np.ndarray
+    m_ff: float
+    u_ff: np.ndarray
+    linear: LinearModel | None
+
+    @property
+    def has_estimator(self) -> bool:
+        return self.linear is not None
+
+
+def smoother_settings(template: SetpointSmoother | None, dt_s: float) -> SetpointSmoother:
+    """The set-point generator's settings (``template``'s or the defaults) at ``dt_s``."""
+    template = template or SetpointSmoother()
+    values = {f.name: getattr(template, f.name) for f in dataclass_fields(template)}
+    return SetpointSmoother(**(values | {"dt_s": dt_s}))
+
+
+def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: str,
+                      smoother: SetpointSmoother | None) -> bool:  # fmt: skip
+    """Validate the options of a run; returns whether payload control is on."""
+    if pc_law not in PC_LAWS:
+        raise ParameterError(f"pc_law = {pc_law!r}: must be 'paper' or 'feedforward'")
+    pc = scenario.payload_control.enabled if payload_control is None else payload_control
+    if pc and scenario.estimation.payload_mass_kg is None:
+        raise ParameterError("payload control needs the filter's payload mass "
+                             "(scenario.estimation.payload_mass_kg is not set)")
+    if pc and pc_law == "feedforward" and smoother is not None and not math.isfinite(
+            smoother.bandwidth_rad_s):
+        raise ParameterError("pc_law = 'feedforward' feeds a_PC through the set-point "
+                             "generator: it needs a finite smoother bandwidth_rad_s")
+    rate = scenario.sensors.rate_hz
+    if abs(rate * TICK_S - 1.0) > 1e-9:
+        raise ParameterError(f"Scenario.sensors.rate_hz = {rate!r}: the plant's tick is "
+                             f"{TICK_S} s, so the flight computer must run at 100 Hz")
+    return pc
+
+
+def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
+                gains: CascadeGains | None = None, seed=None, duration_s=None,
+                pc_law: str = "paper", smoother=None,
+                feedforward_payload_kg=None) -> RunContext:  # fmt: skip
+    """Validate a run's options and build its :class:`RunContext`. ``trim_fn(r1, r2, yaw,
+    wind, p)`` trims ``plant`` with plant parameters p = [m_l, L, K, C] (builds memoise it).
+
+    ``feedforward_payload_kg``: the mass in u_bar (default the on-board mass
+    ``estimation.payload_mass_kg`` or, when that is unknown, the true mass)."""
+    pc = check_run_options(scenario, payload_control, pc_law, smoother)
+    sysp = scenario.system
+    est = scenario.estimation
+    seed = scenario.seed if seed is None else seed
+    dt = scenario.sensors.dt_s
+    n = round((scenario.duration_s if duration_s is None else duration_s) / dt)
+    m = sysp.vehicle.mass_kg
+    gamma_bar = scenario.formation.gamma_bar
+    wind = np.asarray(sysp.environment.wind_ned_m_s, float)
+    p = plant_parameters(sysp)
+    ini = scenario.initial
+    yaw = np.radians(scenario.reference.yaw_setpoint_deg)
+    trimmed = trim_fn(ini.r1_ned_m, ini.r2_ned_m, yaw, wind, p)
+    eta0 = None if ini.eta1_deg is None else np.radians([ini.eta1_deg, ini.eta2_deg])
+    zeta0 = None if ini.zeta_deg is None else math.radians(ini.zeta_deg)
+    x = initial_state(plant, trimmed, zeta_rad=zeta0, eta_rad=eta0)
+    for i, v0 in ((1, ini.v1_ned_m_s), (2, ini.v2_ned_m_s)):
+        x[vehicle_slices(i)["v"]] = v0
+    y0 = plant.output_dict(np.array(plant.outputs(x, trimmed.u, wind, p)).ravel())
+    g_fc = float(y0["gravity_1"][0])  # the flight computer knows the local gravity
+    noise = draw_sensor_noise(scenario.sensors, n, seed)
+    winds = wind_series(sysp.environment, n, dt, airspeed_m_s=float(np.linalg.norm(wind)),
+                        altitude_m=-float(ini.r1_ned_m[2]))  # fmt: skip
+    m_filter = est.payload_mass_kg
+    m_ff = feedforward_payload_kg
+    if m_ff is None:
+        m_ff = m_filter if m_filter is not None else sysp.payload.mass_kg
+    length = sysp.cable.length_m
+    u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
+                                             cable_length_m=length, g_m_s2=g_fc), gamma_bar)
+    lin = None
+    if m_filter is not None:
+        lin = linearize(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_filter,
+                                        cable_length_m=length, g_m_s2=g_fc),
+                        Formation(gamma_bar_m=tuple(gamma_bar)), dt)  # fmt: skip
+    return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
+                      pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,
+                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin)

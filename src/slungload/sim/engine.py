@@ -1,0 +1,375 @@
+"""The two engines that run the composed flight software with the plant.
+
+``compiled`` (default): the whole tick, the five flight-software stages inlined with the
+plant's five RK4 steps, is one compiled C function called once per 10 ms through a
+FunctionBuffer (no numpy <-> CasADi conversion in the loop). ``stepped``: the same stage
+functions, each compiled on its own, called one after the other from Python, with a
+plain-Python estimator or payload controller in place of its stage where one is given.
+Both run the same arithmetic, so they agree to round-off.
+
+A build (:func:`get_build`) is made once per process for a system (less what the tick
+takes as parameters or inputs: payload mass, cable constants, wind), cascade tuning, tick,
+delay and pair of plug-ins; its C libraries are kept in the disk cache of
+:mod:`slungload.core.codegen`. Divergence: the tick raises an alarm flag when a check of
+:mod:`slungload.model.simulator` might fire; the loop then runs the check exactly and
+stops with :class:`~slungload.model.simulator.SimulationDiverged` naming what and when.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
+from slungload.control.formation import collision_avoidance_parameters
+from slungload.control.setpoint import reference_parameters, smoother_parameters
+from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
+from slungload.core.plugin import Plugin
+from slungload.estimation.payload_mass import mass_parameters
+from slungload.estimation.swing_measurement import swing_measurement_parameters
+from slungload.model.plant import build_plant, plant_parameters, vehicle_slices
+from slungload.model.simulator import (
+    MAX_SLACK_SWITCHES_PER_S,
+    MAX_STRETCH_FRACTION,
+    MAX_SWING_DEG,
+    MAX_TILT_DEG,
+    SimulationDiverged,
+    chatter,
+    divergence,
+    nonfinite_inputs,
+)
+from slungload.model.trim import trim
+from slungload.sim.context import RunContext
+from slungload.sim.disturbance import disturbance_parameters
+from slungload.sim.flight_software import (
+    LOG_LAYOUT,
+    PLANT_SIDE,
+    FlightSoftware,
+    build_flight_software,
+)
+from slungload.sim.scenario import Scenario
+from slungload.sim.sensors import NOISE_LAYOUT, noise_vectors
+
+__all__ = ["ENGINES", "Build", "get_build", "clear_build_cache", "flight_parameters",
+           "initial_loop_state", "run_loop"]
+
+ENGINES = ("compiled", "stepped")
+DEFAULT_FLAGS = ("-O3",)
+
+
+@dataclass(eq=False)
+class Build:
+    """A flight software with its compiled functions (made on first use) and memoised
+    trims. ``software`` is the :class:`~slungload.sim.flight_software.FlightSoftware`."""
+
+    software: FlightSoftware
+    flags: tuple[str, ...] = DEFAULT_FLAGS
+    _compiled: dict[str, CompiledFunction] = field(default_factory=dict, repr=False)
+    trims: dict = field(default_factory=dict, repr=False)
+
+    def compiled(self, name: str) -> ca.Function:
+        """The compiled ``tick``, ``plant_step`` or stage ``name`` (compiled on first use)."""
+        return self.compile(name).function
+
+    def compile(self, name: str) -> CompiledFunction:
+        """:func:`~slungload.core.codegen.compile_function`'s record for ``name``."""
+        hit = self._compiled.get(name)
+        if hit is None:
+            fs = self.software
+            fn = ({"tick": fs.tick, "plant_step": fs.plant_step}
+                  | {s.name: s.function for s in fs.stages})[name]
+            if fn is None:
+                raise ValueError(f"{name!r}: this build has a plain-Python plug-in; run it "
+                                 "with engine='stepped'")  # fmt: skip
+            hit = compile_function(fn, flags=self.flags)
+            self._compiled[name] = hit
+        return hit
+
+    def trim(self, r1_ned_m, r2_ned_m, yaw_rad, wind_ned_m_s, p):
+        """:func:`~slungload.model.trim.trim` of the plant with plant parameters ``p``,
+        memoised (deterministic; callers must not modify the result)."""
+        key = tuple(np.concatenate([np.ravel(r1_ned_m), np.ravel(r2_ned_m), np.ravel(yaw_rad),
+                                    np.ravel(wind_ned_m_s), np.ravel(p)]).astype(float).tolist())
+        hit = self.trims.get(key)
+        if hit is None:
+            if len(self.trims) >= 64:
+                self.trims.clear()
+            hit = trim(self.software.plant, r1_ned_m, r2_ned_m, yaw_rad=yaw_rad,
+                       wind_ned_m_s=wind_ned_m_s, p=p)  # fmt: skip
+            self.trims[key] = hit
+        return hit
+
+
+_BUILDS: dict[tuple, Build] = {}
+
+
+def clear_build_cache() -> None:
+    """Forget the builds of this process (the compiled libraries stay on disk)."""
+    _BUILDS.clear()
+
+
+def _system_key(system) -> str:
+    """The system without what the tick takes as parameters or inputs (payload mass,
+    cable length, stiffness, damping; the wind), so sweeps over them share one build."""
+    d = system.model_dump(mode="json")
+    d["payload"].pop("mass_kg")
+    for k in ("length_m", "stiffness_n_m", "damping_n_s_m"):
+        d["cable"].pop(k)
+    for k in ("wind_ned_m_s", "turbulence", "turbulence_intensity_m_s", "turbulence_seed"):
+        d["environment"].pop(k)
+    return json.dumps(d, sort_keys=True)
+
+
+def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
+              payload_controller: Plugin, *, flags=DEFAULT_FLAGS) -> Build:  # fmt: skip
+    """The (memoised) build for ``scenario``'s system and sampling with these plug-ins."""
+    dt, delay = scenario.sensors.dt_s, scenario.sensors.delay_samples
+    key = (_system_key(scenario.system), gains.model_dump_json(), dt, delay, estimator,
+           payload_controller, tuple(flags))  # fmt: skip
+    hit = _BUILDS.get(key)
+    if hit is None:
+        fs = build_flight_software(build_plant(scenario.system), gains, dt, delay, estimator,
+                                   payload_controller)  # fmt: skip
+        hit = _BUILDS[key] = Build(fs, tuple(flags))
+    return hit
+
+
+# --------------------------------------------------------------------------- run vectors
+def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
+    """P for one run: the composition's own parameters and every component's."""
+    sc = ctx.scenario
+    sysp = sc.system
+    m = sysp.vehicle.mass_kg
+    form = sc.formation
+    est = sc.estimation
+    values = {
+        "plant": plant_parameters(sysp), "g_fc": ctx.g_fc, "u_ff": ctx.u_ff, "yaw": ctx.yaw_rad,
+        "has_estimator": float(ctx.has_estimator), "pc_on": float(ctx.pc),
+        "pc_feedforward": float(ctx.pc_law == "feedforward"), "offset_1": form.offset_m(1),
+        "offset_2": form.offset_m(2), "gamma_bar_m": form.gamma_bar, "mass_kg": m,
+        "lim_swing": math.radians(MAX_SWING_DEG),
+        "lim_tilt_cos": math.cos(math.radians(MAX_TILT_DEG)), "lim_stretch": MAX_STRETCH_FRACTION,
+    }  # fmt: skip
+    parts = {
+        "ref": reference_parameters(sc.reference.segments),
+        "smoother": smoother_parameters(ctx.smoother),
+        "cac": collision_avoidance_parameters(form.gamma_bar, form.r_sph_m, form.k_a_m2_s2),
+        "dist": disturbance_parameters(sc.disturbances), "recon": {"mass_kg": m},
+        "mass": mass_parameters(form.gamma_bar, sysp.cable.length_m, m, ctx.g_fc,
+                                ctx.dt_s / est.mass_lowpass_tau_s),
+    }  # fmt: skip
+    if ctx.has_estimator:
+        parts["eq38"] = swing_measurement_parameters(ctx.linear)
+        if "est" in fs.components:
+            parts["est"] = fs.estimator.parameters(ctx)
+    if "pc" in fs.components:
+        parts["pc"] = fs.payload_controller.parameters(ctx)
+    for prefix, d in parts.items():
+        values |= {f"{prefix}.{k}": v for k, v in d.items()}
+    # an estimator that does not run gets harmless numbers (its stage is switched off)
+    return fs.params.pack(values, default=1.0)
+
+
+def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
+    """X = [Xp; S] at tick 0."""
+    plant = fs.plant
+    p = plant_parameters(ctx.scenario.system)
+    x0 = ctx.x0
+    wind0 = ctx.winds[0] if ctx.n_ticks else np.asarray(
+        ctx.scenario.system.environment.wind_ned_m_s, float)
+    lam0 = np.array(plant.inflow(x0, ctx.trimmed.u, wind0, p)).ravel()
+    xp = PLANT_SIDE.pack({"x": x0, "lam": lam0, "u_prev": ctx.trimmed.u, "energy_j": 0.0,
+                          "taut_prev": [-1.0, -1.0]})  # fmt: skip
+    ini = ctx.scenario.initial
+    r_mid0 = (np.asarray(ini.r1_ned_m) + np.asarray(ini.r2_ned_m)) / 2
+    v_mid0 = (np.asarray(ini.v1_ned_m_s) + np.asarray(ini.v2_ned_m_s)) / 2
+    values = {f"{n}.first": 1.0 for n in ("dl_to_agent1", "dl_own1", "dl_to_agent2")}
+    for i in (1, 2):
+        values[f"smoother_{i}.r"], values[f"smoother_{i}.v"] = r_mid0, v_mid0
+        values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), x0[vehicle_slices(i)["v"]],
+                                                       np.zeros(len(CASCADE_STATE_NAMES) - 6)])
+    values["mass.mass_lp_kg"] = math.nan
+    values["u_hat_1"], values["u_hat_2"] = ctx.u_ff[0:3], ctx.u_ff[3:6]
+    if "est" in fs.components and ctx.has_estimator:
+        values |= {f"est.{k}": v for k, v in fs.estimator.initial_state(ctx).items()}
+    if "pc" in fs.components:
+        values |= {f"pc.{k}": v for k, v in fs.payload_controller.initial_state(ctx).items()}
+    s0 = fs.state.pack(values, default=0.0)
+    return np.concatenate([xp, s0])
+
+
+# --------------------------------------------------------------------------- the loops
+def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimator=None,
+             payload_controller=None, progress=None) -> np.ndarray:
+    """Run ``ctx``; returns the log, (n_ticks, LOG_LAYOUT.size). ``estimator`` and
+    ``payload_controller``: plain-Python plug-in objects (``step(inputs) -> outputs``) in
+    place of their stages (stepped engine only)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
+    fs = build.software
+    x0 = initial_loop_state(fs, ctx)
+    par = flight_parameters(fs, ctx)
+    noise = noise_vectors(ctx.noise)
+    checker = _Checker(fs, par)
+    if engine == "compiled":
+        if estimator is not None or payload_controller is not None:
+            raise ValueError("plain-Python plug-ins run in the stepped engine only")
+        return _compiled_loop(build, x0, par, noise, ctx, checker, progress)
+    return _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
+                         payload_controller)  # fmt: skip
+
+
+def _compiled_loop(build, x0, par, noise, ctx, checker, progress) -> np.ndarray:
+    call = BufferedCall(build.compiled("tick"))
+    X, noise_in, wind_in, t_in, p_in = call.inputs
+    X_next, log_k, monitor = call.outputs
+    X[:] = x0
+    p_in[:] = par
+    n, dt, winds = ctx.n_ticks, ctx.dt_s, ctx.winds
+    log = np.empty((n, LOG_LAYOUT.size))
+    evaluate = call.evaluate if call.buffered else call
+    alarm = monitor.size - 1
+    xp = slice(0, PLANT_SIDE.size)
+    for k in range(n):
+        noise_in[:] = noise[k]
+        wind_in[:] = winds[k]
+        t_in[0] = k * dt
+        evaluate()
+        if monitor[alarm]:
+            checker.check(k, X[xp], X_next[xp], wind_in, monitor)
+        X[:] = X_next
+        log[k] = log_k
+        if progress is not None and k % 100 == 0:
+            progress(k, n)
+    return log
+
+
+def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
+                  payload_controller) -> np.ndarray:  # fmt: skip
+    fs = build.software
+    bus = fs.bus
+    plugins = {"estimator": (estimator, ctx.has_estimator, "est"),
+               "payload_controller": (payload_controller, ctx.pc, "pc")}
+    for obj, _, _ in plugins.values():
+        if obj is not None and hasattr(obj, "reset"):
+            obj.reset(ctx)
+    steps = []
+    for stage in fs.stages:
+        obj = plugins[stage.plugin][0] if stage.plugin else None
+        if obj is None:
+            call = BufferedCall(build.compiled(stage.name))
+            call.inputs[2][:] = par
+            steps.append(call)
+        else:
+            steps.append(_PythonStage(obj, bus, *plugins[stage.plugin][1:]))
+    plant = BufferedCall(build.compiled("plant_step"))
+    xp_in, u_in, wind_in, p_in = plant.inputs
+    xp_next, monitor = plant.outputs
+    p_in[:] = par
+    n_xp = PLANT_SIDE.size
+    xp_in[:] = x0[:n_xp]
+    s = x0[n_xp:].copy()
+    b = np.zeros(bus.size)
+    sl = bus.slices
+    noise_sl = slice(sl[f"noise.{NOISE_LAYOUT.names[0]}"].start,
+                     sl[f"noise.{NOISE_LAYOUT.names[-1]}"].stop)  # fmt: skip
+    xs = PLANT_SIDE.slices
+    n, dt, winds = ctx.n_ticks, ctx.dt_s, ctx.winds
+    log = np.empty((n, LOG_LAYOUT.size))
+    alarm = monitor.size - 1
+    for k in range(n):
+        b[sl["t_s"]] = k * dt
+        b[noise_sl] = noise[k]
+        b[sl["wind"]] = winds[k]
+        for name in ("x", "u_prev", "energy_j"):
+            b[sl[name]] = xp_in[xs[name]]
+        for step in steps:
+            if isinstance(step, _PythonStage):
+                step(b)
+                continue
+            step.inputs[0][:] = s
+            step.inputs[1][:] = b
+            step.evaluate()
+            s[:] = step.outputs[0]
+            b[:] = step.outputs[1]
+        u_in[:] = b[sl["u_cmd"]]
+        wind_in[:] = winds[k]
+        plant.evaluate()
+        if monitor[alarm]:
+            checker.check(k, xp_in, xp_next, wind_in, monitor)
+        xp_in[:] = xp_next
+        log[k] = b[sl["log"]]
+        if progress is not None and k % 100 == 0:
+            progress(k, n)
+    return log
+
+
+class _PythonStage:
+    """A plain-Python plug-in in place of its stage: reads its inputs from the bus and
+    writes its outputs (zeros, or NaN for trace_E, when it is switched off)."""
+
+    def __init__(self, obj, bus, active: bool, kind: str) -> None:
+        from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+        from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
+
+        ins, outs, pre_in, pre_out = ((ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, "est_in", "est_out")
+                                      if kind == "est" else
+                                      (PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS, "pc_in",
+                                       "pc_out"))  # fmt: skip
+        sl = bus.slices
+        self.obj, self.active = obj, active
+        self.inputs = [(n, sl[f"{pre_in}.{n}"]) for n in ins.names]
+        self.outputs = [(n, sl[f"{pre_out}.{n}"]) for n in outs.names]
+        self.off = {n: (math.nan if n == "trace_E" else 0.0) for n in outs.names}
+
+    def __call__(self, b: np.ndarray) -> None:
+        if not self.active:
+            for name, s in self.outputs:
+                b[s] = self.off[name]
+            return
+        out = self.obj.step({name: b[s].copy() for name, s in self.inputs})
+        for name, s in self.outputs:
+            b[s] = out.get(name, self.off[name])
+
+
+class _Checker:
+    """The divergence checks, run exactly when the tick raises its alarm flag."""
+
+    def __init__(self, fs: FlightSoftware, par: np.ndarray) -> None:
+        self.dt_s = fs.plant.dt_s
+        sl = PLANT_SIDE.slices
+        self.u_slice, self.x_slice, self.taut_slice = sl["u_prev"], sl["x"], sl["taut_prev"]
+        self.length = float(par[fs.params["plant"]][1])
+        self.swing_limit = math.radians(MAX_SWING_DEG)
+        self.tilt_cos = math.cos(math.radians(MAX_TILT_DEG))
+        self.switch_ticks: deque[int] = deque()
+
+    def _t(self, ticks: int) -> float:
+        t = 0.0
+        for _ in range(ticks):
+            t += self.dt_s  # as PlantSimulator accumulates its clock
+        return t
+
+    def _fail(self, ticks: int, why: str):
+        raise SimulationDiverged(f"t = {self._t(ticks) + self.dt_s:.3f} s: {why}")
+
+    def check(self, k: int, xp: np.ndarray, xp_next: np.ndarray, wind: np.ndarray,
+              monitor: np.ndarray) -> None:  # fmt: skip
+        why = nonfinite_inputs(xp_next[self.u_slice], wind)
+        if why is not None:
+            raise SimulationDiverged(f"t = {self._t(k):.3f} s: {why}")
+        why = divergence(monitor, xp_next[self.x_slice], self.length, self._t(k),
+                         swing_limit_rad=self.swing_limit, tilt_cos=self.tilt_cos,
+                         stretch_fraction=MAX_STRETCH_FRACTION)  # fmt: skip
+        if why is not None:
+            self._fail(k, why)
+        prev, now = xp[self.taut_slice], xp_next[self.taut_slice]
+        if prev[0] >= 0 and not np.array_equal(prev, now):
+            why = chatter(self.switch_ticks, k, self.dt_s, MAX_SLACK_SWITCHES_PER_S)
+            if why is not None:
+                self._fail(k, why)

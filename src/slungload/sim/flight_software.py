@@ -1,0 +1,454 @@
+"""The flight software of both agents, composed once from its components.
+
+One 100 Hz tick is five stages, each a CasADi function ``(S, B, P) -> (S_next, B_next)``
+of the flight software's state S, a signal bus B and the parameters P (all named by
+:class:`~slungload.core.layout.Layout` s):
+
+1. ``sense``: the plant's outputs, both agents' measurements (Sec. 4.3 noise), the
+   reference r_r(t), what the agents exchange over the t_d delay lines (Fig. 3: agent 2's
+   position and reconstructed force to agent 1; agent 1's own data delayed to match) and
+   Eq. 38's zeta_m: the estimator's inputs (:mod:`slungload.estimation.interface`);
+2. ``estimate``: the swing estimator (plug-in point);
+3. ``exchange``: the estimate and agent 1's position to agent 2 (t_d late), and the set
+   points without payload control: the payload controller's inputs
+   (:mod:`slungload.control.interface`);
+4. ``control``: the payload controller (plug-in point);
+5. ``command``: collision avoidance (Eqs. 44-46, law "descent"), the injected
+   disturbances, each agent's set-point generator (with a_PC through it for the
+   ``feedforward`` law) and cascade (Eq. 43 with a_PC added for the ``paper`` law, u_bar_i
+   fed forward), force reconstruction, Theorem 1 with its low-pass, the motor commands
+   and the log row.
+
+Eq. 38 at tick k pairs agent 1's acceleration with the forces reconstructed at tick k - 1
+(the latest there are), and the estimator predicts with the same forces.
+
+The three ways the flight software runs compose these same functions: the compiled
+engine inlines all five into one C function with the plant's tick
+(:attr:`FlightSoftware.tick`); the stepped engine calls them one by one, with a
+plain-Python plug-in in place of stage 2 or 4 where one is given; the closed-loop analysis
+takes the Jacobian of :attr:`FlightSoftware.tick`. Switches (estimator present, payload
+control on, its law) and every scenario number are parameters, so one build serves every
+scenario of a system, cascade tuning, delay and choice of plug-ins.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+
+from slungload.control.cascade import CascadeGains, cascade_component
+from slungload.control.formation import collision_avoidance_component
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+from slungload.control.setpoint import reference_component, smoother_component
+from slungload.core.component import Component
+from slungload.core.layout import Layout
+from slungload.core.plugin import Plugin
+from slungload.estimation.forces import reconstruction_component
+from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
+from slungload.estimation.payload_mass import mass_component
+from slungload.estimation.swing_measurement import swing_measurement_component
+from slungload.model.multirotor import N_ROTORS
+from slungload.model.plant import MONITOR_NAMES, PAYLOAD_R, STATE_SIZE, Plant, vehicle_slices
+from slungload.model.rotation import euler_to_dcm, quat_to_dcm
+from slungload.sim.disturbance import disturbance_component
+from slungload.sim.sensors import (
+    MEASUREMENT_LAYOUT,
+    NOISE_LAYOUT,
+    delay_line_component,
+    measurement_component,
+)
+
+__all__ = ["LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
+           "build_flight_software"]
+
+LOG_FIELDS: tuple[tuple[str, int], ...] = (
+    ("t_s", 1), ("zeta_rad", 1), ("zeta_dot_rad_s", 1), ("zeta_m_rad", 1),
+    ("zeta_hat_rad", 1), ("zeta_dot_hat_rad_s", 1), ("trace_E", 1), ("e_r", 1),
+    ("e_rs", 1), ("gamma_error_m", 1), ("mass_estimate_kg", 1), ("power_1_w", 1),
+    ("energy_1_j", 1), ("r1_ned_m", 3), ("r2_ned_m", 3), ("tension_n", 2),
+    ("u_hat_1_n", 3), ("u_true_1_n", 3), ("eta_1_rad", 3), ("f_c_hat_1_n", 3),
+    ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3),
+)  # fmt: skip
+"""The log row: (series name, width); see :class:`~slungload.sim.runner.RunResult`."""
+LOG_LAYOUT = Layout(LOG_FIELDS)
+
+PLANT_SIDE = Layout.of(("x", STATE_SIZE), ("lam", 2 * N_ROTORS), ("u_prev", 2 * N_ROTORS),
+                       ("energy_j", 1), ("taut_prev", 2))
+"""The simulation's side of the loop state: plant state, the rotors' warm-started inflow,
+the held motor commands (rad/s), agent 1's shaft energy so far (J) and the cables' last
+taut flags (-1 before the first tick)."""
+
+_OWN_PARAMS = Layout.of(
+    ("plant", 4), ("g_fc", 1), ("u_ff", 6), ("yaw", 2), ("has_estimator", 1), ("pc_on", 1),
+    ("pc_feedforward", 1), ("offset_1", 3), ("offset_2", 3), ("gamma_bar_m", 3),
+    ("mass_kg", 1), ("lim_swing", 1), ("lim_tilt_cos", 1), ("lim_stretch", 1))
+"""The composition's own parameters: plant p = [m_l, L, K, C], the flight computer's
+gravity (m/s^2), u_bar(m_ff) (NED N), yaw set points (rad), switches (0/1), formation
+offsets d_bar_i and gamma_bar (NED m), vehicle mass (kg), divergence limits."""
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: ``function(S, B, P) -> (S_next, B_next)``; ``plugin`` names the plug-in
+    point it is (``"estimator"``, ``"payload_controller"``) or is None."""
+
+    name: str
+    function: ca.Function
+    plugin: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class FlightSoftware:
+    """The composed flight software for one plant, cascade tuning, dt, delay and plug-ins.
+
+    ``state`` (S), ``bus`` (B), ``params`` (P) are the layouts; ``stages`` the five stages;
+    ``plant_step(Xp, u_cmd, wind, P) -> (Xp_next, monitor)`` the simulation's side of a
+    tick (the plant's five RK4 steps, energy, taut flags; ``monitor`` is the plant's
+    :data:`~slungload.model.plant.MONITOR_NAMES` plus an alarm flag, 1 when a divergence
+    check may fire); ``tick(X, noise, wind, t, P) -> (X_next, log, monitor)`` all of it in
+    one function, X = [Xp; S]. ``components`` are the components by prefix.
+    """
+
+    plant: Plant
+    state: Layout
+    bus: Layout
+    params: Layout
+    stages: tuple[Stage, ...]
+    plant_step: ca.Function
+    tick: ca.Function
+    components: dict[str, Component]
+    estimator: Plugin
+    payload_controller: Plugin
+    delay_ticks: int
+
+    @property
+    def loop_state(self) -> Layout:
+        """X = [Xp; S] of :attr:`tick`."""
+        return PLANT_SIDE + self.state
+
+    def block(self, prefix: str) -> slice:
+        """The slice of S holding component ``prefix``'s state."""
+        return _block(self.state, prefix)
+
+    def param_block(self, prefix: str) -> slice:
+        return _block(self.params, prefix)
+
+
+def _block(layout: Layout, prefix: str) -> slice:
+    sl = [s for n, s in layout.slices.items() if n.startswith(prefix + ".")]
+    if not sl:
+        return slice(0, 0)
+    return slice(sl[0].start, sl[-1].stop)
+
+
+def _updates(prefix: str, comp: Component, column) -> dict:
+    return {f"{prefix}.{name}": column[s] for name, s in comp.state.slices.items()}
+
+
+def _stage(name: str, S: Layout, B: Layout, P: Layout, body: Callable,
+           plugin: str | None = None) -> Stage:  # fmt: skip
+    """A stage from ``body(s, b, p, state) -> (S updates, B updates)``; ``s``, ``b``, ``p``
+    are dicts of fields, ``state(prefix)`` / ``param(prefix)`` a component's block."""
+    s_col, b_col, p_col = ca.SX.sym("S", S.size), ca.SX.sym("B", B.size), ca.SX.sym("P", P.size)
+    s, b, p = S.split(s_col), B.split(b_col), P.split(p_col)
+
+    def blocks(prefix):
+        return s_col[_block(S, prefix)], p_col[_block(P, prefix)]
+
+    s_upd, b_upd = body(s, b, p, blocks)
+    s_next = ca.vertcat(*[ca.vec(ca.SX(s_upd.get(n, s[n]))) for n in S.names])
+    b_next = ca.vertcat(*[ca.vec(ca.SX(b_upd.get(n, b[n]))) for n in B.names])
+    unknown = (set(s_upd) - set(S.names)) | (set(b_upd) - set(B.names))
+    if unknown:
+        raise KeyError(f"stage {name!r} writes unknown fields {sorted(unknown)}")
+    return Stage(name, ca.Function(name, [s_col, b_col, p_col], [s_next, b_next],
+                                   ["S", "B", "P"], ["S_next", "B_next"]), plugin)  # fmt: skip
+
+
+def _prefixed_dict(b: dict, prefix: str) -> dict:
+    n = len(prefix) + 1
+    return {k[n:]: v for k, v in b.items() if k.startswith(prefix + ".")}
+
+
+# --------------------------------------------------------------------------- the stages
+def _sense(plant: Plant, c: dict[str, Component]):
+    def body(s, b, p, blocks):
+        y_all = plant.outputs(b["x"], b["u_prev"], b["wind"], p["plant"])
+        y = {k: y_all[sl] for k, sl in plant.output_slices.items()}
+        meas_in = {k: y[k] for k in c["meas"].inputs.names if k in y} | {
+            k: b[f"noise.{k}"] for k in NOISE_LAYOUT.names}
+        _, m = c["meas"].apply(ca.SX(0, 1), meas_in, ca.SX(0, 1))
+        _, ref = c["ref"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("ref")[1])
+        upd = {}
+        st, _ = blocks("dl_to_agent1")
+        st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": ca.vertcat(m["r_2"], s["u_hat_2"])},
+                                               ca.SX(0, 1))  # fmt: skip
+        upd |= _updates("dl_to_agent1", c["dl_to_agent1"], st_next)
+        r2_rx, u2_rx = rx1["value"][0:3], rx1["value"][3:6]
+        a1_ned = euler_to_dcm(m["eta_1"]) @ m["f_1"] + ca.vertcat(0, 0, p["g_fc"])
+        swing = ca.vertcat(y["zeta"], y["zeta_dot"])
+        st, _ = blocks("dl_own1")
+        st_next, own = c["dl_own1"].apply(st, {"value": ca.vertcat(a1_ned, m["r_1"], s["u_hat_1"],
+                                                                   swing)}, ca.SX(0, 1))
+        upd |= _updates("dl_own1", c["dl_own1"], st_next)
+        a1_d, r1_d, u1_d, swing_d = own["value"][0:3], own["value"][3:6], own["value"][6:9], \
+            own["value"][9:11]
+        u_both = ca.vertcat(u1_d, u2_rx)
+        _, z = c["eq38"].apply(ca.SX(0, 1), {"a1_ned_m_s2": a1_d, "r1_ned_m": r1_d,
+                                             "r2_ned_m": r2_rx, "u_ned_n": u_both},
+                               blocks("eq38")[1])  # fmt: skip
+        est_in = {"t_s": b["t_s"], "z_rad": z["z_rad"], "u_ned_n": u_both, "a1_ned_m_s2": a1_d,
+                  "r1_ned_m": r1_d, "r2_ned_m": r2_rx, "swing_true": swing_d}
+        bus = {"y": y_all, "r_ref": ref["r_ned_m"], "v_ref": ref["v_ned_m_s"]}
+        bus |= {f"meas.{k}": v for k, v in m.items()}
+        bus |= {f"est_in.{k}": v for k, v in est_in.items()}
+        return upd, bus
+
+    return body
+
+
+def _estimate(est: Component | None):
+    def body(s, b, p, blocks):
+        if est is None:  # a plain-Python estimator replaces this stage
+            return {}, {}
+        st, par = blocks("est")
+        st_next, out = est.apply(st, _prefixed_dict(b, "est_in"), par)
+        has = p["has_estimator"]
+        upd = {k: ca.if_else(has, v, s[k]) for k, v in _updates("est", est, st_next).items()}
+        return upd, {"est_out.x_hat": ca.if_else(has, out["x_hat"], ca.SX.zeros(2)),
+                     "est_out.trace_E": ca.if_else(has, out["trace_E"], ca.SX(math.nan))}
+
+    return body
+
+
+def _exchange(c: dict[str, Component]):
+    def body(s, b, p, blocks):
+        st, _ = blocks("dl_to_agent2")
+        x_hat = b["est_out.x_hat"]
+        st_next, rx2 = c["dl_to_agent2"].apply(st, {"value": ca.vertcat(x_hat, b["meas.r_1"])},
+                                               ca.SX(0, 1))  # fmt: skip
+        sp = []
+        for agent in (1, 2):  # the set points this tick without payload control
+            _, out = c["smoother"].apply(blocks(f"smoother_{agent}")[0], {
+                "r_target": b["r_ref"], "v_target": b["v_ref"], "a_extra": ca.SX.zeros(3)},
+                blocks("smoother")[1])  # fmt: skip
+            sp.append(out)
+        pc_in = {"t_s": b["t_s"], "x_hat_1": x_hat, "r1_1": b["meas.r_1"],
+                 "r2_1": b["est_in.r2_ned_m"], "x_hat_2": rx2["value"][0:2],
+                 "r2_2": b["meas.r_2"], "r1_2": rx2["value"][2:5],
+                 "r_sp_1": sp[0]["r_sp"] + p["offset_1"], "r_sp_2": sp[1]["r_sp"] + p["offset_2"],
+                 "v_sp": sp[0]["v_sp"], "r_ref": b["r_ref"], "v_ref": b["v_ref"]}
+        return _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
+            f"pc_in.{k}": v for k, v in pc_in.items()}
+
+    return body
+
+
+def _control(pc: Component | None):
+    def body(s, b, p, blocks):
+        if pc is None:  # a plain-Python payload controller replaces this stage
+            return {}, {}
+        st, par = blocks("pc")
+        st_next, out = pc.apply(st, _prefixed_dict(b, "pc_in"), par)
+        on = p["pc_on"]
+        upd = {k: ca.if_else(on, v, s[k]) for k, v in _updates("pc", pc, st_next).items()}
+        return upd, {f"pc_out.{k}": ca.if_else(on, v, ca.SX.zeros(3)) for k, v in out.items()}
+
+    return body
+
+
+def _command(plant: Plant, c: dict[str, Component]):
+    def body(s, b, p, blocks):
+        meas = _prefixed_dict(b, "meas")
+        r_rx = {1: b["est_in.r2_ned_m"], 2: b["pc_in.r1_2"]}
+        _, cac1 = c["cac"].apply(ca.SX(0, 1), {"gamma_m": meas["r_1"] - r_rx[1]},
+                                 blocks("cac")[1])  # fmt: skip
+        _, cac2 = c["cac"].apply(ca.SX(0, 1), {"gamma_m": r_rx[2] - meas["r_2"]},
+                                 blocks("cac")[1])  # fmt: skip
+        cac = {1: cac1["a_cac_1"], 2: -cac2["a_cac_1"]}
+        _, dist = c["dist"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("dist")[1])
+        ff = p["pc_feedforward"]
+        zero3 = ca.SX.zeros(3)
+        upd, cmds, u_hat, f_d = {}, [], {}, {}
+        for agent in (1, 2):
+            pc = b[f"pc_out.a_pc_{agent}"]
+            st, par = blocks(f"smoother_{agent}")[0], blocks("smoother")[1]
+            st_next, sm = c["smoother"].apply(st, {"r_target": b["r_ref"], "v_target": b["v_ref"],
+                                                   "a_extra": ca.if_else(ff, pc, zero3)}, par)
+            upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
+            a_extra = sm["a_ff"] + cac[agent] + ca.if_else(ff, zero3, pc) + dist[f"a_{agent}"]
+            st_next, out = c["cascade"].apply(blocks(f"cascade_{agent}")[0], {
+                "r": meas[f"r_{agent}"], "v": meas[f"v_{agent}"], "q": meas[f"q_{agent}"],
+                "omega": meas[f"omega_{agent}"], "r_sp": sm["r_sp"] + p[f"offset_{agent}"],
+                "v_ff": sm["v_sp"], "a_extra": a_extra,
+                "u_ff": p["u_ff"][3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
+                ca.SX(0, 1))  # fmt: skip
+            upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
+            cmds.append(out["omega_cmd"])
+            _, rec = c["recon"].apply(ca.SX(0, 1), {
+                "eta_rad": meas[f"eta_{agent}"], "thrust_n": out["thrust_n"],
+                "a_vc_i_m_s2": out["a_vc_i"]}, blocks("recon")[1])  # fmt: skip
+            u_hat[agent], f_d[agent] = rec["u_hat_ned_n"], rec["f_d_ned_n"]
+            upd[f"u_hat_{agent}"] = u_hat[agent]
+        st_next, mass = c["mass"].apply(blocks("mass")[0], {"eta_rad": meas["eta_1"],
+                                                            "f_d_ned_n": f_d[1]},
+                                        blocks("mass")[1])  # fmt: skip
+        upd |= _updates("mass", c["mass"], st_next)
+        log = _log_row(plant, b, p, u_hat[1], f_d[1], mass["mass_kg"])
+        return upd, {"u_cmd": ca.vertcat(*cmds), "log": log}
+
+    return body
+
+
+def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg):
+    """The log row: what this tick's decisions were made on, and the plant's truth."""
+    y = {k: b["y"][sl] for k, sl in plant.output_slices.items()}
+    x = b["x"]
+    r_r, v_r = b["r_ref"], b["v_ref"]
+    delta1, delta2 = p["offset_1"] - (y["r_1"] - r_r), p["offset_2"] - (y["r_2"] - r_r)
+    eps1, eps2 = v_r - y["v_1"], v_r - y["v_2"]
+    sl1 = vehicle_slices(1)
+    hook = x[sl1["r"]] + quat_to_dcm(x[sl1["q"]]) @ ca.DM(plant.geometry.hook_b)
+    cvec = x[PAYLOAD_R] - hook
+    m = p["mass_kg"]
+    u_true = (m * y["accel_ned_1"] - m * ca.vertcat(0, 0, y["gravity_1"])
+              - y["tension_1"] * cvec / ca.norm_2(cvec))  # fmt: skip
+    f_c_true = euler_to_dcm(y["eta_1"]) @ ca.vertcat(0, 0, -ca.sum1(y["thrust_1"]))
+    has = p["has_estimator"]
+    x_hat = b["est_out.x_hat"]
+    row = {
+        "t_s": b["t_s"], "zeta_rad": y["zeta"], "zeta_dot_rad_s": y["zeta_dot"],
+        "zeta_m_rad": ca.if_else(has, b["est_in.z_rad"], ca.SX(math.nan)),
+        "zeta_hat_rad": x_hat[0], "zeta_dot_hat_rad_s": x_hat[1],
+        "trace_E": b["est_out.trace_E"],
+        "e_r": ca.norm_2(ca.vertcat(delta1, eps1, delta2, eps2)),
+        "e_rs": ca.norm_2(ca.vertcat(eps1, eps2)),
+        "gamma_error_m": ca.norm_2(p["gamma_bar_m"] - (y["r_1"] - y["r_2"])),
+        "mass_estimate_kg": mass_kg, "power_1_w": y["agent_power_1"],
+        "energy_1_j": b["energy_j"], "r1_ned_m": y["r_1"], "r2_ned_m": y["r_2"],
+        "tension_n": ca.vertcat(y["tension_1"], y["tension_2"]), "u_hat_1_n": u_hat_1,
+        "u_true_1_n": u_true, "eta_1_rad": y["eta_1"], "f_c_hat_1_n": u_hat_1 - f_d_1,
+        "f_c_true_1_n": f_c_true, "f_d_hat_1_n": f_d_1, "f_d_true_1_n": u_true - f_c_true,
+    }  # fmt: skip
+    return ca.vertcat(*[row[name] for name in LOG_LAYOUT.names])
+
+
+# --------------------------------------------------------------------------- the plant side
+def _plant_step(plant: Plant, P: Layout) -> ca.Function:
+    """(Xp, u_cmd, wind, P) -> (Xp_next, monitor + alarm), MX."""
+    xp = ca.MX.sym("Xp", PLANT_SIDE.size)
+    u_cmd = ca.MX.sym("u_cmd", 2 * N_ROTORS)
+    wind = ca.MX.sym("wind", 3)
+    par = ca.MX.sym("P", P.size)
+    xs, ps = PLANT_SIDE.split(xp), P.split(par)
+    p_plant = ps["plant"]
+    x_next, energy, lam_next, mon = plant.tick(xs["x"], u_cmd, wind, p_plant, xs["lam"])
+    taut = ca.vertcat(mon[1] > 0, mon[2] > 0)
+    prev = xs["taut_prev"]
+    switched = ca.logic_and(prev[0] >= 0, ca.logic_or(taut[0] != prev[0], taut[1] != prev[1]))
+    limit = ps["lim_stretch"] * p_plant[1]
+    finite = [ca.fabs(ca.sum1(v)) < ca.inf for v in (u_cmd, wind, mon[5])]
+    bad = [ca.logic_not(f) for f in finite] + [
+        ca.fabs(mon[0]) > ps["lim_swing"], mon[3] < ps["lim_tilt_cos"],
+        mon[4] < ps["lim_tilt_cos"], mon[1] > limit, mon[2] > limit, switched]  # fmt: skip
+    alarm = bad[0]
+    for flag in bad[1:]:
+        alarm = ca.logic_or(alarm, flag)
+    xp_next = ca.vertcat(x_next, lam_next, u_cmd, xs["energy_j"] + energy[0], taut)
+    return ca.Function("plant_step", [xp, u_cmd, wind, par], [xp_next, ca.vertcat(mon, alarm)],
+                       ["Xp", "u_cmd", "wind", "P"], ["Xp_next", "monitor"])  # fmt: skip
+
+
+# --------------------------------------------------------------------------- the build
+def _bus_layout(plant: Plant) -> Layout:
+    return Layout.of(
+        ("t_s", 1), *NOISE_LAYOUT.prefixed("noise.").fields, ("wind", 3), ("x", STATE_SIZE),
+        ("u_prev", 2 * N_ROTORS), ("energy_j", 1), ("y", plant.outputs.numel_out(0)),
+        ("r_ref", 3), ("v_ref", 3), *MEASUREMENT_LAYOUT.prefixed("meas.").fields,
+        *ESTIMATOR_INPUTS.prefixed("est_in.").fields,
+        *ESTIMATOR_OUTPUTS.prefixed("est_out.").fields,
+        *PAYLOAD_CONTROL_INPUTS.prefixed("pc_in.").fields,
+        *PAYLOAD_CONTROL_OUTPUTS.prefixed("pc_out.").fields, ("u_cmd", 2 * N_ROTORS),
+        ("log", LOG_LAYOUT.size))  # fmt: skip
+
+
+def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_ticks: int,
+                          estimator: Plugin, payload_controller: Plugin) -> FlightSoftware:
+    """Compose the flight software (see the module docstring). ``estimator`` and
+    ``payload_controller`` are registry entries; one without a CasADi form leaves its
+    stage empty, for the stepped engine's plain-Python plug-in."""
+    est = estimator.component() if estimator.component else None
+    pc = payload_controller.component() if payload_controller.component else None
+    d = delay_ticks
+    c: dict[str, Component] = {
+        "meas": measurement_component(), "ref": reference_component(),
+        "dl_to_agent1": delay_line_component("delay_to_agent1", 6, d),
+        "dl_own1": delay_line_component("delay_own1", 11, d),
+        "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
+        "eq38": swing_measurement_component(), "smoother": smoother_component(),
+        "cac": collision_avoidance_component(), "dist": disturbance_component(),
+        "cascade": cascade_component(plant.system, gains, dt_s),
+        "recon": reconstruction_component(), "mass": mass_component(),
+    }  # fmt: skip
+    if est is not None:
+        c["est"] = est
+    if pc is not None:
+        c["pc"] = pc
+    state_parts = [("dl_to_agent1", c["dl_to_agent1"]), ("dl_own1", c["dl_own1"]),
+                   ("est", est), ("dl_to_agent2", c["dl_to_agent2"]), ("pc", pc),
+                   ("smoother_1", c["smoother"]), ("smoother_2", c["smoother"]),
+                   ("cascade_1", c["cascade"]), ("cascade_2", c["cascade"]),
+                   ("mass", c["mass"])]  # fmt: skip
+    S = Layout.of(*[f for prefix, comp in state_parts if comp is not None
+                    for f in comp.state.prefixed(prefix + ".").fields],
+                  ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
+    P = _OWN_PARAMS + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac",
+                                                   "dist", "recon", "mass") if prefix in c
+                                  for f in c[prefix].params.prefixed(prefix + ".").fields])
+    B = _bus_layout(plant)
+    stages = (
+        _stage("fsw_sense", S, B, P, _sense(plant, c)),
+        _stage("fsw_estimate", S, B, P, _estimate(est), "estimator"),
+        _stage("fsw_exchange", S, B, P, _exchange(c)),
+        _stage("fsw_control", S, B, P, _control(pc), "payload_controller"),
+        _stage("fsw_command", S, B, P, _command(plant, c)),
+    )
+    plant_step = _plant_step(plant, P)
+    tick = _compose(stages, plant_step, S, B, P) if est is not None and pc is not None else None
+    return FlightSoftware(plant, S, B, P, stages, plant_step, tick, c, estimator,
+                          payload_controller, d)  # fmt: skip
+
+
+def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function:
+    """tick(X, noise, wind, t, P) -> (X_next, log, monitor): the stages inlined into one SX
+    function, then the plant's step (MX)."""
+    xp, s0 = ca.SX.sym("Xp", PLANT_SIDE.size), ca.SX.sym("S", S.size)
+    noise, wind, t = ca.SX.sym("noise", NOISE_LAYOUT.size), ca.SX.sym("wind", 3), ca.SX.sym("t")
+    par = ca.SX.sym("P", P.size)
+    xps = PLANT_SIDE.split(xp)
+    b = ca.SX.zeros(B.size)
+    for name, value in (("t_s", t), ("wind", wind), ("x", xps["x"]), ("u_prev", xps["u_prev"]),
+                        ("energy_j", xps["energy_j"])):
+        b[B[name]] = value
+    b[_block(B, "noise")] = noise
+    s = s0
+    for stage in stages:
+        s, b = stage.function(s, b, par)
+    bus = B.split(b)
+    fsw = ca.Function("flight_software", [xp, s0, noise, wind, t, par],
+                      [bus["u_cmd"], s, bus["log"]])  # fmt: skip
+    X = ca.MX.sym("X", PLANT_SIDE.size + S.size)
+    noise_m, wind_m, t_m, par_m = (ca.MX.sym(n, k) for n, k in (
+        ("noise_k", NOISE_LAYOUT.size), ("wind_k", 3), ("t_k", 1), ("p", P.size)))
+    xp_m, s_m = X[0 : PLANT_SIDE.size], X[PLANT_SIDE.size :]
+    u_cmd, s_next, log = fsw(xp_m, s_m, noise_m, wind_m, t_m, par_m)
+    xp_next, monitor = plant_step(xp_m, u_cmd, wind_m, par_m)
+    return ca.Function("closed_loop_tick", [X, noise_m, wind_m, t_m, par_m],
+                       [ca.vertcat(xp_next, s_next), log, monitor],
+                       ["X", "noise_k", "wind_k", "t_k", "p"], ["X_next", "log_k", "monitor"])
+
+
+MONITOR_SIZE = len(MONITOR_NAMES) + 1
