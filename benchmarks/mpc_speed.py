@@ -1,14 +1,16 @@
 """OSQP solve time per tick of the payload MPC over a Case 2 closed-loop run.
 
-Runs Case 2 with the MPC as the payload controller (plain-Python loop, default
-:class:`~slungload.control.payload_mpc.MPCSpec`), recording OSQP's own ``solve_time``
-(the ADMM iterations, without the Python around them) of every tick, and reports its
-median, p99 and max in ms. This machine's scheduler adds occasional multi-millisecond
-pauses to any single measurement, so the QP sequence of the run (the same states, the
-same warm starts) is then replayed ``--repeats`` times and the per-tick minimum over the
-live run and the replays is reported too (``solve_ms``; the live run alone is
-``solve_ms_live``). Also: iterations, fallbacks, the whole agent-1 call (observer, set
-points, QP update and solve) and the run's indicators. Targets: median below 1 ms, max
+Runs Case 2 with the registry's ``"mpc"`` payload controller
+(``run_scenario(scenario, True, payload_controller="mpc")``: the stepped engine, the
+scenario's :class:`~slungload.control.payload_mpc.MPCSpec`), recording OSQP's own
+``solve_time`` (the ADMM iterations, without the Python around them) of every tick, and
+reports its median, p99 and max in ms. This machine's scheduler adds occasional
+multi-millisecond pauses to any single measurement, so the QP sequence of the run (the
+same states, the same warm starts) is then replayed ``--repeats`` times and the per-tick
+minimum over the live run and the replays is reported too (``solve_ms``; the live run
+alone is ``solve_ms_live``). Also: iterations, fallbacks, the whole
+:meth:`~slungload.control.payload_mpc.PayloadMPC.step` (both agents: observer, QP update
+and solve; ``call_ms_live``) and the run's indicators. Targets: median below 1 ms, max
 below 5 ms. ``--json`` prints one JSON object.
 """
 
@@ -16,10 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
+from contextlib import contextmanager
 
 import numpy as np
 
-from slungload.control.payload_mpc import make_mpc
+from slungload.control.payload_mpc import PayloadMPC, make_mpc
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -29,6 +32,23 @@ def _stats(ms: np.ndarray) -> dict:
             "max": float(ms.max())}  # fmt: skip
 
 
+@contextmanager
+def recording_solves(record: list):
+    """Record ``(mpc, x0, fixed_u2)`` of every :meth:`PayloadMPC.solve` meanwhile (the run's
+    object is made inside ``run_scenario``, so the method is wrapped on the class)."""
+    solve = PayloadMPC.solve
+
+    def recording(self, x0, fixed_u2=None):
+        record.append((self, np.array(x0, float), [np.array(f) for f in (fixed_u2 or [])]))
+        return solve(self, x0, fixed_u2)
+
+    PayloadMPC.solve = recording
+    try:
+        yield record
+    finally:
+        PayloadMPC.solve = solve
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -36,20 +56,19 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="replays of the QP sequence")
     args = ap.parse_args()
     scenario = load_scenario("case2")
-    mpc = make_mpc(scenario)
-    record = []
-    solve = mpc.solve
-
-    def recording(x0, fixed=None):
-        record.append((x0.copy(), [np.array(f) for f in (fixed or [])]))
-        return solve(x0, fixed)
-
-    mpc.solve = recording
-    result = run_scenario(scenario, True, payload_controller=mpc, duration_s=args.duration)
+    with recording_solves([]) as record:
+        result = run_scenario(scenario, True, payload_controller="mpc",
+                              duration_s=args.duration)  # fmt: skip
+    mpc = result.plugins["payload_controller"]
     live = np.asarray(mpc.stats.solve_s) * 1e3
+    # the run's ticks: its last solves (the pre-flight ones of reset come first)
+    record = [(x0, fixed) for obj, x0, fixed in record if obj is mpc][-live.size:]
+    if len(record) != live.size:
+        raise RuntimeError(f"{len(record)} solves recorded for {live.size} ticks")
     best = live.copy()
     for _ in range(args.repeats):
-        replay = make_mpc(scenario)
+        replay = make_mpc(scenario, gains=mpc.gains)
+        replay.reset()  # primed like the run's object (made, then reset by the engine)
         times = np.empty(len(record))
         for i, (x0, fixed) in enumerate(record):
             _, _, res = replay.solve(x0, fixed)

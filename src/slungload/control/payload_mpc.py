@@ -1,11 +1,12 @@
-"""Linear MPC payload controller on OSQP (beyond the paper; DESIGN sections 1, 6, 8).
+"""Linear MPC payload controller on OSQP (beyond the paper).
 
 What it plans. Each 100 Hz tick the MPC plans the agents' horizontal acceleration
 increments a_PC,i (NED m/s^2, the term Eq. 43 adds to the cascade's acceleration set
 point, ``pc_law="paper"``) over ``horizon_steps`` ticks, to damp zeta and zeta_dot while
 keeping the formation, with box bounds on the increments and a (soft) bound on each
-vehicle's tilt. It is a plug-in for :func:`slungload.sim.runner.run_scenario`
-(``payload_controller=mpc``).
+vehicle's tilt. It is the registry's ``"mpc"`` payload controller (:data:`MPC_PLUGIN`,
+plain Python: ``run_scenario(scenario, True, payload_controller="mpc")`` runs it in the
+stepped engine), following the protocol of :mod:`slungload.control.interface`.
 
 Prediction model (``MPCSpec.model``):
 
@@ -19,7 +20,7 @@ Prediction model (``MPCSpec.model``):
   r1 - r1_sp, r2 - r2_sp, zeta, v1 - v_sp, v2 - v_sp, zeta_dot) and the six force
   deviations f = u - u_bar, held as f / m (m/s^2). Input (4): [a_PC,1x, a_PC,1y,
   a_PC,2x, a_PC,2y]; the commanded force is m (a_VC + a_PC). The MPC thus knows the
-  cascade will fight a_PC (DESIGN section 8) and plans through it.
+  cascade will fight a_PC and plans through it.
 - ``"pointmass"``: the issue's minimum: y - y_sp with u = u_bar + m a_PC directly
   (no cascade, no lag), 14 states. Kept for comparison; it damps less (see the tests).
 
@@ -37,22 +38,25 @@ Each tick updates l and u only and warm-starts from the previous solution shifte
 stage. The returned increments are clipped to the box (a projection of at most OSQP's
 tolerance), so the bounds hold exactly in every tick.
 
-What it reads. Only what the flight computers have: agent 1's call passes the FGDF's
-swing estimate x^ = [zeta, zeta_dot], agent 1's sensed position and agent 2's position
-as received (t_d late). Vehicle velocities are not passed to plug-ins: the object
-estimates them from the positions with a steady-state Kalman filter on its own
-prediction model (position differences weighted by the model; agent 2's delayed position
-is read as r2(k) - t_d v2(k)); the swing states are the FGDF's (measured with a tiny
-variance, so they pass through). The set points the cascade tracks are replicated by the
-object's own copy of the set-point generator stepped with the scenario's reference (the
-same computation the flight computer does); the time is counted from agent 1's calls.
+What it reads. One :meth:`PayloadMPC.step` a 100 Hz tick with the protocol's inputs, each
+agent's share from what that agent has. Agent 1's share: the estimator's swing estimate
+x^ = [zeta, zeta_dot] (``x_hat_1``), agent 1's sensed position (``r1_1``), agent 2's
+position as received t_d late (``r2_1``) and the set points the cascades track this tick
+without payload control (``r_sp_1``, ``r_sp_2``, ``v_sp``, NED m and m/s: the flight
+software's set-point generator plus the formation offsets). The MPC keeps no set-point
+generator of its own, and takes the tick index from the time: k = round(t_s / dt).
+Vehicle velocities are not passed to plug-ins: the object estimates them from the
+positions with a steady-state Kalman filter on its own prediction model (position
+deviations from the set points, weighted by the model; agent 2's delayed position is read
+against agent 2's set point d ticks earlier, as r2(k) - t_d v2(k)); the swing states are
+the estimator's (measured with a tiny variance, so they pass through).
 
-One solve per tick. The runner calls the plug-in for agent 1, then for agent 2. Agent 1's
-call updates the observer and solves the QP; agent 2's call returns agent 2's share. That
+One solve per tick. Agent 1's share updates the observer and solves the QP. Agent 2's
 share travels on the same t_d link as the swing estimate: the increment agent 2 applies
 at tick k was planned at tick k - d (d = ``delay_ticks``) as stage d of that plan, and
 every plan holds agent 2's increments of its first d stages fixed to those already sent.
-The object therefore assumes one agent-1 call and then one agent-2 call per tick.
+The object therefore needs every tick, in order, from tick 0 after :meth:`PayloadMPC.reset`
+(a skipped or repeated tick is an error).
 
 Failures are never silent. If OSQP does not return ``solved`` (e.g. it runs out of
 ``max_iter``), the tick falls back to Eq. 47 (``payload_pd`` with the scenario's k_p,
@@ -77,8 +81,7 @@ import scipy.sparse as sp
 from pydantic import Field
 
 from slungload.control.cascade import CascadeGains
-from slungload.control.payload_pd import payload_pd
-from slungload.control.setpoint import SetpointSmoother
+from slungload.control.payload_pd import PD_PLUGIN, payload_pd
 from slungload.core.plugin import Plugin
 from slungload.model.environment import wgs84_gravity_m_s2
 from slungload.model.linear import LinearModel, discretize, linearize
@@ -98,13 +101,15 @@ __all__ = [
     "prediction_model",
     "stage_weights",
     "terminal_weight",
+    "linear_model_for",
+    "make_mpc",
     "make_payload_controller",
     "MPC_PLUGIN",
     "PAYLOAD_CONTROLLERS",
 ]
 
 LOGGER = logging.getLogger(__name__)
-PAYLOAD_CONTROLLERS = ("off", "pd", "mpc")
+PAYLOAD_CONTROLLERS = ("off", "pd", "mpc")  # make_payload_controller's; see sim.registry
 N_INPUTS = 4  # a_PC,1x, a_PC,1y, a_PC,2x, a_PC,2y
 _SOLVED = "solved"
 
@@ -296,8 +301,10 @@ def terminal_weight(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray
 # --------------------------------------------------------------------------- the MPC
 @dataclass
 class MPCStats:
-    """Per-tick records of a run: OSQP ``solve_time`` (s), whole agent-1 call wall time
-    (s), iterations, status, max tilt slack (m/s^2, force over m), fallbacks (tick indices)."""
+    """Per-tick records of a run: OSQP ``solve_time`` (s), wall time of the whole
+    :meth:`PayloadMPC.step` (s: both agents' shares, observer and QP), iterations, status,
+    max tilt slack (m/s^2, force over m), fallbacks (tick indices), OSQP's bound excess
+    before the clip (m/s^2) and the applied increments (m/s^2)."""
 
     solve_s: list = field(default_factory=list)
     call_s: list = field(default_factory=list)
@@ -331,30 +338,23 @@ class MPCStats:
 
 
 class PayloadMPC:
-    """The payload MPC as a plug-in ``(x_hat, r_own, r_other, agent) -> a_PC`` (NED m/s^2).
+    """The payload MPC, a plain-Python payload controller
+    (:class:`~slungload.control.interface.PayloadController`): :meth:`reset` at the start
+    of a run, then :meth:`step` once a 100 Hz tick, both agents' a_PC (NED m/s^2) out.
 
     Parameters
     ----------
     lin : point-mass linearisation about the formation (filter's payload mass, local g,
-        the flight computer's tick)
+        the flight computer's tick ``lin.dt_s``, s)
     spec : :class:`MPCSpec`
     gains : the cascade's gains (its outer loops are in the ``"cascade"`` model)
-    reference : an object with ``position(t)``, ``velocity(t)`` (NED; the scenario's
-        reference point r_r); None: hold the formation's hover (set points fixed)
-    offsets_m : (d_bar_1, d_bar_2), NED m; default +-gamma_bar / 2
-    r_mid0_ned_m, v_mid0_ned_m_s : the set-point generator's start (the runner's: the
-        initial mid point and mid velocity)
-    smoother : the set-point generator template (default :class:`SetpointSmoother`
-        with the runner's values), or ``SetpointSmoother(bandwidth_rad_s=inf)`` for none
     delay_ticks : d, the link delay agent 2's share travels (scenario's t_d / dt)
-    k_p, k_d : Eq. 47's gains of the fallback
+    k_p, k_d : Eq. 47's gains of the fallback (m/(rad s^2), m/(rad s))
     sigma_pos_m : (xy, z) position noise the observer assumes, m
     """
 
     def __init__(self, lin: LinearModel, spec: MPCSpec | None = None, *,
-                 gains: CascadeGains | None = None, reference=None, offsets_m=None,
-                 r_mid0_ned_m=None, v_mid0_ned_m_s=(0.0, 0.0, 0.0),
-                 smoother: SetpointSmoother | None = None, delay_ticks: int = 4,
+                 gains: CascadeGains | None = None, delay_ticks: int = 4,
                  k_p: float = 9.0, k_d: float = 2.0,
                  sigma_pos_m: tuple[float, float] = (0.074, 0.034)) -> None:  # fmt: skip
         self.spec = spec or MPCSpec()
@@ -369,16 +369,6 @@ class PayloadMPC:
             raise ParameterError(f"MPCSpec.horizon_steps = {self.spec.horizon_steps}: must "
                                  f"exceed the link delay of {self.delay_ticks} ticks")
         self.k_p, self.k_d = float(k_p), float(k_d)
-        self.reference = reference
-        gamma_bar = np.asarray(lin.formation.gamma_bar, float)
-        self.offsets = (tuple(np.asarray(o, float) for o in offsets_m) if offsets_m is not None
-                        else (0.5 * gamma_bar, -0.5 * gamma_bar))  # fmt: skip
-        if r_mid0_ned_m is None:
-            r_mid0_ned_m = lin.y_bar[0:3] - 0.5 * gamma_bar
-        self._r_mid0 = np.asarray(r_mid0_ned_m, float)
-        self._v_mid0 = np.asarray(v_mid0_ned_m_s, float)
-        template = smoother or SetpointSmoother(dt_s=self.dt_s)
-        self._smoother_template = template
         self.q, self.r = stage_weights(self.model, self.spec)
         self.p_terminal, self.lq_gain = terminal_weight(self.model.A, self.model.B,
                                                         self.q, self.r)  # fmt: skip
@@ -485,26 +475,33 @@ class PayloadMPC:
 
     # ---- run
     def reset(self, context=None) -> None:
-        """Back to tick 0 (observer, set-point replica, commitments, statistics); the
-        protocol's ``context`` is not needed (the object is built for its scenario)."""
-        s = self._smoother_template
-        self._smoothers = SetpointSmoother(**{k: getattr(s, k) for k in (
-            "dt_s", "bandwidth_rad_s", "acc_xy_max_m_s2", "speed_xy_max_m_s",
-            "acc_z_max_m_s2", "speed_z_max_m_s")})  # fmt: skip
-        self._smoothers.reset(self._r_mid0, self._v_mid0)
-        self._smooth = math.isfinite(s.bandwidth_rad_s)
+        """Back to before tick 0 (observer, commitments, statistics). ``context``: the
+        run's :class:`~slungload.sim.context.RunContext` or None; the object is built for
+        its scenario, so a run with another tick, link delay or payload-control law than
+        it predicts with is a ParameterError."""
+        if context is not None:
+            self._check_context(context)
         self._x = np.zeros(self._nx)  # posterior estimate of the prediction state
         self._u_prev = np.zeros(N_INPUTS)
         self._sp_hist: deque = deque(maxlen=self.delay_ticks + 1)
         self._committed: dict[int, np.ndarray | None] = dict.fromkeys(
             range(self.delay_ticks), np.zeros(2))
-        self._z_prev: np.ndarray | None = None
-        self._k = -1
-        self._agent2_done = True
+        self._k = -1  # the last tick stepped
         self.stats = MPCStats()
         self.last_solution = None
         self.last_status = ""
         self._prime()
+
+    def _check_context(self, context) -> None:
+        if abs(context.dt_s - self.dt_s) > 1e-12:
+            raise ParameterError(f"PayloadMPC: built for a tick of {self.dt_s} s, the run "
+                                 f"ticks at {context.dt_s} s")  # fmt: skip
+        if context.delay_ticks != self.delay_ticks:
+            raise ParameterError(f"PayloadMPC: built for a link delay of {self.delay_ticks} "
+                                 f"ticks, the run has {context.delay_ticks}")  # fmt: skip
+        if context.pc_law != "paper":
+            raise ParameterError(f"PayloadMPC predicts with pc_law 'paper' (a_PC added to "
+                                 f"Eq. 43), the run has {context.pc_law!r}")  # fmt: skip
 
     def _prime(self) -> None:
         """Pre-flight: solve once at the hover with a generous iteration limit, so that the
@@ -521,18 +518,6 @@ class PayloadMPC:
     def state_estimate(self) -> np.ndarray:
         """The observer's current prediction-model state (deviation coordinates)."""
         return self._x.copy()
-
-    def _setpoints(self, t: float):
-        if self.reference is None:
-            r_r, v_r = self._r_mid0, np.zeros(3)
-        else:
-            r_r = np.asarray(self.reference.position(t), float)
-            v_r = np.asarray(self.reference.velocity(t), float)
-        if self._smooth:
-            r_s, v_s, _ = self._smoothers.step(r_r, v_r)
-        else:
-            r_s, v_s = r_r, v_r
-        return r_s + self.offsets[0], r_s + self.offsets[1], v_s
 
     def solve(self, x0: np.ndarray, fixed_u2: list[np.ndarray] | None = None):
         """Solve the QP from the prediction state ``x0`` (agent 2's first d increments
@@ -564,36 +549,42 @@ class PayloadMPC:
             self.last_solution = None
         return plan, status, res
 
-    def __call__(self, x_hat, r_own_ned_m, r_other_ned_m, agent: int) -> np.ndarray:
-        if agent == 1:
-            return self._agent1(np.asarray(x_hat, float), np.asarray(r_own_ned_m, float),
-                                np.asarray(r_other_ned_m, float))  # fmt: skip
-        if agent == 2:
-            return self._agent2(np.asarray(x_hat, float), np.asarray(r_own_ned_m, float),
-                                np.asarray(r_other_ned_m, float))  # fmt: skip
-        raise ParameterError(f"agent = {agent!r}: must be 1 or 2")
-
     def _pd(self, x_hat, r1, r2) -> np.ndarray:
         return np.asarray(payload_pd(x_hat[0], x_hat[1], r1, r2, self.k_p, self.k_d), float)
 
     def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """One tick of the payload-controller protocol (:mod:`slungload.control.interface`):
-        agent 1's plan on agent 1's data and set points, then agent 2's share."""
+        """One tick of the payload-controller protocol (:mod:`slungload.control.interface`).
+
+        ``inputs``: ``t_s`` (s; the tick k = round(t_s / dt), which must be the one after
+        the last, from 0 after :meth:`reset`), agent 1's ``x_hat_1`` (rad, rad/s),
+        ``r1_1``, ``r2_1`` and agent 2's ``x_hat_2``, ``r2_2``, ``r1_2`` (NED m), the set
+        points ``r_sp_1``, ``r_sp_2`` (NED m) and ``v_sp`` (NED m/s); ``r_ref``, ``v_ref``
+        are not used. Returns ``a_pc_1``, ``a_pc_2`` (3,), NED m/s^2, vertical 0: agent
+        1's first stage of this tick's plan, agent 2's share planned d ticks earlier."""
+        t0 = time.perf_counter()
+        t_s = float(np.asarray(inputs["t_s"], float).reshape(-1)[0])
+        k = round(t_s / self.dt_s)
+        if k != self._k + 1:
+            raise ParameterError(f"PayloadMPC: t_s = {t_s!r} s is tick {k}, after tick "
+                                 f"{self._k}: it steps every tick in order from tick 0 "
+                                 "(reset() to start again)")  # fmt: skip
+        self._k = k
         setpoints = (np.asarray(inputs["r_sp_1"], float), np.asarray(inputs["r_sp_2"], float),
                      np.asarray(inputs["v_sp"], float))  # fmt: skip
-        a1 = self._agent1(np.asarray(inputs["x_hat_1"], float), np.asarray(inputs["r1_1"], float),
-                          np.asarray(inputs["r2_1"], float), setpoints)  # fmt: skip
-        a2 = self._agent2(np.asarray(inputs["x_hat_2"], float), np.asarray(inputs["r2_2"], float),
-                          np.asarray(inputs["r1_2"], float))  # fmt: skip
-        return {"a_pc_1": a1, "a_pc_2": a2}
+        a1 = self._agent1(k, t_s, np.asarray(inputs["x_hat_1"], float),
+                          np.asarray(inputs["r1_1"], float), np.asarray(inputs["r2_1"], float),
+                          setpoints)  # fmt: skip
+        a2 = self._agent2(k, np.asarray(inputs["x_hat_2"], float),
+                          np.asarray(inputs["r2_2"], float), np.asarray(inputs["r1_2"], float))
+        self.stats.u_applied.append(np.concatenate([a1, a2]))
+        self.stats.call_s.append(time.perf_counter() - t0)
+        return {"a_pc_1": np.array([a1[0], a1[1], 0.0]), "a_pc_2": np.array([a2[0], a2[1], 0.0])}
 
-    def _agent1(self, x_hat, r1, r2_rx, setpoints=None) -> np.ndarray:
-        t0 = time.perf_counter()
-        self._k += 1
-        k = self._k
+    def _agent1(self, k: int, t_s: float, x_hat, r1, r2_rx, setpoints) -> np.ndarray:
+        """Agent 1's share at tick k: observer update, QP, agent 2's commitment for tick
+        k + d. Returns a_PC,1 horizontal (2,), m/s^2."""
         d = self.delay_ticks
-        t = k * self.dt_s
-        r1_sp, r2_sp, v_sp = self._setpoints(t) if setpoints is None else setpoints
+        r1_sp, r2_sp, _ = setpoints
         self._sp_hist.append(r2_sp)
         r2_sp_then = self._sp_hist[0]
         # observer: predict with last tick's increments, update with this tick's data
@@ -602,7 +593,7 @@ class PayloadMPC:
         if k < d:  # agent 2's position not yet through the link: hold the set point
             z[3:6] = self.observer_c[3:6] @ x_pred
         x_post = x_pred + self.observer_gain @ (z - self.observer_c @ x_pred)
-        x_post[6], x_post[13] = x_hat  # the FGDF's swing estimate, as it is
+        x_post[6], x_post[13] = x_hat  # the estimator's swing estimate, as it is
         self._x = x_post
         fixed = [self._committed.get(k + j) for j in range(d)]
         pd_now = self._pd(x_hat, r1, r2_rx)
@@ -613,7 +604,7 @@ class PayloadMPC:
         if plan is None:
             self.stats.fallback_ticks.append(k)
             LOGGER.warning("payload MPC: OSQP status %r at tick %d (t = %.2f s, %d "
-                           "iterations): Eq. 47 this tick (fallback %d)", status, k, t,
+                           "iterations): Eq. 47 this tick (fallback %d)", status, k, t_s,
                            res.info.iter, self.fallback_count)  # fmt: skip
             a1 = pd_now[0:2]
             self._committed[k + d] = None
@@ -631,21 +622,15 @@ class PayloadMPC:
         self.stats.iterations.append(int(res.info.iter))
         self.stats.status.append(status)
         self.stats.slack_m_s2.append(slack)
-        self.stats.call_s.append(time.perf_counter() - t0)
-        self._agent2_done = False
-        return np.array([a1[0], a1[1], 0.0])
+        return a1
 
-    def _agent2(self, x_hat_rx, r2, r1_rx) -> np.ndarray:
-        k = self._k
-        if k < 0 or self._agent2_done:
-            raise ParameterError("PayloadMPC: agent 2's call must follow agent 1's in the "
-                                 "same tick (one agent-1 call, then one agent-2 call)")
-        self._agent2_done = True
+    def _agent2(self, k: int, x_hat_rx, r2, r1_rx) -> np.ndarray:
+        """Agent 2's share at tick k: the increment committed d ticks earlier, or Eq. 47
+        on agent 2's own estimate and data if that tick fell back. (2,), m/s^2."""
         a2 = self._committed.pop(k, None)
         if a2 is None:  # fallback: Eq. 47 on agent 2's own estimate
             a2 = self._pd(x_hat_rx, r1_rx, r2)[0:2]
-        self.stats.u_applied.append(np.concatenate([self._u_prev[0:2], a2]))
-        return np.array([a2[0], a2[1], 0.0])
+        return a2
 
 
 # --------------------------------------------------------------------------- factory
@@ -670,48 +655,36 @@ def linear_model_for(scenario) -> LinearModel:
                      scenario.sensors.dt_s)  # fmt: skip
 
 
-def make_mpc(scenario, spec: MPCSpec | None = None, *, gains: CascadeGains | None = None,
-             smoother: SetpointSmoother | None = None) -> PayloadMPC:  # fmt: skip
-    """A :class:`PayloadMPC` for ``scenario``: its formation, reference, delay, Eq. 47
-    gains (fallback) and sensor noise; ``spec`` default ``scenario.mpc`` when the scenario
-    has that field, else :class:`MPCSpec`'s defaults. ``gains``, ``smoother``: pass the
-    same as to ``run_scenario`` (defaults match its defaults)."""
+def make_mpc(scenario, spec: MPCSpec | None = None, *,
+             gains: CascadeGains | None = None) -> PayloadMPC:  # fmt: skip
+    """A :class:`PayloadMPC` for ``scenario``: its formation, link delay, Eq. 47 gains
+    (fallback) and sensor noise; ``spec`` default ``scenario.mpc`` when the scenario has
+    that field, else :class:`MPCSpec`'s defaults. ``gains``: the cascade's, as passed to
+    ``run_scenario`` (default :class:`CascadeGains`)."""
     if spec is None:
         spec = getattr(scenario, "mpc", None) or MPCSpec()
-    ini = scenario.initial
-    r_mid0 = (np.asarray(ini.r1_ned_m) + np.asarray(ini.r2_ned_m)) / 2
-    v_mid0 = (np.asarray(ini.v1_ned_m_s) + np.asarray(ini.v2_ned_m_s)) / 2
     sens = scenario.sensors
     sigma = (sens.sigma_pos_xy_m, sens.sigma_pos_z_m) if sens.enabled else (1e-3, 1e-3)
     pc = scenario.payload_control
     return PayloadMPC(linear_model_for(scenario), spec, gains=gains,
-                      reference=scenario.reference,
-                      offsets_m=(scenario.formation.offset_m(1), scenario.formation.offset_m(2)),
-                      r_mid0_ned_m=r_mid0, v_mid0_ned_m_s=v_mid0,
-                      smoother=SetpointSmoother(dt_s=sens.dt_s) if smoother is None else smoother,
                       delay_ticks=sens.delay_samples, k_p=pc.k_p_m_rad_s2, k_d=pc.k_d_m_rad_s,
                       sigma_pos_m=(max(sigma[0], 1e-3), max(sigma[1], 1e-3)))  # fmt: skip
 
 
 def make_payload_controller(name: str, scenario, **kwargs):
-    """The payload controller ``name`` for ``scenario`` (``--payload-controller``).
+    """Superseded by the registry (:func:`slungload.sim.registry.lookup`, names ``"pd"``,
+    ``"mpc"``, ...); kept while :mod:`slungload.analysis.compare` and
+    :mod:`slungload.analysis.campaign` still call it.
 
-    ``"off"``: None (run with ``payload_control=False``); ``"pd"``: Eq. 47 as a plug-in
-    callable with the scenario's gains (the runner's built-in law; with no plug-in the
-    runner uses the same, compiled); ``"mpc"``: a fresh :class:`PayloadMPC` (one per run:
-    it keeps state) from :func:`make_mpc` (``kwargs`` go there). Use it with
-    ``pc_law="paper"``, the law its prediction model assumes."""
+    ``"off"``: None (run with ``payload_control=False``); ``"pd"``: the registry's Eq. 47
+    entry (:data:`~slungload.control.payload_pd.PD_PLUGIN`, the scenario's gains);
+    ``"mpc"``: a fresh :class:`PayloadMPC` (one per run: it keeps state) from
+    :func:`make_mpc` (``kwargs`` go there). Each is a valid ``payload_controller`` of
+    ``run_scenario``."""
     if name == "off":
         return None
     if name == "pd":
-        kp = scenario.payload_control.k_p_m_rad_s2
-        kd = scenario.payload_control.k_d_m_rad_s
-
-        def eq47(x_hat, r_own, r_other, agent):
-            r1, r2 = (r_own, r_other) if agent == 1 else (r_other, r_own)
-            return payload_pd(x_hat[0], x_hat[1], r1, r2, kp, kd)
-
-        return eq47
+        return PD_PLUGIN
     if name == "mpc":
         return make_mpc(scenario, **kwargs)
     raise ParameterError(f"payload controller = {name!r}: must be one of "
@@ -719,7 +692,7 @@ def make_payload_controller(name: str, scenario, **kwargs):
 
 
 def _mpc_for_run(context) -> PayloadMPC:
-    return make_mpc(context.scenario, gains=context.gains, smoother=context.smoother)
+    return make_mpc(context.scenario, gains=context.gains)
 
 
 MPC_PLUGIN = Plugin("mpc", "payload_controller", "linear MPC on OSQP (plain Python)",
