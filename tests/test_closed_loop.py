@@ -45,7 +45,11 @@ def test_equilibrium_is_a_fixed_point(loop):
         x, res = equilibrium(loop, theta)
         assert res < 1e-9
         step = np.array(loop.tick(x, theta)).ravel() - x
-        assert np.abs(step).max() < 1e-9
+        assert np.abs(step[loop.active]).max() < 1e-9
+        # frozen: only the log (agent 1's shaft energy grows by its hover power x dt)
+        energy = loop.slices["energy_j"].start
+        assert np.abs(np.delete(step, energy)).max() < 1e-9
+        assert 100 < step[energy] < 200  # J per 10 ms: 10-20 kW
         for i in (1, 2):  # hover: at rest, unit quaternions
             sl = vehicle_slices(i)
             assert abs(x[sl["q"]] @ x[sl["q"]] - 1) < 1e-12
@@ -120,11 +124,28 @@ def test_linear_swing_matches_the_nonlinear_tick(loop, modes_off):
     assert rate == pytest.approx(sw.real_part_1_s, rel=0.05)
 
 
+def test_the_loop_is_the_flight_softwares_own_tick(loop):
+    """No copy: the linearised loop's state is the simulation's loop state, and its swing
+    damping (off, paper, k_d reversed, feedforward; vel_xy_i 0.1, 4 / 8 ticks) is the one
+    the previous, separately written linearisation (its own plant step, generator and
+    register of the true swing) gave: 0.0576, 0.1002, 0.1373, 0.1953 at [0, 10, 0]."""
+    assert loop.size == loop.software.loop_state.size
+    assert loop.delay_ticks == (4, 8)
+    got = [closed_loop_modes(loop, law_parameters(law, 9.0, kd)).swing.damping_ratio
+           for law, kd in (("off", 0.0), ("paper", 2.0), ("paper", -2.0), ("feedforward", 2.0))]
+    assert got == pytest.approx([0.057601642, 0.100240333, 0.137266543, 0.195313510], abs=1e-8)
+
+
 def test_zero_integral_gain_is_frozen_and_swing_mode_api():
     g = CascadeGains(vel_xy_i=0.0)
     loop = build_closed_loop((4.0, 0.0, 0.0), g, delay_ticks=0)
     names = [loop.state_names[k] for k in loop.frozen]
-    assert names == ["c1_vel_int_x", "c1_vel_int_y", "c2_vel_int_x", "c2_vel_int_y"]
+    cascade = [n for n in names if n.startswith(("c1_", "c2_"))]
+    assert cascade == ["c1_vel_int_x", "c1_vel_int_y", "c2_vel_int_x", "c2_vel_int_y"]
+    # and the states that feed nothing back: energy, taut flags, delay-line flags, mass LP
+    assert set(names) - set(cascade) == {
+        "energy_j", "taut_prev[0]", "taut_prev[1]", "mass.mass_lp_kg", "dl_to_agent1.first",
+        "dl_own1.first", "dl_to_agent2.first"}
     sw = swing_mode("paper", 9.0, 2.0, loop=loop)
     assert sw.real_part_1_s < 0
     assert 0.5 < sw.frequency_rad_s < 0.9

@@ -1,36 +1,26 @@
-"""Poles of the linearised closed loop: full plant, both cascades, set-point generators and
-the payload controller (Eq. 47), about the hover of a formation.
+"""Poles of the linearised closed loop: the flight software's own tick, linearised exactly.
 
-DESIGN section 8 asks which payload-control gains damp the swing once Eq. 47 acts inside
-a PX4-style cascade. This module answers it with the poles of one 100 Hz tick of the
-deterministic closed loop, linearised exactly (CasADi) about its fixed point.
+Which payload-control gains damp the swing once Eq. 47 acts inside a PX4-style cascade?
+This module answers it with the eigenvalues of one 100 Hz tick of the deterministic
+closed loop, linearised (CasADi) about its fixed point at the hover of a formation. The
+tick is the one the simulations run, :attr:`slungload.sim.flight_software.FlightSoftware.tick`
+(plant with its five RK4 steps and warm-started rotor inflow, measurements, the t_d delay
+lines, estimator, payload controller, collision avoidance, set-point generators, cascades,
+force reconstruction, Theorem 1), with no sensor noise, no wind, a constant reference at
+the hover point and the ``ideal`` estimator: agent 1's payload controller sees the true
+swing t_d late, agent 2's 2 t_d late (the runner's 4 / 8 ticks), no FGDF. Nothing here
+re-implements the flight software.
 
-The tick (same order as :func:`slungload.sim.runner.run_scenario`): from the augmented
-state
+The law and its gains are parameters of the tick: theta = [k_p, k_d, c_paper, c_ff]
+(:func:`law_parameters`) sets the payload controller's k_p, k_d, payload control on
+(``c_paper + c_ff``) and the ``feedforward`` law (``c_ff``), so one build serves every law.
 
-    X = [plant x (48), cascade 1 (12), cascade 2 (12), generator 1 (r, v: 6),
-         generator 2 (6), delay register (2 n: [zeta, zeta_dot] of the last n ticks)]
-
-1. the true zeta (:func:`~slungload.model.plant.swing_angle`) and zeta_dot
-   (``ca.jtimes(zeta, x, x_dot)``) of the plant; agent i's payload controller sees them
-   ``d_i`` ticks late (the shift register; no sensor noise, no FGDF);
-2. a_PC,i = (k_p zeta + k_d zeta_dot) x_H(r1, r2) (Eq. 47, :func:`payload_pd`);
-3. each agent's set-point generator (the unsaturated 2nd-order follower of
-   :class:`~slungload.control.setpoint.SetpointSmoother`, target the hover point, the
-   formation's mid point): a = w^2 (r_t - r) + 2 w (0 - v) [+ a_PC,i for ``"feedforward"``],
-   v += a dt, r += v dt; it gives r_sp = r + d_bar_i, v_ff = v and the acceleration
-   feed-forward a;
-4. each cascade (:func:`~slungload.control.cascade.cascade_function`) with the true r, v,
-   q, omega, a_extra = a [+ a_PC,i for ``"paper"``], u_ff = u_bar_i (Eq. 22,
-   :func:`~slungload.model.linear.equilibrium_force`, local gravity), yaw set point 0;
-5. the plant over the tick: RK4 at 500 Hz (5 substeps), ``plant.derivative`` (cold
-   rotor inflow), motor commands held, wind zero.
-
-Collision avoidance is left out: its acceleration and its gradient vanish at
-gamma = gamma_bar (Eq. 46 is cubic in gamma_bar - gamma), so it adds nothing to the
-linearisation. A velocity- or rate-integral state whose gain is zero influences nothing;
-it is frozen (held constant) and left out of the Jacobian, or the loop would have no
-fixed point (it would integrate a steady error forever).
+Collision avoidance adds nothing to the linearisation: its acceleration and its gradient
+vanish at gamma = gamma_bar (Eq. 46 is cubic in gamma_bar - gamma). States that feed
+nothing back (agent 1's shaft energy, the cables' taut flags, the delay lines' "first"
+flags, the payload-mass low-pass) and velocity- or rate-integral states whose gain is zero
+are frozen (held constant) and left out of the Jacobian, or the loop would have no fixed
+point.
 
 The fixed point is found by Gauss-Newton on F(X) - X = 0 started from the trim
 (:func:`~slungload.model.trim.trim`) and the integrator values that hold it, with
@@ -50,23 +40,21 @@ all amplitudes is reported as ``participation``; the runner-up's too, so that a 
 split over two modes shows. Checks (tests/test_closed_loop.py): with the vehicles pinned
 (``PlantOptions(pinned_vehicles=True)``) it picks the pendulum about the line through the
 hooks, 0.8324 rad/s against sqrt(g / sqrt(L^2 - gamma^2 / 4)) = 0.8327 rad/s, damping
-1e-6 (drag linearised at rest is nil); with the cascades and PC off it picks the
-out-of-plane swing (payload and vehicles moving along x_H) at 0.739 rad/s, period
-8.52 s, damping ratio 0.058 (gamma_bar = [0, 10, 0], default gains), and iterating the
-nonlinear tick from a 1 deg swing gives the same period and decay rate. The cascade
-holds each vehicle with a compliant (spring-like, not inertial) position loop, so the
-hooks move with the payload: the swing is slower than even the pinned pendulum, let
-alone the free-vehicle one (1.09 rad/s, 5.78 s); and its damping comes from the
-cascade, not from drag, and shrinks as the velocity integral gain grows.
+1e-6 (drag linearised at rest is nil); with PC off it picks the out-of-plane swing
+(payload and vehicles moving along x_H) at 0.739 rad/s, period 8.52 s, damping ratio
+0.058 (gamma_bar = [0, 10, 0], default gains), and iterating the nonlinear tick from a
+1 deg swing gives the same period and decay rate. The cascade holds each vehicle with a
+compliant (spring-like, not inertial) position loop, so the hooks move with the payload:
+the swing is slower than even the pinned pendulum, let alone the free-vehicle one
+(1.09 rad/s, 5.78 s); and its damping comes from the cascade, not from drag, and shrinks
+as the velocity integral gain grows.
 
 What the table shows (default gains otherwise; true zeta, no FGDF). Eq. 47's k_p term
 damps the swing and lengthens its period to about 9.8 s; its k_d term with the printed
-sign removes damping, under either law (alone, at vel_xy_i 0.4 and the runner's 4/8-tick
-delay, it leaves the swing undamped at gamma_bar = [0, 10, 0] and slightly unstable at
-[4, 0, 0]), and the reversed k_d adds damping. The paper's (9, 2) therefore damps on
-balance, but less the larger the velocity integral gain: its Re s goes from -0.042 to
--0.064 1/s at vel_xy_i 0.1 and only from -0.017 to -0.021 at 0.4. Feeding a_PC through
-the set-point generators ("feedforward") roughly doubles the paper law's damping.
+sign removes damping, under either law, and the reversed k_d adds damping. The paper's
+(9, 2) therefore damps on balance, but less the larger the velocity integral gain.
+Feeding a_PC through the set-point generators ("feedforward") roughly doubles the paper
+law's damping.
 
 Run ``python -m slungload.analysis.closed_loop`` for the table of the swing mode over the
 velocity-loop integral gain, the law, the sign of k_d and the delay.
@@ -82,23 +70,24 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains, cascade_function
-from slungload.control.payload_pd import payload_pd
-from slungload.model.linear import equilibrium_force, linearize
+from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
+from slungload.model.linear import linearize
 from slungload.model.multirotor import N_ROTORS
 from slungload.model.plant import (
     PAYLOAD_R,
-    STATE_SIZE,
     Plant,
     PlantOptions,
     build_plant,
-    plant_parameters,
-    swing_angle,
     vehicle_slices,
 )
 from slungload.model.rotation import quat_to_dcm
 from slungload.model.trim import hover_effectiveness, trim
 from slungload.params import Formation, PointMassParams, SystemParams
+from slungload.sim.context import RunContext, prepare_run
+from slungload.sim.engine import flight_parameters, initial_loop_state
+from slungload.sim.flight_software import PLANT_SIDE, FlightSoftware, build_flight_software
+from slungload.sim.registry import lookup
+from slungload.sim.scenario import load_scenario
 
 __all__ = [
     "LAWS",
@@ -117,25 +106,23 @@ __all__ = [
 ]
 
 LAWS = ("off", "paper", "feedforward")
-_CASCADE_SIZE = len(CASCADE_STATE_NAMES)
-_GENERATOR_SIZE = 6
 
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """One tick of the deterministic closed loop as CasADi functions.
+    """One tick of the deterministic closed loop, from the flight software's own tick.
 
     Attributes
     ----------
     tick : Function (X, theta) -> X_next. theta = [k_p (m/(rad s^2)), k_d (m/(rad s)),
-        c_paper, c_feedforward]: a_PC,i times c_paper goes into cascade i's a_extra, times
-        c_feedforward into generator i's acceleration (:func:`law_parameters`)
+        c_paper, c_feedforward] (:func:`law_parameters`)
     jacobian : Function (X, theta) -> dX_next/dX
     swing : Function (X) -> [zeta (rad), zeta_dot (rad/s)] of the plant
-    slices : name -> slice of X: ``plant``, ``cascade_1``, ``cascade_2``, ``generator_1``,
-        ``generator_2``, ``delay``
+    software : the :class:`~slungload.sim.flight_software.FlightSoftware` it linearises
+    slices : name -> slice of X: ``plant`` (the plant state), and every field of the loop
+        state (:attr:`FlightSoftware.loop_state`)
     state_names : name of each entry of X
-    frozen : indices of X held constant (integrators whose gain is zero)
+    frozen : indices of X held constant (log-only states, integrators whose gain is zero)
     x_guess : the start of the fixed-point iteration (trim plus the integrals holding it)
     plant, gains, system : what it was built from
     gamma_bar_m, r_mid_ned_m : formation (r1 - r2) and hover point (NED m)
@@ -148,6 +135,7 @@ class ClosedLoop:
     tick: ca.Function
     jacobian: ca.Function
     swing: ca.Function
+    software: FlightSoftware
     slices: dict[str, slice]
     state_names: tuple[str, ...]
     frozen: tuple[int, ...]
@@ -179,27 +167,55 @@ def law_parameters(law: str, k_p: float = 9.0, k_d: float = 2.0) -> np.ndarray:
     return np.array([k_p, k_d, float(law == "paper"), float(law == "feedforward")])
 
 
-def _delays(delay_ticks) -> tuple[int, int]:
-    d = (delay_ticks, delay_ticks) if np.isscalar(delay_ticks) else tuple(delay_ticks)
-    if len(d) != 2 or any(int(x) != x or x < 0 for x in d):
-        raise ValueError(f"delay_ticks = {delay_ticks!r}: a tick count >= 0 or a pair of them")
-    return int(d[0]), int(d[1])
+def _delay(delay_ticks) -> int:
+    """t_d in ticks: a count, or the (agent 1, agent 2) pair (d, 2 d) it gives."""
+    d = delay_ticks if np.isscalar(delay_ticks) else tuple(delay_ticks)
+    if not np.isscalar(d):
+        if len(d) != 2 or d[1] != 2 * d[0]:
+            raise ValueError(f"delay_ticks = {delay_ticks!r}: agent 2 sees the swing twice as "
+                             "late as agent 1 (the estimate crosses the link): give d or (d, 2 d)")
+        d = d[0]
+    if int(d) != d or d < 0:
+        raise ValueError(f"delay_ticks = {delay_ticks!r}: a tick count >= 0")
+    return int(d)
 
 
-def _state_names(n_delay: int) -> tuple[str, ...]:
+def _plant_names() -> list[str]:
     names = []
     for i in (1, 2):
         names += [f"r{i}_{a}" for a in "xyz"] + [f"v{i}_{a}" for a in "xyz"]
         names += [f"q{i}_{k}" for k in range(4)] + [f"w{i}_{a}" for a in "pqr"]
         names += [f"Omega{i}_{k + 1}" for k in range(N_ROTORS)]
-    names += [f"rl_{a}" for a in "xyz"] + [f"vl_{a}" for a in "xyz"]
-    for i in (1, 2):
-        names += [f"c{i}_{n}" for n in CASCADE_STATE_NAMES]
-    for i in (1, 2):
-        names += [f"g{i}_r_{a}" for a in "xyz"] + [f"g{i}_v_{a}" for a in "xyz"]
-    for k in range(1, n_delay + 1):
-        names += [f"zeta_lag{k}", f"zeta_dot_lag{k}"]
-    return tuple(names)
+    return names + [f"rl_{a}" for a in "xyz"] + [f"vl_{a}" for a in "xyz"]
+
+
+def _state_names(fs: FlightSoftware) -> tuple[str, ...]:
+    names = _plant_names()
+    rest = (PLANT_SIDE + fs.state).element_names()[len(names):]
+    for i in (1, 2):  # the cascades' states by their own names
+        stem = f"cascade_{i}.state"
+        rest = [f"c{i}_{CASCADE_STATE_NAMES[int(n[len(stem) + 1:-1])]}"
+                if n.startswith(stem + "[") else n for n in rest]
+    return tuple(names + rest)
+
+
+def _hover_scenario(system: SystemParams, gamma_bar, r_mid, m_ff, delay: int, dt_s: float):
+    """The scenario whose tick is linearised: hover at r_mid, no noise, no wind."""
+    offset = 0.5 * gamma_bar
+    sysd = system.model_dump(mode="json", exclude={"formation", "sampling"})
+    sysd["environment"]["wind_ned_m_s"] = [0.0] * 3
+    return load_scenario("case2").updated({
+        "system": sysd,
+        "initial.r1_ned_m": list(r_mid + offset), "initial.r2_ned_m": list(r_mid - offset),
+        "initial.eta1_deg": None, "initial.eta2_deg": None,
+        "reference.segments": [{"t_start_s": 0.0, "r0_ned_m": list(r_mid),
+                                "v_ned_m_s": [0.0] * 3}],
+        "formation.gamma_bar_m": list(gamma_bar),
+        "formation.r_sph_m": min(2.0, float(np.linalg.norm(gamma_bar)) / 4),  # (no effect)
+        "estimation.payload_mass_kg": m_ff,
+        "estimation.estimator": "ideal", "payload_control.controller": "pd",
+        "sensors.enabled": False, "sensors.delay_s": delay * dt_s, "disturbances": [],
+    })  # fmt: skip
 
 
 def build_closed_loop(
@@ -215,13 +231,14 @@ def build_closed_loop(
 ) -> ClosedLoop:
     """Build the closed-loop tick about the hover with vehicle i at r_mid +- gamma_bar / 2.
 
-    ``delay_ticks``: delay of the swing fed to Eq. 47, one count for both agents or
-    (agent 1, agent 2); the runner's estimate reaches agent 1 about 4 ticks late and agent
-    2 8 ticks late. ``feedforward_payload_kg``: mass in u_bar (default the true one).
+    ``delay_ticks``: t_d in ticks (agent 1 sees the swing that late, agent 2 twice as late;
+    the runner's 4 gives 4 / 8; the pair (d, 2 d) is accepted too).
+    ``feedforward_payload_kg``: mass in u_bar (default the true one).
     ``generator_bandwidth_rad_s`` must be finite (the ``"feedforward"`` law lives in the
-    generator). The payload control law and its gains are arguments of the tick
-    (:func:`law_parameters`), so one build serves every law.
+    generator). The law and its gains are arguments of the tick (:func:`law_parameters`).
     """
+    from slungload.control.setpoint import SetpointSmoother
+
     system = system or SystemParams()
     gains = gains or CascadeGains()
     if not (math.isfinite(generator_bandwidth_rad_s) and generator_bandwidth_rad_s > 0):
@@ -230,124 +247,101 @@ def build_closed_loop(
     plant = build_plant(system, plant_options)
     if plant.options.actuators != "rotors":
         raise ValueError("the closed loop needs the rotor plant (actuators='rotors')")
-    substep_dt = 1.0 / plant.options.rate_hz
-    n_sub = round(dt_s / substep_dt)
-    if n_sub < 1 or abs(n_sub * substep_dt - dt_s) > 1e-12:
-        raise ValueError(f"dt_s = {dt_s} must be a whole number of plant steps of {substep_dt}")
-    d1, d2 = _delays(delay_ticks)
-    n_delay = max(d1, d2)
+    if abs(plant.dt_s - dt_s) > 1e-12:
+        raise ValueError(f"dt_s = {dt_s}: the plant's tick is {plant.dt_s} s")
+    d = _delay(delay_ticks)
     gamma_bar = np.asarray(gamma_bar_m, float)
     r_mid = np.asarray(r_mid_ned_m, float)
-    offsets = (0.5 * gamma_bar, -0.5 * gamma_bar)
-    p = plant_parameters(system)
-    wind = ca.DM.zeros(3)
-    cascade = cascade_function(system, gains, dt_s)
-
-    # trim and the local gravity of the flight computer (as the runner takes it)
-    trim_plant = plant
-    if plant.options.pinned_vehicles:  # (a check of the swing criterion) trim it free
+    m_ff = system.payload.mass_kg if feedforward_payload_kg is None else feedforward_payload_kg
+    scenario = _hover_scenario(system, gamma_bar, r_mid, m_ff, d, dt_s)
+    fs = build_flight_software(plant, gains, dt_s, d, lookup("estimator", "ideal"),
+                               lookup("payload_controller", "pd"))  # fmt: skip
+    trim_plant = plant  # a pinned plant (a check of the swing criterion) is trimmed free
+    if plant.options.pinned_vehicles:
         trim_plant = build_plant(system, plant.options.model_copy(
             update={"pinned_vehicles": False}))
-    trimmed = trim(trim_plant, r_mid + offsets[0], r_mid + offsets[1])
-    y0 = plant.output_dict(np.array(plant.outputs(trimmed.x, trimmed.u, np.zeros(3), p)).ravel())
-    g_fc = float(y0["gravity_1"][0])
-    m = system.vehicle.mass_kg
-    m_ff = system.payload.mass_kg if feedforward_payload_kg is None else feedforward_payload_kg
-    u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
-                                             cable_length_m=system.cable.length_m, g_m_s2=g_fc),
-                             gamma_bar)  # fmt: skip
 
-    names = _state_names(n_delay)
-    sizes = [("plant", STATE_SIZE), ("cascade_1", _CASCADE_SIZE), ("cascade_2", _CASCADE_SIZE),
-             ("generator_1", _GENERATOR_SIZE), ("generator_2", _GENERATOR_SIZE),
-             ("delay", 2 * n_delay)]  # fmt: skip
-    slices, start = {}, 0
-    for key, n in sizes:
-        slices[key] = slice(start, start + n)
-        start += n
+    def trim_fn(r1, r2, yaw_rad, wind, p):
+        return trim(trim_plant, r1, r2, yaw_rad=yaw_rad, wind_ned_m_s=wind, p=p)
 
-    # frozen integrators: zero gain, no influence
+    ctx = prepare_run(scenario, plant, trim_fn, True, gains=gains, duration_s=dt_s,
+                      smoother=SetpointSmoother(bandwidth_rad_s=generator_bandwidth_rad_s))
+    par0 = flight_parameters(fs, ctx)
+    tick, jac, swing, slices = _tick_functions(fs, par0)
+    names = _state_names(fs)
+    frozen = _frozen(fs, gains, slices)
+    guess = _guess(fs, ctx, tick, slices)
+    return ClosedLoop(tick, jac, swing, fs, slices, names, frozen, guess, plant, gains, system,
+                      gamma_bar, r_mid, (d, 2 * d), float(generator_bandwidth_rad_s),
+                      ctx.u_ff, dt_s)  # fmt: skip
+
+
+def _tick_functions(fs: FlightSoftware, par0: np.ndarray):
+    """tick(X, theta), its Jacobian and the swing of X, from ``fs.tick`` with no noise, no
+    wind, at t = 0, and the parameters ``par0`` but for theta."""
+    loop = fs.loop_state
+    X = ca.MX.sym("X", loop.size)
+    theta = ca.MX.sym("theta", 4)
+    P = fs.params
+    par = ca.MX(ca.DM(par0))
+    for name, value in (("pc.k_p", theta[0]), ("pc.k_d", theta[1]),
+                        ("pc_on", theta[2] + theta[3]), ("pc_feedforward", theta[3])):
+        par[P[name]] = value
+    x_next = fs.tick(X, ca.MX.zeros(fs.tick.numel_in(1)), ca.MX.zeros(3), 0.0, par)[0]
+    tick = ca.Function("closed_loop_tick", [X, theta], [x_next], ["X", "theta"], ["X_next"])
+    jac = ca.Function("closed_loop_jacobian", [X, theta], [ca.jacobian(x_next, X)],
+                      ["X", "theta"], ["A"])  # fmt: skip
+    xs = loop.slices
+    y = fs.plant.outputs(X[xs["x"]], X[xs["u_prev"]], ca.MX.zeros(3), ca.DM(par0[P["plant"]]))
+    out = fs.plant.output_slices
+    swing = ca.Function("closed_loop_swing", [X], [ca.vertcat(y[out["zeta"]], y[out["zeta_dot"]])],
+                        ["X"], ["zeta"])  # fmt: skip
+    return tick, jac, swing, {"plant": xs["x"]} | xs
+
+
+def _frozen(fs: FlightSoftware, gains: CascadeGains, slices) -> tuple[int, ...]:
+    """Log-only states and integrators with zero gain (module docstring)."""
+    idx = []
+    for name in ("energy_j", "taut_prev", "mass.mass_lp_kg", "dl_to_agent1.first",
+                 "dl_own1.first", "dl_to_agent2.first"):
+        idx += list(range(slices[name].start, slices[name].stop))
     int_gains = [gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i, None, None, None,
                  gains.rate_i, gains.rate_i, gains.rate_yaw_i]  # fmt: skip
-    frozen_local = [k for k, g in enumerate(int_gains) if g is not None and g == 0.0]
-    frozen = tuple(slices[f"cascade_{i}"].start + k for i in (1, 2) for k in frozen_local)
+    for i in (1, 2):
+        start = slices[f"cascade_{i}.state"].start
+        idx += [start + k for k, g in enumerate(int_gains) if g is not None and g == 0.0]
+    return tuple(sorted(idx))
 
-    # swing angle and rate of the plant
-    xs = ca.SX.sym("x", STATE_SIZE)
-    x_dot = plant.derivative(xs, ca.DM.zeros(2 * N_ROTORS), wind, p)
-    r1s, r2s = xs[vehicle_slices(1)["r"]], xs[vehicle_slices(2)["r"]]
-    zeta = swing_angle(r1s, r2s, xs[PAYLOAD_R])
-    swing_plant = ca.Function("swing_plant", [xs], [ca.vertcat(zeta, ca.jtimes(zeta, xs, x_dot))])
 
-    big = ca.MX.sym("X", start)
-    theta = ca.MX.sym("theta", 4)
-    k_p, k_d, c_paper, c_ff = theta[0], theta[1], theta[2], theta[3]
-    x = big[slices["plant"]]
-    zz = swing_plant(x)
-    reg = big[slices["delay"]]
-    r1, r2 = x[vehicle_slices(1)["r"]], x[vehicle_slices(2)["r"]]
-    w = generator_bandwidth_rad_s
-    cmds, c_next, g_next = [], [], []
-    for i, d in ((1, d1), (2, d2)):
-        seen = zz if d == 0 else reg[2 * (d - 1) : 2 * d]
-        a_pc = payload_pd(seen[0], seen[1], r1, r2, k_p, k_d)
-        gen = big[slices[f"generator_{i}"]]
-        r_g, v_g = gen[0:3], gen[3:6]
-        a_g = w**2 * (r_mid - r_g) + 2 * w * (0 - v_g) + c_ff * a_pc
-        v_g1 = v_g + a_g * dt_s
-        r_g1 = r_g + v_g1 * dt_s
-        g_next.append(ca.vertcat(r_g1, v_g1))
-        sl = vehicle_slices(i)
-        c_state = big[slices[f"cascade_{i}"]]
-        out = cascade(c_state, x[sl["r"]], x[sl["v"]], x[sl["q"]], x[sl["omega"]],
-                      r_g1 + offsets[i - 1], v_g1, a_g + c_paper * a_pc,
-                      u_ff[3 * (i - 1) : 3 * i], 0.0)  # fmt: skip
-        cmds.append(out[0])
-        nxt = out[1]
-        if frozen_local:
-            parts = [c_state[k] if k in frozen_local else nxt[k] for k in range(_CASCADE_SIZE)]
-            nxt = ca.vertcat(*parts)
-        c_next.append(nxt)
-    u = ca.vertcat(*cmds)
-    h = substep_dt
-    xk = x
-    for _ in range(n_sub):
-        k1 = plant.derivative(xk, u, wind, p)
-        k2 = plant.derivative(xk + h / 2 * k1, u, wind, p)
-        k3 = plant.derivative(xk + h / 2 * k2, u, wind, p)
-        k4 = plant.derivative(xk + h * k3, u, wind, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    reg_next = ca.vertcat(zz, reg[0 : 2 * (n_delay - 1)]) if n_delay else reg
-    big_next = ca.vertcat(xk, *c_next, *g_next, reg_next)
-    tick = ca.Function("closed_loop_tick", [big, theta], [big_next], ["X", "theta"], ["X_next"])
-    jac = ca.Function("closed_loop_jacobian", [big, theta], [ca.jacobian(big_next, big)],
-                      ["X", "theta"], ["A"])  # fmt: skip
-    swing = ca.Function("closed_loop_swing", [big], [zz], ["X"], ["zeta"])
-
-    # start of the fixed-point iteration: the trim and the integrals that hold it
-    guess = np.zeros(start)
-    guess[slices["plant"]] = trimmed.x
+def _guess(fs: FlightSoftware, ctx: RunContext, tick, slices) -> np.ndarray:
+    """The trim, the integrals that hold it, and one tick to fill the delay lines."""
+    x = initial_loop_state(fs, ctx)
+    plant, gains = fs.plant, ctx.gains
+    trimmed = ctx.trimmed
+    x[slices["x"]] = trimmed.x
+    m = plant.system.vehicle.mass_kg
     e_mat = hover_effectiveness(plant, 1.2)
-    inertia = system.vehicle.inertia_body_kg_m2()
+    inertia = plant.system.vehicle.inertia_body_kg_m2()
+    ki = np.array([gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i])
+    kwi = np.array([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
     for i in (1, 2):
         sl = vehicle_slices(i)
         omega2 = trimmed.u[N_ROTORS * (i - 1) : N_ROTORS * i] ** 2
         t_tau = e_mat @ omega2
         rot = np.array(quat_to_dcm(ca.DM(trimmed.x[sl["q"]])))
-        f_needed = rot @ np.array([0.0, 0.0, -t_tau[0]])
-        a_needed = (f_needed - u_ff[3 * (i - 1) : 3 * i]) / m
-        ki = np.array([gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i])
-        kwi = np.array([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
-        alpha = np.linalg.solve(inertia, t_tau[1:4])
-        c0 = np.zeros(_CASCADE_SIZE)
+        a_needed = (rot @ np.array([0.0, 0.0, -t_tau[0]]) - ctx.u_ff[3 * i - 3 : 3 * i]) / m
+        c0 = x[slices[f"cascade_{i}.state"]]
         c0[0:3] = np.divide(a_needed, ki, out=np.zeros(3), where=ki > 0)
-        c0[6:9] = np.divide(alpha, kwi, out=np.zeros(3), where=kwi > 0)
-        guess[slices[f"cascade_{i}"]] = c0
-        guess[slices[f"generator_{i}"]] = np.concatenate([r_mid, np.zeros(3)])
-    z0 = np.array(swing_plant(trimmed.x)).ravel()
-    guess[slices["delay"]] = np.tile(z0, n_delay)
-    return ClosedLoop(tick, jac, swing, slices, names, frozen, guess, plant, gains, system,
-                      gamma_bar, r_mid, (d1, d2), float(w), u_ff, dt_s)  # fmt: skip
+        c0[6:9] = np.divide(np.linalg.solve(inertia, t_tau[1:4]), kwi, out=np.zeros(3),
+                            where=kwi > 0)  # fmt: skip
+    x[slices["mass.mass_lp_kg"]] = plant.system.payload.mass_kg  # (frozen; finite)
+    x1 = np.array(tick(x, law_parameters("off"))).ravel()
+    frozen = _frozen(fs, gains, slices)
+    x1[list(frozen)] = x[list(frozen)]
+    for name in ("dl_to_agent1.first", "dl_own1.first", "dl_to_agent2.first"):
+        x1[slices[name]] = 0.0
+    x1[slices["taut_prev"]] = 1.0
+    return x1
 
 
 def _quat_indices(loop: ClosedLoop) -> list[np.ndarray]:
@@ -360,7 +354,8 @@ def equilibrium(loop: ClosedLoop, theta, tol: float = 1e-12,
                 max_iter: int = 30) -> tuple[np.ndarray, float]:  # fmt: skip
     """Fixed point X = F(X, theta) with |q_i| = 1, by Gauss-Newton from ``loop.x_guess``.
 
-    Returns (X, max |F(X) - X|). Frozen states stay at their guesses.
+    Returns (X, max |F(X) - X| over the states not frozen). Frozen states stay at their
+    guesses.
     """
     theta = np.asarray(theta, float)
     x = loop.x_guess.copy()
@@ -369,7 +364,7 @@ def equilibrium(loop: ClosedLoop, theta, tol: float = 1e-12,
     res = math.inf
     for _ in range(max_iter):
         g = np.array(loop.tick(x, theta)).ravel() - x
-        res = float(np.abs(g).max())
+        res = float(np.abs(g[act]).max())
         if res < tol:
             break
         a = np.array(loop.jacobian(x, theta))
@@ -586,7 +581,7 @@ def swing_table(
     vel_xy_i=(0.0, 0.1, 0.2, 0.4),
     laws=LAWS,
     pc_gains=((9.0, 2.0), (9.0, -2.0)),
-    delays=(0, 4, (4, 8)),
+    delays=(0, 4),
     gains: CascadeGains | None = None,
     generator_bandwidth_rad_s: float = 1.0,
     progress=None,
@@ -644,7 +639,7 @@ def main() -> None:  # pragma: no cover - exercised by hand
               f"{ref['pinned']:.4f} rad/s (T {2 * math.pi / ref['pinned']:.3f} s)")  # fmt: skip
     print(format_table(swing_table()))
     print("\nEq. 47's terms apart (k_p alone, k_d alone with either sign), delay 4/8 ticks:")
-    print(format_table(swing_table(laws=("paper", "feedforward"), delays=((4, 8),),
+    print(format_table(swing_table(laws=("paper", "feedforward"), delays=(4,),
                                    pc_gains=((9.0, 0.0), (0.0, 2.0), (0.0, -2.0)))))
 
 

@@ -604,7 +604,7 @@ def closed_loop_section(gains=None) -> str:
     integral, each law and Eq. 47's k_d as printed and reversed, at both formations."""
     from slungload.analysis.closed_loop import swing_table
 
-    rows = swing_table(vel_xy_i=(0.1, 0.4), delays=((4, 8),), gains=gains)
+    rows = swing_table(vel_xy_i=(0.1, 0.4), delays=(4,), gains=gains)
     lines = ["## Why these gains: the linearised closed loop", "",
              "Swing mode of the closed loop linearised about hover "
              "(`slungload.analysis.closed_loop`: plant, both cascades, set-point generators, "

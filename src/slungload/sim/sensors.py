@@ -159,7 +159,7 @@ def delay_line_component(name: str, width: int, n_ticks: int) -> Component:
     def body(s, u, _p):
         value = u["value"]
         if n_ticks == 0:
-            return {"first": ca.SX(0.0)}, {"value": value}
+            return {"buffer": ca.SX(0, 1), "first": ca.SX(0.0)}, {"value": value}
         buf, first = s["buffer"], s["first"]
         out = ca.if_else(first, value, buf[0:width])
         nxt = ca.if_else(first, ca.repmat(value, n_ticks, 1), ca.vertcat(buf[width:], value))
