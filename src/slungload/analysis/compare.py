@@ -93,12 +93,9 @@ def _aggregate(rows: list[dict]) -> list[dict]:
 
 
 def _overlay(name: str, runs: dict, directory: Path) -> Path:
-    import matplotlib
+    from slungload.analysis.plots import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, axes = new_figure(3, 1, figsize=(9, 8), sharex=True)
     for controller, r in runs.items():
         s = r.series
         axes[0].plot(s["t_s"], np.degrees(s["zeta_rad"]), label=controller, lw=1)
@@ -115,7 +112,6 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
     path = directory / f"compare-{name}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 

@@ -252,12 +252,9 @@ def tune_fgdf(scenario, betas: Sequence[float] = DEFAULT_BETAS, seed: int | None
 def plot_tuning(result: TuningResult, path: str | Path) -> Path:
     """R~(beta) against R*, with beta* and the paper's 0.998 marked; the RMS error of the
     FGDF per beta and the Kalman filter's per q. Written as PNG."""
-    import matplotlib
+    from slungload.analysis.plots import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = new_figure(1, 3, figsize=(15, 4.2))
     one_minus = 1.0 - result.betas
     ax = axes[0]
     ax.loglog(one_minus, result.r_tilde_rad2, "o-", label="R~(beta)")
@@ -298,7 +295,6 @@ def plot_tuning(result: TuningResult, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=110)
-    plt.close(fig)
     return p
 
 

@@ -235,12 +235,9 @@ def payload_control_modes(lin: LinearModel, k_p: float = 9.0, k_d: float = 2.0,
 
 def plot_payload_control_poles(modes: list[ControlledSwing], path) -> None:
     """Pole plot (continuous s-plane, the slow region) of :func:`payload_control_modes`."""
-    import matplotlib
+    from slungload.analysis.plots import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = new_figure(figsize=(7, 5))
     for m, marker in zip(modes, ("o", "x", "+"), strict=False):
         slow = m.poles[np.abs(m.poles) < 3.0]
         ax.scatter(slow.real, slow.imag, marker=marker, label=f"{m.law} (swing damping "
@@ -254,4 +251,3 @@ def plot_payload_control_poles(modes: list[ControlledSwing], path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -34,7 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FIGURE_FILES", "PAPER_FIGURES", "case_figures"]
+__all__ = ["FIGURE_FILES", "PAPER_FIGURES", "case_figures", "new_figure"]
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+    """(Figure, axes) like ``pyplot.subplots``, without pyplot: no global figure manager,
+    no backend switch (safe in notebooks and worker processes)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 #: File names in the order a report shows them.
 FIGURE_FILES = (
@@ -114,7 +123,7 @@ def _shade_disturbances(ax, scenario, *, label: bool = True) -> None:
                    label=f"a_sp^(D) on agent {d.agent}" if label and j == 0 else None)  # fmt: skip
 
 
-def _finish(fig, ax_list, path: Path, plt, outside: bool = False) -> Path:
+def _finish(fig, ax_list, path: Path, outside: bool = False) -> Path:
     """Grid and legend on each axes (``outside``: right of it, for crowded ones), save,
     close."""
     for ax in ax_list:
@@ -126,11 +135,10 @@ def _finish(fig, ax_list, path: Path, plt, outside: bool = False) -> Path:
             ax.legend(fontsize=8, loc="best", framealpha=0.85)
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return path
 
 
-def _formation_error(plt, case, runs, directory: Path) -> Path | None:
+def _formation_error(case, runs, directory: Path) -> Path | None:
     sc = runs[0].scenario
     stop = sc.stop
     file = "formation_error.png"
@@ -143,7 +151,7 @@ def _formation_error(plt, case, runs, directory: Path) -> Path | None:
         what = "formation residual e_r"
     if not any(_get(r, k) is not None for r in runs for k, _, _ in panels):
         return None
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels) + 0.6),
+    fig, axes = new_figure(len(panels), 1, figsize=(8, 3.2 * len(panels) + 0.6),
                              sharex=True, squeeze=False)  # fmt: skip
     axes = axes[:, 0]
     for i, (ax, (key, ylabel, threshold)) in enumerate(zip(axes, panels, strict=True)):
@@ -169,14 +177,14 @@ def _formation_error(plt, case, runs, directory: Path) -> Path | None:
             ax.set_title(f"({'ab'[i]})", loc="left", fontsize=9)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(_title(case, file, what), fontsize=10)
-    return _finish(fig, axes, directory / file, plt, outside=True)
+    return _finish(fig, axes, directory / file, outside=True)
 
 
-def _swing(plt, case, runs, directory: Path) -> Path | None:
+def _swing(case, runs, directory: Path) -> Path | None:
     file = "swing.png"
     if not any(_get(r, "zeta_rad") is not None for r in runs):
         return None
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6.2), sharex=True)
+    fig, axes = new_figure(2, 1, figsize=(8, 6.2), sharex=True)
     for r in runs:
         t = _get(r, "t_s")
         for ax, key in zip(axes, ("zeta_rad", "zeta_dot_rad_s"), strict=True):
@@ -195,7 +203,7 @@ def _swing(plt, case, runs, directory: Path) -> Path | None:
     axes[1].set_title("(b) swing rate", loc="left", fontsize=9)
     pc = "with and without PC" if len(runs) > 1 else _label(runs[0])
     fig.suptitle(_title(case, file, f"swing angle and rate, {pc}"), fontsize=10)
-    return _finish(fig, axes, directory / file, plt, outside=True)
+    return _finish(fig, axes, directory / file, outside=True)
 
 
 def _has_estimate(run) -> bool:
@@ -205,12 +213,12 @@ def _has_estimate(run) -> bool:
     return filtered and _get(run, "zeta_hat_rad") is not None
 
 
-def _swing_estimate(plt, case, runs, directory: Path) -> Path | None:
+def _swing_estimate(case, runs, directory: Path) -> Path | None:
     file = "swing_estimate.png"
     est = [r for r in runs if _has_estimate(r) and _get(r, "t_s") is not None]
     if not est:
         return None
-    fig, axes = plt.subplots(2, len(est), figsize=(7 * len(est), 6.2), sharex=True,
+    fig, axes = new_figure(2, len(est), figsize=(7 * len(est), 6.2), sharex=True,
                              squeeze=False)  # fmt: skip
     for j, r in enumerate(est):
         t = _get(r, "t_s")
@@ -236,16 +244,16 @@ def _swing_estimate(plt, case, runs, directory: Path) -> Path | None:
         a.set_title(f"(a) swing angle, {_label(r)}", loc="left", fontsize=9)
         b.set_title(f"(b) swing rate, {_label(r)}", loc="left", fontsize=9)
     fig.suptitle(_title(case, file, "true, measured and estimated swing"), fontsize=10)
-    return _finish(fig, axes.ravel(), directory / file, plt)
+    return _finish(fig, axes.ravel(), directory / file)
 
 
-def _covariance(plt, case, runs, directory: Path) -> Path | None:
+def _covariance(case, runs, directory: Path) -> Path | None:
     file = "covariance.png"
     drawn = [(r, _get(r, "t_s"), _get(r, "trace_E")) for r in runs]
     drawn = [d for d in drawn if d[1] is not None and d[2] is not None]
     if not drawn:
         return None
-    fig, ax = plt.subplots(figsize=(8, 3.8))
+    fig, ax = new_figure(figsize=(8, 3.8))
     for r, t, y in drawn:
         # the covariance does not depend on the data: PC off and on coincide
         ax.plot(t, y, color=_COLOR[r.payload_control], lw=1.2,
@@ -254,16 +262,16 @@ def _covariance(plt, case, runs, directory: Path) -> Path | None:
     ax.set_ylabel("trace E (rad² + rad²/s²)")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
     fig.suptitle(_title(case, file, "FGDF nominal covariance trace"), fontsize=10)
-    return _finish(fig, [ax], directory / file, plt)
+    return _finish(fig, [ax], directory / file)
 
 
-def _forces(plt, case, run, directory: Path, file: str) -> Path | None:
+def _forces(case, run, directory: Path, file: str) -> Path | None:
     t = _get(run, "t_s")
     pairs = (("f_c_true_1_n", "f_c_hat_1_n", "control force f_c1"),
              ("f_d_true_1_n", "f_d_hat_1_n", "disturbance force f_d1"))  # fmt: skip
     if t is None or not any(_get(run, k) is not None for p in pairs for k in p[:2]):
         return None
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
+    fig, axes = new_figure(3, 2, figsize=(11, 7.5), sharex=True)
     for col, (k_true, k_hat, name) in enumerate(pairs):
         f_true, f_hat = _get(run, k_true), _get(run, k_hat)
         for i, comp in enumerate("xyz"):
@@ -280,10 +288,10 @@ def _forces(plt, case, run, directory: Path, file: str) -> Path | None:
     tag = f"paper {paper}" if paper else "cf. paper Figs. 7-8 (Case 1)"
     fig.suptitle(f"{case}: vehicle 1's real and estimated forces, {_label(run)} ({tag})",
                  fontsize=10)  # fmt: skip
-    return _finish(fig, axes.ravel(), directory / file, plt)
+    return _finish(fig, axes.ravel(), directory / file)
 
 
-def _mass_estimate(plt, case, runs, directory: Path) -> Path | None:
+def _mass_estimate(case, runs, directory: Path) -> Path | None:
     file = "mass_estimate.png"
     est = [r for r in runs if r.scenario.estimation.payload_mass_kg is None]
     drawn = [(r, _get(r, "t_s"), _get(r, "mass_estimate_kg")) for r in est]
@@ -292,7 +300,7 @@ def _mass_estimate(plt, case, runs, directory: Path) -> Path | None:
         return None
     # (a) the whole run, (b) zoomed on the settled part: the first transient (the paper's
     # t <= 2 s, here longer) would otherwise set the scale
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True)
+    fig, axes = new_figure(2, 1, figsize=(8, 6.4), sharex=True)
     true_mass = drawn[0][0].scenario.system.payload.mass_kg
     lo, hi = true_mass, true_mass
     for r, t, y in drawn:
@@ -317,16 +325,16 @@ def _mass_estimate(plt, case, runs, directory: Path) -> Path | None:
     axes[1].set_title("(b) zoom on the last 75 % of the run", loc="left", fontsize=9)
     axes[1].set_xlabel("t (s)")
     fig.suptitle(_title(case, file, "payload mass estimate (Theorem 1)"), fontsize=10)
-    return _finish(fig, axes, directory / file, plt)
+    return _finish(fig, axes, directory / file)
 
 
-def _tension(plt, case, runs, directory: Path) -> Path | None:
+def _tension(case, runs, directory: Path) -> Path | None:
     file = "tension.png"
     drawn = [(r, _get(r, "t_s"), _get(r, "tension_n")) for r in runs]
     drawn = [d for d in drawn if d[1] is not None and d[2] is not None]
     if not drawn:
         return None
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, axes = new_figure(2, 1, figsize=(8, 6), sharex=True)
     for r, t, y in drawn:
         y = y.reshape(len(t), -1)
         for i, ax in enumerate(axes[: y.shape[1]]):
@@ -336,7 +344,7 @@ def _tension(plt, case, runs, directory: Path) -> Path | None:
         ax.set_ylabel(f"tension T_{i + 1} (N)")
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(_title(case, file, "cable tensions"), fontsize=10)
-    return _finish(fig, axes, directory / file, plt)
+    return _finish(fig, axes, directory / file)
 
 
 def case_figures(runs: Sequence, directory: str | Path) -> list[Path]:
@@ -352,11 +360,6 @@ def case_figures(runs: Sequence, directory: str | Path) -> list[Path]:
     -------
     The files written, in the order of :data:`FIGURE_FILES`.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = sorted(runs, key=lambda r: bool(r.payload_control))  # PC off first
     if not runs:
         return []
@@ -364,13 +367,13 @@ def case_figures(runs: Sequence, directory: str | Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     case = runs[0].scenario.name
     out: list[Path | None] = [
-        _formation_error(plt, case, runs, directory),
-        _swing(plt, case, runs, directory),
-        _swing_estimate(plt, case, runs, directory),
-        _covariance(plt, case, runs, directory),
-        _forces(plt, case, runs[0], directory, "forces.png"),
+        _formation_error(case, runs, directory),
+        _swing(case, runs, directory),
+        _swing_estimate(case, runs, directory),
+        _covariance(case, runs, directory),
+        _forces(case, runs[0], directory, "forces.png"),
     ]
     if len(runs) > 1:
-        out.append(_forces(plt, case, runs[-1], directory, "forces-pc-on.png"))
-    out += [_mass_estimate(plt, case, runs, directory), _tension(plt, case, runs, directory)]
+        out.append(_forces(case, runs[-1], directory, "forces-pc-on.png"))
+    out += [_mass_estimate(case, runs, directory), _tension(case, runs, directory)]
     return [p for p in out if p is not None]
