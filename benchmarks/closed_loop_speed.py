@@ -1,10 +1,11 @@
-"""Real-time factor of the whole closed loop: Case 2 with payload control.
+"""Real-time factor of the whole closed loop, Case 2 with payload control, per engine.
 
-Plant (compiled tick), sensors, both flight computers (cascade, formation, collision
-avoidance, PC), Eq. 38 and the FGDF, through :func:`slungload.sim.runner.run_scenario`,
-compile cache warm (a first short run fills it). ``--json`` prints one JSON object.
-Target (issue 4): >= 400 x real time on one core. The flight software still runs as
-Python objects calling CasADi functions per tick; this measures where that stands.
+Plant (five RK4 steps a tick), sensors, both flight computers (Eq. 38, FGDF, payload
+control, collision avoidance, set-point generators, cascades, force reconstruction,
+Theorem 1) through :func:`slungload.sim.runner.run_scenario`, compile cache warm (a first
+short run fills it). ``compiled``: one C call per tick; ``stepped``: the same stages
+called one by one from Python. ``--json`` prints one JSON object. Target: the compiled
+engine >= 400 x real time on one core.
 """
 
 from __future__ import annotations
@@ -18,6 +19,16 @@ from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
 
+def _median_wall(scenario, engine: str, duration: float, repeats: int) -> float:
+    run_scenario(scenario, True, duration_s=0.1, engine=engine)  # warm the compile cache
+    walls = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        run_scenario(scenario, True, duration_s=duration, engine=engine)
+        walls.append(time.perf_counter() - t)
+    return statistics.median(walls)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -25,21 +36,22 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     scenario = load_scenario("case2")
-    run_scenario(scenario, True, duration_s=0.1)  # warm the compile cache
-    walls = []
-    for _ in range(args.repeats):
-        t = time.perf_counter()
-        run_scenario(scenario, True, duration_s=args.duration)
-        walls.append(time.perf_counter() - t)
-    wall = statistics.median(walls)
-    result = {"real_time_factor": args.duration / wall, "us_per_tick": 1e6 * wall /
-              round(args.duration / 0.01), "simulated_s": args.duration,
-              "repeats": args.repeats, "target_real_time_factor": 400.0}  # fmt: skip
+    ticks = round(args.duration / 0.01)
+    result = {"simulated_s": args.duration, "repeats": args.repeats,
+              "target_real_time_factor": 400.0}  # fmt: skip
+    for engine in ("compiled", "stepped"):
+        wall = _median_wall(scenario, engine, args.duration, args.repeats)
+        result[engine] = {"real_time_factor": args.duration / wall,
+                          "us_per_tick": 1e6 * wall / ticks}  # fmt: skip
+    result["real_time_factor"] = result["compiled"]["real_time_factor"]
     if args.json:
         print(json.dumps(result))
         return
-    print(f"closed loop, Case 2 with PC: {result['real_time_factor']:.1f} x real time, "
-          f"{result['us_per_tick']:.0f} us per 10 ms tick (target >= 400 x)")
+    for engine in ("compiled", "stepped"):
+        r = result[engine]
+        print(f"closed loop, Case 2 with PC, {engine}: {r['real_time_factor']:.0f} x real time, "
+              f"{r['us_per_tick']:.1f} us per 10 ms tick")
+    print("(target: compiled >= 400 x)")
 
 
 if __name__ == "__main__":
