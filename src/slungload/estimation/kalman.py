@@ -26,9 +26,9 @@ from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 
 __all__ = ["KALMAN_PLUGIN", "DEFAULT_Q_RAD2_S4", "kalman_component", "process_noise"]
 
-DEFAULT_Q_RAD2_S4 = 1e-4
-"""Default q: the white angular-acceleration density, rad^2/s^4 (a swing acceleration of
-about 0.01 rad/s^2 per root second)."""
+DEFAULT_Q_RAD2_S4 = 1e-5
+"""Default q, rad^2/s^4: the least swing-estimate error over a sweep of q from 1e-6 to
+1e-2 on Case 2 without payload control (0.067 deg RMS; the FGDF: 0.065 deg)."""
 
 
 def process_noise(q_rad2_s4: float, dt_s: float) -> np.ndarray:

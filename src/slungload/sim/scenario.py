@@ -40,6 +40,7 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from slungload.control.payload_mpc import MPCSpec
+from slungload.estimation.kalman import DEFAULT_Q_RAD2_S4
 from slungload.params import (
     CableParams,
     Finite,
@@ -341,7 +342,7 @@ class EstimationSpec(Record):
         ``"fgdf"`` (the paper's), ``"kf"`` (Kalman filter with process noise), ``"ideal"``
         (the true swing t_d late, simulation only) or one you registered.
     kf_q_rad2_s4 : the ``kf`` estimator's process noise, white angular acceleration of
-        this spectral density, rad^2/s^4.
+        this spectral density, rad^2/s^4 (1e-5: the best of a sweep on Case 2).
     kf_r_rad2 : the ``kf`` estimator's measurement variance, rad^2 (None: ``r_star_rad2``).
     """
 
@@ -353,7 +354,7 @@ class EstimationSpec(Record):
     mass_lowpass_tau_s: Positive = 0.5
     mass_average_last_s: Positive = 10.0
     estimator: str = "fgdf"
-    kf_q_rad2_s4: Positive = 1e-4
+    kf_q_rad2_s4: Positive = DEFAULT_Q_RAD2_S4
     kf_r_rad2: Positive | None = None
 
     @model_validator(mode="after")
