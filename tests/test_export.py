@@ -24,6 +24,7 @@ from slungload.model.export import (
     paper_form,
 )
 from slungload.model.pointmass import pointmass_model
+from slungload.output_dir import MARKER
 from slungload.params import ParameterError
 
 N_POINTS = 12
@@ -86,7 +87,7 @@ def test_casadi_round_trip(exported, points):
     out, files = exported["casadi"]
     names = sorted(f.name for f in files)
     assert names == ["C_mu.casadi", "G.casadi", "M.casadi", "README.txt"]
-    assert sorted(f.name for f in out.iterdir()) == names
+    assert sorted(f.name for f in out.iterdir()) == sorted([*names, MARKER])
     readme = (out / "README.txt").read_text()
     assert "casadi.Function.load" in readme and "lambda" in readme and "NED" in readme
     for name, fn in _functions().items():
@@ -157,7 +158,8 @@ def test_printed_paper_form_matches_casadi(points):
 
 def test_latex_document(exported):
     out, files = exported["latex"]
-    assert [f.name for f in files] == ["pointmass_model.tex"]
+    assert [f.name for f in files] == ["pointmass_model.tex", "README.txt"]
+    assert "pointmass_model.tex" in (out / "README.txt").read_text()  # as the README says
     tex = files[0].read_text()
     assert tex.startswith(r"\documentclass")
     assert tex.count(r"\begin{document}") == 1 and tex.rstrip().endswith(r"\end{document}")
@@ -198,15 +200,29 @@ def test_failure_leaves_no_partial_results(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []  # the temporary directory is gone too
 
 
-def test_existing_directory_keeps_other_files(tmp_path):
+def test_existing_directory_of_the_user_is_refused(tmp_path):
+    # a directory slungload did not write is never replaced or merged into, even with
+    # overwrite: the user's files survive and nothing is written
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    (out / "G.casadi").write_text("stale")
-    files = export_model("CasADi", str(out))
+    for overwrite in (False, True):
+        with pytest.raises(ParameterError, match="did not write"):
+            export_model("CasADi", str(out), overwrite=overwrite)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
     assert (out / "notes.txt").read_text() == "keep me"
-    assert ca.Function.load(str(out / "G.casadi")).name() == "G"
-    assert all(f.parent == out for f in files)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_earlier_export_is_replaced_only_with_overwrite(tmp_path):
+    out = tmp_path / "out"
+    export_model("latex", out)
+    with pytest.raises(ParameterError, match="--overwrite"):
+        export_model("casadi", out)
+    assert (out / "pointmass_model.tex").is_file()
+    files = export_model("casadi", out, overwrite=True)
+    names = {p.name for p in out.iterdir()} - {".slungload-results.json"}
+    assert names == {f.name for f in files}  # the old export is gone, not merged
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 

@@ -140,10 +140,9 @@ def test_an_exception_during_a_case_leaves_no_report(tmp_path):
     with pytest.raises(RuntimeError, match="boom"):
         rp.reproduce(tmp_path, runner=runner, cases=("case1", "case2"),
                      run_options={"duration_s": 1.0})  # fmt: skip
-    assert not (tmp_path / "report.md").exists()
-    assert not list(tmp_path.glob("*report*"))
-    assert not (tmp_path / "case2").exists()
-    assert (tmp_path / "case1" / "summary.json").is_file()  # the finished case stays
+    # the reproduction is one results directory, written whole or not at all: the
+    # finished case1 does not stay behind as a half-written reproduction
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_case_figures_direct_call_skips_all_nan_series(tmp_path):

@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, default=None, metavar="S",
                      help="simulated seconds (default: the scenario's)")
     run.add_argument("--out", metavar="DIR", help="write the results directory here")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace earlier slungload results at --out (never other files)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
 
     tune = sub.add_parser("tune-fgdf", help="tune the FGDF's fading factor (DESIGN sec. 4)",
@@ -103,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--betas", type=float, nargs="+", default=None, metavar="BETA")
     tune.add_argument("--seed", type=int, default=None)
     tune.add_argument("--plot", metavar="PNG", help="write the R~(beta) plot here")
+    tune.add_argument("--overwrite", action="store_true",
+                      help="replace an existing file at --plot")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
     cmp_ = sub.add_parser("compare", help="compare payload controllers over seeds",
@@ -114,6 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 (default 1)")
     cmp_.add_argument("--duration", type=float, default=None, metavar="S")
     cmp_.add_argument("--out", metavar="DIR", help="write comparison.json/.md and plots")
+    cmp_.add_argument("--overwrite", action="store_true",
+                      help="replace earlier slungload results at --out (never other files)")
     cmp_.add_argument("--json", action="store_true", help="print one JSON object")
 
     from slungload.analysis.campaign import add_campaign_arguments
@@ -131,12 +137,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output directory (default ./reproduction)")
     rep.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
                      help="where a_PC enters (default: Eq. 43 as printed)")
+    rep.add_argument("--overwrite", action="store_true",
+                     help="replace earlier slungload results at --out (never other files)")
 
     model = sub.add_parser("model", help="the symbolic model")
     model_sub = model.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
     export = model_sub.add_parser("export", help="write M, C*mu and G as LaTeX, C or CasADi")
     export.add_argument("--format", required=True, choices=("latex", "c", "casadi"))
     export.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    export.add_argument("--overwrite", action="store_true",
+                        help="replace earlier slungload results at --out (never other files)")
     return parser
 
 
@@ -269,9 +279,12 @@ RUN_KEYS = ("t_m_s", "t_m_window_start_s", "I_zeta_deg_s", "zeta_av_deg", "E_pro
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from slungload.analysis.plots import case_figures
+    from slungload.output_dir import check_dir
     from slungload.sim.results import run_and_save
     from slungload.sim.scenario import load_scenario
 
+    if args.out is not None:
+        check_dir(args.out, "run", overwrite=args.overwrite)
     scenario = load_scenario(args.scenario)
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration = {args.duration!r}: must be > 0 s")
@@ -286,7 +299,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     pcs = modes[choice] if choice else [scenario.payload_control.enabled]
     runs = run_and_save(scenario, pcs, seed=args.seed, duration_s=args.duration,
                         pc_law=args.pc_law, out=args.out, figures=case_figures,
-                        progress=sys.stderr.isatty() and not args.json)  # fmt: skip
+                        progress=sys.stderr.isatty() and not args.json,
+                        overwrite=args.overwrite)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
     if args.json:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
@@ -334,7 +348,7 @@ def _run_mpc(args: argparse.Namespace, scenario) -> int:
         from slungload.analysis.plots import case_figures
         from slungload.sim.results import write_results
 
-        write_results([result], args.out, figures=case_figures)
+        write_results([result], args.out, figures=case_figures, overwrite=args.overwrite)
     if args.json:
         print(json.dumps({"scenario": scenario.name, "controller": "mpc",
                           "runs": {"mpc": ind}, "mpc": summary}))  # fmt: skip
@@ -350,8 +364,11 @@ def _run_mpc(args: argparse.Namespace, scenario) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from slungload.analysis.fgdf_tuning import DEFAULT_BETAS, plot_tuning, tune_fgdf
+    from slungload.output_dir import check_file, output_file
     from slungload.sim.scenario import load_scenario
 
+    if args.plot is not None:
+        check_file(args.plot, overwrite=args.overwrite)
     scenario = load_scenario(args.scenario)
     if scenario.estimation.payload_mass_kg is None:
         raise ParameterError(f"scenario {scenario.name!r} has no filter model "
@@ -361,8 +378,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             raise ParameterError(f"--betas: beta = {b!r}: must be in (0, 1]")
     result = tune_fgdf(scenario, sorted(args.betas) if args.betas else DEFAULT_BETAS,
                        seed=args.seed)  # fmt: skip
-    if args.plot:
-        plot_tuning(result, args.plot)
+    if args.plot is not None:
+        with output_file(args.plot, overwrite=args.overwrite) as tmp:
+            plot_tuning(result, tmp)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary, default=lambda x: None))
@@ -377,7 +395,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     result = compare(args.scenarios, controllers, args.seeds, out=args.out,
-                     duration_s=args.duration)  # fmt: skip
+                     duration_s=args.duration, overwrite=args.overwrite)  # fmt: skip
     if args.json:
         print(json.dumps(result.to_json(), default=lambda x: None))
         return 0
@@ -394,7 +412,8 @@ def _campaign(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from slungload.analysis.reproduce import reproduce
 
-    report = reproduce(args.out, run_options={"pc_law": args.pc_law})
+    report = reproduce(args.out, run_options={"pc_law": args.pc_law},
+                       overwrite=args.overwrite)  # fmt: skip
     print(report)
     return 0
 
@@ -402,7 +421,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_model(args: argparse.Namespace) -> int:
     from slungload.model.export import export_model
 
-    for path in export_model(args.format, args.out):
+    for path in export_model(args.format, args.out, overwrite=args.overwrite):
         print(path)
     return 0
 

@@ -1263,8 +1263,41 @@ def run_campaign(file: str | Path | Mapping[str, Any] | CampaignSpec, *,
         raise ParameterError(f"workers = {workers!r}: must be a whole number >= 1")
     if scheduler == "inline" and workers not in (None, 1):
         raise ParameterError(f"workers = {workers!r}: the inline scheduler runs one at a time")
-    out = Path(out) if out is not None else Path("campaigns") / spec.name
-    out.mkdir(parents=True, exist_ok=True)
+    from slungload.output_dir import MARKER, is_marked, open_dir, remove_created
+
+    out = _campaign_out(out if out is not None else Path("campaigns") / spec.name, spec)
+    fresh = not is_marked(out)
+    created = open_dir(out, "campaign", campaign=spec.name)
+    try:
+        return _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed,
+                            on_result, flush_every_s)  # fmt: skip
+    except BaseException:
+        if fresh and not _RunStore(out / "runs").parts():  # nothing stored: leave no trace
+            remove_created(created)
+            for name in (MARKER, "campaign.toml", "plan.parquet", "runs"):
+                with contextlib.suppress(OSError):
+                    (out / name).rmdir() if name == "runs" else (out / name).unlink()
+        raise
+
+
+def _campaign_out(out: str | Path, spec: CampaignSpec) -> Path:
+    """The checked results directory: new, empty, or this campaign's own (resumed)."""
+    from slungload.output_dir import OutputPathError, check_dir, read_marker
+
+    path = check_dir(out, "campaign", resume=True)
+    found = read_marker(path)
+    if found is not None and found.get("kind") != "campaign":
+        raise OutputPathError(f"--out = {str(out)!r}: holds slungload {found.get('kind')} "
+                              "results, not a campaign's; name another directory")
+    if found is not None and found.get("campaign", spec.name) != spec.name:
+        raise OutputPathError(f"--out = {str(out)!r}: holds campaign "
+                              f"{found.get('campaign')!r}, not {spec.name!r}; name another "
+                              "directory")  # fmt: skip
+    return path
+
+
+def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, on_result,
+                 flush_every_s) -> CampaignResult:  # fmt: skip
     tasks = spec.plan()
     schema = _schema(spec, tasks)
     _write_text(out / "campaign.toml", spec.to_toml())

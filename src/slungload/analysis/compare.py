@@ -13,14 +13,13 @@ plain-Python plug-in: slower). All use the paper's law of where a_PC enters (Eq.
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from slungload.control.payload_mpc import make_payload_controller
+from slungload.jsonout import json_text
 from slungload.params import ParameterError
 
 __all__ = ["CONTROLLERS", "Comparison", "compare", "run_with_controller"]
@@ -120,10 +119,15 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
-            duration_s=None) -> Comparison:  # fmt: skip
+            duration_s=None, overwrite: bool = False) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
-    0 .. seeds-1 (see the module docstring)."""
+    0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
+    atomically; ``overwrite`` replaces earlier slungload results there."""
+    from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
+
+    if out is not None:
+        check_dir(out, "compare", overwrite=overwrite)
 
     if seeds < 1:
         raise ParameterError(f"seeds = {seeds!r}: must be >= 1")
@@ -152,14 +156,12 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                "max": float(t.max())}  # fmt: skip
     comparison = Comparison(rows, _aggregate(rows), mpc)
     if out is not None:
-        poles = _pole_section(list(first_runs), scenarios, Path(out))
-        d = Path(out)
-        d.mkdir(parents=True, exist_ok=True)
-        (d / "comparison.json").write_text(json.dumps(comparison.to_json(), indent=2,
-                                                      default=_json_default))  # fmt: skip
-        (d / "comparison.md").write_text(comparison.markdown() + poles)
-        for name, runs in first_runs.items():
-            _overlay(name, runs, d)
+        with results_dir(out, "compare", overwrite=overwrite) as d:
+            poles = _pole_section(list(first_runs), scenarios, d)
+            (d / "comparison.json").write_text(json_text(comparison.to_json(), indent=2))
+            (d / "comparison.md").write_text(comparison.markdown() + poles)
+            for name, runs in first_runs.items():
+                _overlay(name, runs, d)
     return comparison
 
 
@@ -190,8 +192,3 @@ def _pole_section(names, specs, directory: Path) -> str:
                          f"{m.damping:.3f} | {m.frequency_rad_s:.3f} |")
     return "\n".join(lines) + "\n"
 
-
-def _json_default(x):
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    raise TypeError(f"not JSON serialisable: {x!r}")

@@ -650,7 +650,7 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
               run_options: Mapping | None = None,
               explanations: Mapping[str, str] | None = None,
               figures: Callable | None = case_figures,
-              closed_loop: bool = True) -> Path:  # fmt: skip
+              closed_loop: bool = True, overwrite: bool = False) -> Path:  # fmt: skip
     """Run the paper's cases, write their results and ``out_dir/report.md``; return its path.
 
     Parameters
@@ -669,10 +669,11 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
     closed_loop : append the linearised closed loop's swing modes behind the tuning
         (:func:`closed_loop_section`, about 20 s).
 
-    An exception in any case propagates; the results directories already written stay
-    (each is complete), and ``report.md`` is not written (a previous one is left as is).
+    ``out_dir`` is checked first and written atomically (:mod:`slungload.output_dir`): an
+    exception leaves it as it was; ``overwrite`` replaces earlier slungload results there.
     """
     from slungload.model.linear import linearize
+    from slungload.output_dir import check_dir, results_dir
     from slungload.params import Formation, PointMassParams
     from slungload.sim.results import write_results
     from slungload.sim.runner import run_scenario
@@ -680,26 +681,24 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
 
     runner = runner or run_scenario
     opts = dict(run_options or {})
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    final = check_dir(out_dir, "reproduce", overwrite=overwrite)
+    scenarios = {_case_dir_name(case): load_scenario(case) for case in cases}
     results: dict[str, list] = {}
     figs: dict[str, list[str]] = {}
-    for case in cases:
-        scenario = load_scenario(case)
-        name = _case_dir_name(case)
-        pcs = [False, True] if scenario.estimation.payload_mass_kg is not None else [False]
-        runs = [runner(scenario, pc, **opts) for pc in pcs]
-        case_dir = write_results(runs, out / name, figures=figures)
-        pngs = {p.name for p in case_dir.glob("*.png")}
-        ordered = [f for f in FIGURE_FILES if f in pngs] + sorted(pngs - set(FIGURE_FILES))
-        results[name] = runs
-        figs[name] = [f"{name}/{f}" for f in ordered]
-    lin = linearize(PointMassParams(payload_mass_kg=99.76), Formation(), 0.01)
-    text = report_markdown(results, linearization_dict(lin),
-                           EXPLANATIONS if explanations is None else explanations, figs,
-                           run_options=opts)  # fmt: skip
-    if closed_loop:
-        text += "\n" + closed_loop_section(opts.get("gains"))
-    report = out / "report.md"
-    _write_atomic(report, text)
-    return report
+    with results_dir(out_dir, "reproduce", overwrite=overwrite) as out:
+        for name, scenario in scenarios.items():
+            pcs = [False, True] if scenario.estimation.payload_mass_kg is not None else [False]
+            runs = [runner(scenario, pc, **opts) for pc in pcs]
+            case_dir = write_results(runs, out / name, figures=figures)
+            pngs = {p.name for p in case_dir.glob("*.png")}
+            ordered = [f for f in FIGURE_FILES if f in pngs] + sorted(pngs - set(FIGURE_FILES))
+            results[name] = runs
+            figs[name] = [f"{name}/{f}" for f in ordered]
+        lin = linearize(PointMassParams(payload_mass_kg=99.76), Formation(), 0.01)
+        text = report_markdown(results, linearization_dict(lin),
+                               EXPLANATIONS if explanations is None else explanations, figs,
+                               run_options=opts)  # fmt: skip
+        if closed_loop:
+            text += "\n" + closed_loop_section(opts.get("gains"))
+        _write_atomic(out / "report.md", text)
+    return final / "report.md"

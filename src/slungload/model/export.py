@@ -16,21 +16,20 @@ writes the exact ones of :mod:`slungload.model.pointmass` in three forms:
     ||l|| = sqrt(L^2 - gamma^2/4) (Eq. 8, written ell) are named, and sympy's ``cse``
     names the remaining common subexpressions w_1, w_2, ... (:func:`paper_form`).
 
-The ``casadi`` and ``c`` exports include a ``README.txt`` on inputs, outputs, ordering
+Every export includes a ``README.txt`` on inputs, outputs, ordering
 and units. Every input and output is in SI units, positions in the Earth NED frame:
 lambda = [r1 (m), r2 (m), zeta (rad)], mu = [v1 (m/s), v2 (m/s), zeta_dot (rad/s)],
 p = [m (kg), m_l (kg), L (m), g (m/s^2), d (N m s/rad)]; d does not enter M, C mu or G.
 
-Files are written to a temporary directory beside ``out_dir`` and moved into place only
-once all of them are complete.
+Files are written to a temporary directory beside ``out_dir``, which is marked as
+slungload's results and moved into place only once all of them are complete
+(:mod:`slungload.output_dir`: a directory slungload did not write is never replaced).
 """
 
 from __future__ import annotations
 
 import functools
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -582,7 +581,14 @@ Output units
 Domain: beta = |(r1 - r2) horizontal| > 0 (vehicles not vertically above each other),
 |r1 - r2| < 2 L, |zeta| < pi/2 (M is singular at zeta = +-pi/2, Remark 1).
 """
-    if fmt == "casadi":
+    if fmt == "latex":
+        body = f"""
+Files
+  {_BASENAME}.tex   a standalone LaTeX document: every entry of M, C mu and G in the
+                      paper's symbols (gamma = r1 - r2, beta, ell and the common
+                      subexpressions w_1, w_2, ... named); compile with pdflatex.
+"""
+    elif fmt == "casadi":
         body = """
 Files
   M.casadi, C_mu.casadi, G.casadi   CasADi Functions serialised with Function.save
@@ -644,7 +650,8 @@ def _write_c(tmp: Path) -> list[str]:
 
 def _write_latex(tmp: Path) -> list[str]:
     (tmp / f"{_BASENAME}.tex").write_text(latex_document())
-    return [f"{_BASENAME}.tex"]
+    (tmp / "README.txt").write_text(_readme("latex"))
+    return [f"{_BASENAME}.tex", "README.txt"]
 
 
 _WRITERS: dict[str, Callable[[Path], list[str]]] = {
@@ -654,31 +661,24 @@ _WRITERS: dict[str, Callable[[Path], list[str]]] = {
 }
 
 
-def export_model(fmt: str, out_dir: str | Path) -> list[Path]:
+def export_model(fmt: str, out_dir: str | Path, *, overwrite: bool = False) -> list[Path]:
     """Write M, C mu and G of the point-mass model to ``out_dir`` in format ``fmt``.
 
     ``fmt`` (case-insensitive) is ``"casadi"`` (``M.casadi``, ``C_mu.casadi``,
-    ``G.casadi``, ``README.txt``), ``"c"`` (``pointmass_model.c``, ``pointmass_model.h``,
-    ``README.txt``) or ``"latex"`` (``pointmass_model.tex``). ``out_dir`` is created if
-    missing; existing files of the same names are replaced, others are left alone. The
-    files are written to a temporary directory beside ``out_dir`` first, so a failure
-    leaves ``out_dir`` untouched.
-    Returns the paths written. Raises :class:`ParameterError` for an unknown format.
+    ``G.casadi``), ``"c"`` (``pointmass_model.c``, ``pointmass_model.h``) or ``"latex"``
+    (``pointmass_model.tex``), each with ``README.txt``. ``out_dir`` must be new or empty,
+    or hold earlier slungload results and ``overwrite`` be given; it is written whole
+    into a temporary directory beside it and renamed into place, so a failure leaves it
+    untouched. Returns the paths written. Raises :class:`ParameterError` for an unknown
+    format or an output directory that may not be written.
     """
+    from slungload.output_dir import check_dir, results_dir
+
     key = fmt.strip().lower() if isinstance(fmt, str) else None
     if key not in _WRITERS:
         allowed = ", ".join(repr(f) for f in FORMATS)
         raise ParameterError(f"format = {fmt!r}: must be one of {allowed}")
-    out = Path(os.path.abspath(Path(out_dir).expanduser()))
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"out_dir = {str(out)!r}: exists and is not a directory")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-", dir=out.parent))
-    try:
+    out = check_dir(out_dir, "model-export", overwrite=overwrite)
+    with results_dir(out, "model-export", overwrite=overwrite) as tmp:
         names = _WRITERS[key](tmp)
-        out.mkdir(exist_ok=True)
-        for name in names:
-            os.replace(tmp / name, out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return [out / name for name in names]

@@ -2,21 +2,21 @@
 
 A results directory holds ``summary.json`` (indicators, versions, seed, scenario hash),
 ``scenario.toml`` as run, one ``series-pc-on.npz`` / ``series-pc-off.npz`` per run, and
-the figures. It is written into a temporary directory beside the target and renamed into
-place when complete, so an interrupted run never leaves half-written results.
+the figures, and the manifest of :mod:`slungload.output_dir`. It is written into a
+temporary directory beside the target and renamed into place when complete, so an
+interrupted run never leaves half-written results; an existing directory is replaced only
+if slungload wrote it and ``overwrite`` is given.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
+from slungload.jsonout import json_text
+from slungload.output_dir import check_dir, results_dir
 from slungload.sim.runner import RunResult, run_scenario
 from slungload.sim.scenario import Scenario
 
@@ -33,13 +33,12 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def write_results(runs: list[RunResult], out: str | Path, figures=None) -> Path:
+def write_results(runs: list[RunResult], out: str | Path, figures=None, *,
+                  overwrite: bool = False) -> Path:  # fmt: skip
     """Write ``runs`` (of one scenario) to ``out`` atomically; ``figures`` is an optional
-    callable(runs, directory) that draws PNGs into the directory."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
-    try:
+    callable(runs, directory) that draws PNGs into the directory. ``overwrite``: replace
+    earlier slungload results there (never a directory slungload did not write)."""
+    with results_dir(out, "run", overwrite=overwrite) as tmp:
         scenario = runs[0].scenario
         scenario.to_toml(tmp / "scenario.toml")
         summary = {"scenario": scenario.name, "scenario_hash": scenario.scenario_hash(),
@@ -48,23 +47,19 @@ def write_results(runs: list[RunResult], out: str | Path, figures=None) -> Path:
             key = "on" if r.payload_control else "off"
             np.savez_compressed(tmp / f"series-pc-{key}.npz", **r.series)
             summary["runs"][key] = {**r.summary, "mass_estimate_kg": r.mass_estimate_kg}
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
+        (tmp / "summary.json").write_text(json_text(summary, indent=2))
         if figures is not None:
             figures(runs, tmp)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return Path(out)
 
 
 def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
                  duration_s=None, pc_law="paper", out=None, progress=False,
-                 figures=None) -> list[RunResult]:  # fmt: skip
-    """Run the scenario once per entry of ``payload_control``; write ``out`` if given.
-    ``progress``: show a tqdm bar of simulated time."""
+                 figures=None, overwrite=False) -> list[RunResult]:  # fmt: skip
+    """Run the scenario once per entry of ``payload_control``; write ``out`` if given
+    (checked before running). ``progress``: show a tqdm bar of simulated time."""
+    if out is not None:
+        check_dir(out, "run", overwrite=overwrite)
     runs = []
     for pc in payload_control:
         bar = None
@@ -83,5 +78,5 @@ def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
         if bar is not None:
             bar.close()
     if out is not None:
-        write_results(runs, out, figures)
+        write_results(runs, out, figures, overwrite=overwrite)
     return runs
