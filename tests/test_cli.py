@@ -54,16 +54,16 @@ def test_linearize_options(capsys):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["linearize", "--payload-mass", "-1"], "payload_mass_kg = -1.0"),
-        (["linearize", "--cable-length", "0"], "cable_length_m = 0.0"),
-        (["linearize", "--vehicle-mass", "nan"], "vehicle_mass_kg = nan"),
+        (["linearize", "--payload-mass", "-1"], "--payload-mass = -1: must be a finite number in [0.01, 10000] kg"),
+        (["linearize", "--cable-length", "0"], "--cable-length = 0: must be a finite number in [0.1, 1000] m"),
+        (["linearize", "--vehicle-mass", "nan"], "--vehicle-mass = nan: must be a finite number"),
         (["linearize", "--gamma-bar", "0", "40", "0"], "below 2 L = 30 m"),
         (["linearize", "--gamma-bar", "0", "10", "1"], "horizontal"),
-        (["linearize", "--gamma-bar", "0", "0", "0"], "|gamma_bar| > 0"),
-        (["linearize", "--dt", "0"], "dt_s = 0.0"),
-        (["linearize", "--dt", "x"], "invalid float value: 'x'"),
+        (["linearize", "--gamma-bar", "0", "0", "0"], "|gamma_bar| >= 0.01 m"),
+        (["linearize", "--dt", "0"], "--dt = 0: must be a finite number in [0.0001, 10] s"),
+        (["linearize", "--dt", "x"], "--dt = 'x': must be a finite number"),
         (["mass", "--gamma-bar", "0", "10", "0", "--attitude", "95", "0",
-          "--disturbance", "0", "0", "0"], "phi = 95.0 deg"),
+          "--disturbance", "0", "0", "0"], "--attitude = 95: must be a finite number in (-90, 90) deg"),
         (["mass", "--gamma-bar", "0", "10", "0", "--attitude", "8", "0",
           "--disturbance", "0", "0", "0", "--attitude2", "8", "0"], "--disturbance2"),
         (["model", "export", "--format", "pdf", "--out", "x"], "invalid choice: 'pdf'"),
@@ -129,7 +129,7 @@ def test_run_json_and_table(capsys, tmp_path):
             assert key in r
         assert r["completed"] is False and r["mass_estimate_kg"] is None
     out_dir = tmp_path / "res"
-    code, out, _ = run(capsys, "run", "case1", "--duration", "2", "--out", str(out_dir))
+    code, out, _ = run(capsys, "run", "case1", "--duration", "10", "--out", str(out_dir))
     assert code == 0 and "without PC" in out
     assert (out_dir / "summary.json").is_file() and (out_dir / "series-pc-off.npz").is_file()
     assert (out_dir / "swing.png").is_file() and (out_dir / "formation_error.png").is_file()
@@ -137,8 +137,8 @@ def test_run_json_and_table(capsys, tmp_path):
 
 @pytest.mark.parametrize("argv, needle", [
     (["run", "nosuch"], "neither a packaged case"),
-    (["run", "case2", "--duration", "-1"], "--duration = -1.0"),
-    (["run", "case1", "--pc", "on", "--duration", "1"], "payload control needs"),
+    (["run", "case2", "--duration", "-1"], "--duration = -1: must be a finite number"),
+    (["run", "case1", "--pc", "on", "--duration", "10"], "payload control needs"),
 ])  # fmt: skip
 def test_run_bad_input(capsys, argv, needle):
     code = main(argv)

@@ -60,7 +60,7 @@ def test_bad_values_name_field_value_and_range(make, field, value):
 def test_formation_must_be_horizontal_and_apart():
     with pytest.raises(ParameterError, match=r"horizontal.*gamma_z must be 0, got 0.5"):
         Formation(gamma_bar_m=(0.0, 10.0, 0.5))
-    with pytest.raises(ParameterError, match=r"\|gamma_bar\| > 0"):
+    with pytest.raises(ParameterError, match=r"\|gamma_bar\| >= 0.01 m"):
         Formation(gamma_bar_m=(0.0, 0.0, 0.0))
 
 

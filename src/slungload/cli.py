@@ -6,14 +6,24 @@ Bad input exits with status 2 and one line naming the problem, without a traceba
 from __future__ import annotations
 
 import argparse
-import json
+import math
+import re
 import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
 
+from slungload.jsonout import json_text
+from slungload.limits import LIMITS
 from slungload.model.simulator import SimulationDiverged
-from slungload.params import Formation, ParameterError, PointMassParams, SamplingParams
+from slungload.params import (
+    Formation,
+    ParameterError,
+    PointMassParams,
+    SamplingParams,
+    check_formation_fits,
+)
 
 __all__ = ["main", "build_parser"]
 
@@ -24,18 +34,19 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line and exits 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse API
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        message = re.sub(r"^argument ([^:]+): = ", r"\1 = ", message)  # a Limit's message
+        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
 
 
 def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | None) -> None:
     if payload_default is not None:
-        p.add_argument("--payload-mass", type=float, default=payload_default, metavar="ML",
-                       help=f"payload mass m_l, kg (default {payload_default})")
-    p.add_argument("--cable-length", type=float, default=15.0, metavar="L",
+        p.add_argument("--payload-mass", type=LIMITS["--payload-mass"], default=payload_default,
+                       metavar="ML", help=f"payload mass m_l, kg (default {payload_default})")
+    p.add_argument("--cable-length", type=LIMITS["--cable-length"], default=15.0, metavar="L",
                    help="cable length L, m (default 15)")
-    p.add_argument("--vehicle-mass", type=float, default=70.0, metavar="M",
+    p.add_argument("--vehicle-mass", type=LIMITS["--vehicle-mass"], default=70.0, metavar="M",
                    help="vehicle mass m, kg (default 70)")
-    p.add_argument("--g", type=float, default=9.80665, metavar="G",
+    p.add_argument("--g", type=LIMITS["--g"], default=9.80665, metavar="G",
                    help="gravity g, m/s^2 (default 9.80665)")
 
 
@@ -48,31 +59,33 @@ def build_parser() -> argparse.ArgumentParser:
     lin = sub.add_parser("linearize", help="linearise the point-mass model about hover",
                          description="Exact linearisation about hover (Sec. 3.1, Eqs. 50-53). "
                          "Defaults are the paper's Case 2.")
-    lin.add_argument("--gamma-bar", type=float, nargs=3, default=[0.0, 10.0, 0.0],
+    lin.add_argument("--gamma-bar", type=LIMITS["--gamma-bar"], nargs=3, default=[0.0, 10.0, 0.0],
                      metavar=("GX", "GY", "GZ"), help="r1 - r2 at hover, NED m (default 0 10 0)")
     _add_pointmass_args(lin, PAPER_CASE2_PAYLOAD_KG)
-    lin.add_argument("--drag", type=float, default=0.0, metavar="D",
+    lin.add_argument("--drag", type=LIMITS["--drag"], default=0.0, metavar="D",
                      help="payload swing damping d, N m s/rad (default 0)")
-    lin.add_argument("--dt", type=float, default=0.01, help="sample time of Phi, Psi, s")
+    lin.add_argument("--dt", type=LIMITS["--dt"], default=0.01, help="sample time of Phi, Psi, s")
     lin.add_argument("--json", action="store_true", help="print one JSON object")
 
     mass = sub.add_parser("mass", help="payload mass from hover attitudes (Theorem 1)",
                           description="Payload mass from the hover attitude and disturbance "
                           "force of one vehicle, or of both (then the physical root is "
                           "picked by agreement).")
-    mass.add_argument("--gamma-bar", type=float, nargs=3, required=True,
+    mass.add_argument("--gamma-bar", type=LIMITS["--gamma-bar"], nargs=3, required=True,
                       metavar=("GX", "GY", "GZ"), help="r1 - r2 at hover, NED m")
-    mass.add_argument("--attitude", type=float, nargs=2, required=True,
+    mass.add_argument("--attitude", type=LIMITS["--attitude"], nargs=2, required=True,
                       metavar=("PHI_DEG", "THETA_DEG"), help="hover roll and pitch, deg")
-    mass.add_argument("--disturbance", type=float, nargs=3, required=True,
+    mass.add_argument("--disturbance", type=LIMITS["--disturbance"], nargs=3, required=True,
                       metavar=("FX", "FY", "FZ"), help="disturbance force f_d, NED N")
     mass.add_argument("--vehicle", type=int, choices=(1, 2), default=None,
                       help="which vehicle --attitude/--disturbance belong to (default 1)")
-    mass.add_argument("--attitude2", type=float, nargs=2, metavar=("PHI_DEG", "THETA_DEG"),
+    mass.add_argument("--attitude2", type=LIMITS["--attitude2"], nargs=2,
+                      metavar=("PHI_DEG", "THETA_DEG"),
                       help="vehicle 2's hover roll and pitch, deg (two-vehicle form)")
-    mass.add_argument("--disturbance2", type=float, nargs=3, metavar=("FX", "FY", "FZ"),
+    mass.add_argument("--disturbance2", type=LIMITS["--disturbance2"], nargs=3,
+                      metavar=("FX", "FY", "FZ"),
                       help="vehicle 2's disturbance force, NED N (two-vehicle form)")
-    mass.add_argument("--rel-tol", type=float, default=0.02,
+    mass.add_argument("--rel-tol", type=LIMITS["--rel-tol"], default=0.02,
                       help="relative agreement the two vehicles' roots need (default 0.02)")
     _add_pointmass_args(mass, None)
     mass.add_argument("--json", action="store_true", help="print one JSON object")
@@ -89,8 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
                      "generator (default paper)")
-    run.add_argument("--seed", type=int, default=None, help="noise seed (default: scenario's)")
-    run.add_argument("--duration", type=float, default=None, metavar="S",
+    run.add_argument("--seed", type=LIMITS["--seed"], default=None,
+                     help="noise seed (default: scenario's)")
+    run.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                      help="simulated seconds (default: the scenario's)")
     run.add_argument("--out", metavar="DIR", help="write the results directory here")
     run.add_argument("--overwrite", action="store_true",
@@ -102,8 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")
     tune.add_argument("scenario", metavar="SCENARIO")
-    tune.add_argument("--betas", type=float, nargs="+", default=None, metavar="BETA")
-    tune.add_argument("--seed", type=int, default=None)
+    tune.add_argument("--betas", type=LIMITS["--betas"], nargs="+", default=None,
+                      metavar="BETA", help="fading factors to sweep, each in (0, 1]")
+    tune.add_argument("--seed", type=LIMITS["--seed"], default=None, help="noise seed")
     tune.add_argument("--plot", metavar="PNG", help="write the R~(beta) plot here")
     tune.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --plot")
@@ -113,10 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
                           description="Indicators (mean and spread over seeds) per "
                           "controller and scenario, overlay plots, MPC solve times.")
     cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    cmp_.add_argument("--controllers", default="off,pd,mpc",
-                      help="comma-separated, of off, pd, mpc (default all)")
-    cmp_.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 (default 1)")
-    cmp_.add_argument("--duration", type=float, default=None, metavar="S")
+    cmp_.add_argument("--controllers", default=None,
+                      help="comma-separated, of off, pd, mpc (default: each the scenario "
+                      "can run; payload control needs estimation.payload_mass_kg)")
+    cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1,
+                      help="seeds 0..N-1 (default 1)")
+    cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S")
     cmp_.add_argument("--out", metavar="DIR", help="write comparison.json/.md and plots")
     cmp_.add_argument("--overwrite", action="store_true",
                       help="replace earlier slungload results at --out (never other files)")
@@ -170,6 +187,7 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
         payload_drag_n_m_s_rad=args.drag,
     )
     formation = Formation(gamma_bar_m=tuple(args.gamma_bar))
+    check_formation_fits(formation, params.cable_length_m)
     dt = SamplingParams(dt_s=args.dt).dt_s
     result = analyse(linearize(params, formation, dt))
     lin = result.linear
@@ -195,7 +213,8 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
             "params": params.to_dict(),
             "formation": formation.to_dict(),
         }
-        print(json.dumps(out))
+        _require_finite({k: v for k, v in out.items() if not k.startswith("swing_")})
+        print(json_text(out))
         return 0
     p = params
     print(f"Hover of gamma_bar = {list(formation.gamma_bar_m)} m, m = {p.vehicle_mass_kg:g} kg, "
@@ -235,12 +254,9 @@ def _cmd_mass(args: argparse.Namespace) -> int:
         raise ParameterError("--vehicle 2 cannot be combined with --attitude2/--disturbance2")
     base = PointMassParams(vehicle_mass_kg=args.vehicle_mass, cable_length_m=args.cable_length,
                            g_m_s2=args.g)  # fmt: skip
-    Formation(gamma_bar_m=tuple(args.gamma_bar))  # validates the formation
+    check_formation_fits(Formation(gamma_bar_m=tuple(args.gamma_bar)), base.cable_length_m)
 
     def quadratic(vehicle: int, attitude, disturbance):
-        for name, angle in zip(("phi", "theta"), attitude, strict=True):
-            if not abs(angle) < 90.0:
-                raise ParameterError(f"attitude {name} = {angle!r} deg: must be in (-90, 90)")
         alpha = tilt_angle_rad(*np.radians(attitude))
         return mass_quadratic(vehicle, alpha, disturbance, args.gamma_bar,
                               base.cable_length_m, base.vehicle_mass_kg, base.g_m_s2)
@@ -260,8 +276,10 @@ def _cmd_mass(args: argparse.Namespace) -> int:
                           "roots_kg": list(q.roots), "paper_root_kg": q.paper_root}
                          for q in quads],
         }  # fmt: skip
-        print(json.dumps(out))
+        _require_finite({k: v for k, v in out.items() if k != "mass_kg"})
+        print(json_text(out))
         return 0
+    _require_finite([[q.a, q.b, q.c, *q.roots] for q in quads])
     for q in quads:
         roots = ", ".join(f"{r:.6g}" for r in q.roots) or "none (complex)"
         print(f"vehicle {q.vehicle}: a = {q.a:.6g}, b = {q.b:.6g}, c = {q.c:.6g}; "
@@ -285,9 +303,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_dir(args.out, "run", overwrite=args.overwrite)
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration = {args.duration!r}: must be > 0 s")
+    scenario = _with_duration(load_scenario(args.scenario), args.duration)
     pcs_default = scenario.payload_control
     wants_mpc = args.payload_controller == "mpc" or (
         args.payload_controller is None and args.pc is None and pcs_default.enabled
@@ -297,7 +313,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     modes = {"on": [True], "off": [False], "both": [False, True], "pd": [True]}
     choice = args.payload_controller or args.pc
     pcs = modes[choice] if choice else [scenario.payload_control.enabled]
-    runs = run_and_save(scenario, pcs, seed=args.seed, duration_s=args.duration,
+    runs = run_and_save(scenario, pcs, seed=args.seed,
                         pc_law=args.pc_law, out=args.out, figures=case_figures,
                         progress=sys.stderr.isatty() and not args.json,
                         overwrite=args.overwrite)  # fmt: skip
@@ -306,7 +322,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg} for k, r in table.items()}}
-        print(json.dumps(out))
+        print(json_text(out))
         return 0
     rows = [("t_m [s]", "t_m_s"), ("I_zeta(t_m) [deg s]", "I_zeta_deg_s"),
             ("zeta_av [deg]", "zeta_av_deg"), ("E_prop [kJ]", "E_prop_kJ"),
@@ -341,7 +357,7 @@ def _run_mpc(args: argparse.Namespace, scenario) -> int:
         raise ParameterError("--payload-controller mpc predicts with the paper's law: "
                              "use --pc-law paper")
     seed = scenario.seed if args.seed is None else args.seed
-    result, stats = run_with_controller(scenario, "mpc", seed, args.duration)
+    result, stats = run_with_controller(scenario, "mpc", seed)
     ind = {key: result.indicators.to_dict()[key] for key in RUN_KEYS}
     summary = stats.summary()
     if args.out:
@@ -350,8 +366,8 @@ def _run_mpc(args: argparse.Namespace, scenario) -> int:
 
         write_results([result], args.out, figures=case_figures, overwrite=args.overwrite)
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "controller": "mpc",
-                          "runs": {"mpc": ind}, "mpc": summary}))  # fmt: skip
+        print(json_text({"scenario": scenario.name, "controller": "mpc",
+                         "runs": {"mpc": ind}, "mpc": summary}))  # fmt: skip
         return 0
     print(f"scenario {scenario.name}, MPC payload controller")
     for key, value in ind.items():
@@ -373,9 +389,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if scenario.estimation.payload_mass_kg is None:
         raise ParameterError(f"scenario {scenario.name!r} has no filter model "
                              "(estimation.payload_mass_kg is not set)")
-    for b in args.betas or ():
-        if not 0 < b <= 1:
-            raise ParameterError(f"--betas: beta = {b!r}: must be in (0, 1]")
     result = tune_fgdf(scenario, sorted(args.betas) if args.betas else DEFAULT_BETAS,
                        seed=args.seed)  # fmt: skip
     if args.plot is not None:
@@ -383,7 +396,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             plot_tuning(result, tmp)
     summary = result.summary()
     if args.json:
-        print(json.dumps(summary, default=lambda x: None))
+        print(json_text(summary))
         return 0
     for key, value in summary.items():
         print(f"{key:<30} {value}")
@@ -391,13 +404,34 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from slungload.analysis.compare import compare
+    from slungload.analysis.compare import CONTROLLERS, compare
+    from slungload.output_dir import check_dir
+    from slungload.sim.scenario import load_scenario
 
-    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    result = compare(args.scenarios, controllers, args.seeds, out=args.out,
-                     duration_s=args.duration, overwrite=args.overwrite)  # fmt: skip
+    if args.out is not None:
+        check_dir(args.out, "compare", overwrite=args.overwrite)
+    scenarios = [_with_duration(load_scenario(s), args.duration) for s in args.scenarios]
+    if args.controllers is None:
+        filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
+        controllers = CONTROLLERS if filtered else ("off",)
+    else:
+        controllers = tuple(c.strip() for c in args.controllers.split(","))
+        for c in controllers:
+            if c not in CONTROLLERS:
+                raise ParameterError(f"--controllers = {args.controllers!r}: {c!r} is not one "
+                                     f"of {', '.join(CONTROLLERS)}")  # fmt: skip
+        if len(set(controllers)) != len(controllers):
+            raise ParameterError(f"--controllers = {args.controllers!r}: lists a controller "
+                                 "twice")  # fmt: skip
+        for sc in scenarios:
+            if sc.estimation.payload_mass_kg is None and set(controllers) - {"off"}:
+                raise ParameterError(f"--controllers = {args.controllers!r}: scenario "
+                                     f"{sc.name!r} has no filter model (estimation."
+                                     "payload_mass_kg is not set), so only 'off' can run")
+    result = compare(scenarios, controllers, args.seeds, out=args.out,
+                     overwrite=args.overwrite)  # fmt: skip
     if args.json:
-        print(json.dumps(result.to_json(), default=lambda x: None))
+        print(json_text(result.to_json()))
         return 0
     print(result.markdown(), end="")
     return 0
@@ -426,23 +460,83 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_duration(scenario, duration_s: float | None):
+    """``scenario`` with ``--duration`` applied, through the scenario's own checks."""
+    if duration_s is None:
+        return scenario
+    try:
+        return scenario.updated({"duration_s": duration_s})
+    except ParameterError as exc:
+        raise ParameterError(f"--duration = {duration_s:g} (scenario {scenario.name!r}): "
+                             f"{exc}") from None  # fmt: skip
+
+
+def _require_finite(values) -> None:
+    """Raise unless every number in ``values`` (nested lists and dicts) is finite."""
+    def finite(v) -> bool:
+        if isinstance(v, dict):
+            return all(finite(x) for x in v.values())
+        if isinstance(v, list | tuple):
+            return all(finite(x) for x in v)
+        return not isinstance(v, float) or math.isfinite(v)
+
+    if not finite(values):
+        raise ParameterError("the result is not finite for these inputs (outside the "
+                             "model's numeric range)")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _report(message: str) -> None:
+    print(f"slungload: {_one_line(message)}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line: exit 0 on success, 1 for a run that failed, 2 for bad input,
+    130 when interrupted; every failure is one line on stderr, never a traceback."""
+    from pydantic import ValidationError
+
+    from slungload.model.trim import TrimError
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already reported in one line
+        return exc.code if isinstance(exc.code, int) else 2
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign}
-    try:
-        return commands[args.command](args)
-    except ParameterError as exc:
-        print(f"slungload: error: {exc}", file=sys.stderr)
-        return 2
-    except SimulationDiverged as exc:
-        print(f"slungload: simulation diverged: {exc}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:  # output piped into e.g. `head`
-        sys.stderr.close()
-        return 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = commands[args.command](args)
+        except KeyboardInterrupt as exc:
+            _report(f"interrupted{f': {exc}' if str(exc) else ''}")
+            return 130
+        except (ParameterError, ValidationError) as exc:
+            _report(f"error: {exc}")
+            return 2
+        except SimulationDiverged as exc:
+            _report(f"simulation diverged: {exc}")
+            return 1
+        except TrimError as exc:  # the scenario asks for a hover that cannot be held
+            _report(f"error: the scenario cannot start: {exc}")
+            return 2
+        except BrokenPipeError:  # output piped into e.g. `head`
+            sys.stderr.close()
+            return 0
+        except OSError as exc:
+            where = f": {exc.filename}" if exc.filename else ""
+            _report(f"error: {exc.strerror or exc}{where}")
+            return 1
+        except Exception as exc:  # a failed run: one line, not a traceback
+            _report(f"error: {type(exc).__name__}: {exc}")
+            return 1
+    for w in caught:  # only after success: a failure is its one line
+        _report(f"warning: {w.message}")
+    return code
 
 
 if __name__ == "__main__":

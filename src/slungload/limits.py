@@ -12,7 +12,7 @@ import math
 import os
 from dataclasses import dataclass
 
-__all__ = ["Limit", "MAX_DURATION_S", "RUN_BYTES_PER_TICK", "CAMPAIGN_BYTES_PER_RUN",
+__all__ = ["LIMITS", "Limit", "MAX_DURATION_S", "RUN_BYTES_PER_TICK", "CAMPAIGN_BYTES_PER_RUN",
            "memory_budget_bytes", "memory_problem", "format_bytes"]  # fmt: skip
 
 MAX_DURATION_S = 86400.0
@@ -95,3 +95,25 @@ def memory_problem(need_bytes: float, what: str) -> str | None:
         return None
     return (f"{what} needs about {format_bytes(need_bytes)} of memory, more than the "
             f"{format_bytes(budget)} allowed (half of the memory free now)")
+
+
+LIMITS: dict[str, Limit] = {
+    "--gamma-bar": Limit(-1000.0, 1000.0, "m"),
+    "--payload-mass": Limit(0.01, 1e4, "kg"),
+    "--cable-length": Limit(0.1, 1000.0, "m"),
+    "--vehicle-mass": Limit(0.1, 1e4, "kg"),
+    "--g": Limit(0.1, 100.0, "m/s^2"),
+    "--drag": Limit(0.0, 1e6, "N m s/rad"),
+    "--dt": Limit(1e-4, 10.0, "s"),
+    "--attitude": Limit(-90.0, 90.0, "deg", lo_open=True, hi_open=True),
+    "--attitude2": Limit(-90.0, 90.0, "deg", lo_open=True, hi_open=True),
+    "--disturbance": Limit(-1e5, 1e5, "N"),
+    "--disturbance2": Limit(-1e5, 1e5, "N"),
+    "--rel-tol": Limit(0.0, 1.0, lo_open=True),
+    "--seed": Limit(0, 2**32 - 1, integer=True),
+    "--duration": Limit(0.0, MAX_DURATION_S, "s", lo_open=True),
+    "--betas": Limit(0.0, 1.0, lo_open=True),
+    "--seeds": Limit(1, 1000, integer=True),
+    "--workers": Limit(1, 1024, integer=True),
+}
+"""The stated range of every numeric option (the README's "Limits and exit codes")."""

@@ -32,6 +32,7 @@ __all__ = [
     "SamplingParams",
     "SystemParams",
     "load_params",
+    "read_toml",
     "check_formation_fits",
 ]
 
@@ -39,6 +40,8 @@ Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = tuple[Finite, Finite, Finite]
+MIN_SEPARATION_M = 0.01
+"""Smallest horizontal distance between the vehicles of a hover formation, m."""
 
 
 class ParameterError(ValueError):
@@ -61,9 +64,25 @@ def _issues(err: dict[str, Any]) -> list[tuple[str, str]]:
     msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
     if err.get("type") == "extra_forbidden":
         return [(loc, ": unknown field")]
+    if err.get("type") == "missing":
+        return [(loc, ": required field is missing")]
     if loc:
-        return [(loc, f" = {err.get('input')!r}: {msg}")]
+        return [(loc, f" = {_short(err.get('input'))}: {msg}")]
     return [("", f": {msg}")]
+
+
+def _short(value: Any) -> str:
+    """A value as an error message shows it: its repr if short, else what it is."""
+    if isinstance(value, BaseModel):
+        return f"a {type(value).__name__} record"
+    text = repr(value)
+    if len(text) <= 80:
+        return text
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list | tuple):
+        return f"a list of {len(value)}"
+    return text[:60] + "..."
 
 
 class Record(BaseModel):
@@ -94,12 +113,21 @@ class Record(BaseModel):
     @classmethod
     def from_toml(cls, path: str | Path) -> Self:
         """Read a record from a TOML file; unknown keys and bad values are errors."""
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{path}: not valid TOML ({exc})") from None
-        return cls(**data)
+        return cls(**read_toml(path))
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; an unreadable, non-UTF-8 or invalid file is a
+    ParameterError naming the path."""
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+        return tomllib.loads(text)
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot be read ({exc.strerror or exc})") from None
 
 
 class VehicleParams(Record):
@@ -266,10 +294,10 @@ class Formation(Record):
                 f"gamma_bar_m = {list(self.gamma_bar_m)}: the formation must be horizontal "
                 f"(gamma_z must be 0, got {gz})"
             )
-        if math.hypot(gx, gy) == 0.0:
+        if not math.hypot(gx, gy) >= MIN_SEPARATION_M:
             raise ValueError(
                 f"gamma_bar_m = {list(self.gamma_bar_m)}: the vehicles must be apart "
-                "(|gamma_bar| > 0)"
+                f"(|gamma_bar| >= {MIN_SEPARATION_M:g} m)"
             )
         return self
 

@@ -85,7 +85,7 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
-from slungload.params import Finite, ParameterError, Positive, Record, Vector3
+from slungload.params import Finite, ParameterError, Positive, Record, Vector3, read_toml
 from slungload.sim.scenario import Scenario, load_scenario
 
 __all__ = [
@@ -212,6 +212,13 @@ def _issue_error(path: str, value: Any, text: str) -> ParameterError:
 class _AxisOptions(Record):
     name: Annotated[str, Field(min_length=1, max_length=100)] | None = None
     direction: Vector3 | None = None
+
+    @model_validator(mode="after")
+    def _direction(self) -> _AxisOptions:
+        if self.direction is not None and not any(self.direction):
+            raise _issue_error("direction", self.direction, "must not be zero (it scales "
+                               "the values into a vector)")  # fmt: skip
+        return self
 
 
 class Uniform(_AxisOptions):
@@ -692,12 +699,14 @@ def load_campaign(source: str | Path | Mapping[str, Any],
             if not path.is_file():
                 raise ParameterError(f"campaign {str(source)!r}: neither a file nor a packaged "
                                      f"campaign ({', '.join(list_campaigns()) or 'none'})")
-            text = path.read_text(encoding="utf-8")
+            data = read_toml(path)
             base_dir = base_dir or path.parent
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{source}: not valid TOML ({exc})") from None
+            text = None
+        if text is not None:
+            try:
+                data = tomllib.loads(text)
+            except tomllib.TOMLDecodeError as exc:  # pragma: no cover - packaged data
+                raise ParameterError(f"{source}: not valid TOML ({exc})") from None
     if "campaign" not in data:
         raise ParameterError("campaign: missing: a campaign file needs a [campaign] table")
     table = _validate(_CampaignTable, data.pop("campaign"), "campaign")
@@ -724,6 +733,7 @@ def load_campaign(source: str | Path | Mapping[str, Any],
     for c in columns:
         if columns.count(c) > 1 or c in _RESERVED:
             raise _issue_error("campaign", c, "column name taken (give the axis a name)")
+    _check_plan_size(table, grid, base)
     if table.seeds is not None:
         seeds = table.seeds
     elif table.replicates is not None:
@@ -737,6 +747,32 @@ def load_campaign(source: str | Path | Mapping[str, Any],
                         _plain(table.model_dump(mode="json", exclude_none=True)))  # fmt: skip
     _check_controllers(spec)
     return spec
+
+
+def _check_plan_size(table: _CampaignTable, grid: tuple[GridAxis, ...], base: Scenario) -> None:
+    """Refuse, before allocating, a plan too large for memory, and run lengths the base
+    scenario rejects (every run would fail)."""
+    from slungload.limits import CAMPAIGN_BYTES_PER_RUN, memory_problem
+
+    n_seeds = (len(table.seeds) if table.seeds is not None
+               else table.replicates if table.replicates is not None else 1)  # fmt: skip
+    draws = table.random.draws if table.random else 1
+    n_runs = math.prod(len(a.values) for a in grid) * draws * len(table.controllers) * n_seeds
+    problem = memory_problem(n_runs * CAMPAIGN_BYTES_PER_RUN, f"a plan of {n_runs:.3g} runs")
+    if problem is not None:
+        field = ("campaign.replicates" if table.replicates is not None and table.replicates > 1
+                 else "campaign.random.draws" if draws > 1 else "campaign.grid")  # fmt: skip
+        raise _issue_error(field, table.replicates if field.endswith("replicates") else
+                           draws if field.endswith("draws") else n_runs, problem)
+    durations = [("campaign.run.duration_s", table.run.duration_s)]
+    for axis in grid:
+        if axis.path == "run.duration_s":
+            where = f'campaign.grid."{axis.path}".values'
+            durations += [(f"{where}.{k}", v) for k, v in enumerate(axis.values)]
+    for where, d in durations:
+        problem = None if d is None else base.run_length_problem(d)
+        if problem is not None:
+            raise _issue_error(where, d, f"{problem}: every run would fail")
 
 
 def _check_controllers(spec: CampaignSpec) -> None:
@@ -980,6 +1016,15 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def _check_address(address: str) -> None:
+    """Raise ParameterError unless ``address`` looks like a Dask scheduler address."""
+    import re
+
+    if not re.fullmatch(r"(tcp|tls|ucx|ws|wss)://[A-Za-z0-9.\-\[\]:_]+:\d{1,5}/?", address):
+        raise ParameterError(f"--scheduler = {address!r}: must be a scheduler address like "
+                             "tcp://HOST:PORT, or 'inline'")  # fmt: skip
+
+
 @contextlib.contextmanager
 def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     from distributed import Client, LocalCluster
@@ -989,8 +1034,10 @@ def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     if scheduler is not None:
         try:
             client = Client(scheduler)
-        except (OSError, TimeoutError) as exc:
-            raise ParameterError(f"scheduler {scheduler!r}: cannot connect ({exc})") from None
+        except (OSError, TimeoutError, ValueError) as exc:
+            first = " ".join(str(exc).split())[:200]
+            raise ParameterError(f"--scheduler = {scheduler!r}: cannot connect ({first})"
+                                 ) from None  # fmt: skip
         try:
             need = workers or 1
             try:
@@ -1108,7 +1155,7 @@ class CampaignResult:
 
     def to_json(self) -> str:
         """``{"runs", "failed", "runs_per_s", "out", "summary"}`` as one line of JSON."""
-        return json.dumps(_json_safe(self.to_dict()))
+        return json.dumps(_json_safe(self.to_dict()), allow_nan=False)
 
 
 def _json_safe(value: Any) -> Any:
@@ -1263,6 +1310,11 @@ def run_campaign(file: str | Path | Mapping[str, Any] | CampaignSpec, *,
         raise ParameterError(f"workers = {workers!r}: must be a whole number >= 1")
     if scheduler == "inline" and workers not in (None, 1):
         raise ParameterError(f"workers = {workers!r}: the inline scheduler runs one at a time")
+    if scheduler is None and workers is not None and workers > _cores():
+        raise ParameterError(f"--workers = {workers}: must be in [1, {_cores()}] (this "
+                             "machine's cores) without --scheduler")  # fmt: skip
+    if scheduler not in (None, "inline"):
+        _check_address(scheduler)
     from slungload.output_dir import MARKER, is_marked, open_dir, remove_created
 
     out = _campaign_out(out if out is not None else Path("campaigns") / spec.name, spec)
@@ -1343,7 +1395,8 @@ def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, o
     summary["execution"] = {"executed": len(todo), "skipped": skipped, "workers": n_workers,
                             "startup_s": startup, "warmup_s": warmup, "execution_s": execution,
                             "runs_per_s": len(todo) / execution if execution > 0 else 0.0}
-    _write_text(out / "summary.json", json.dumps(_json_safe(summary), indent=2))
+    _write_text(out / "summary.json", json.dumps(_json_safe(summary), indent=2,
+                                                 allow_nan=False))
     tmp = out / f".summary.csv.{uuid.uuid4().hex}.tmp"
     summary_table.to_csv(tmp, index=False)
     os.replace(tmp, out / "summary.csv")
@@ -1365,7 +1418,9 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
                         help="campaign TOML file (or a packaged example's name)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="address of a running Dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
+    from slungload.limits import LIMITS
+
+    parser.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
                         help="local worker processes (default one per core); with "
                         "--scheduler, wait for N workers")
     parser.add_argument("--out", metavar="DIR", default=None,
@@ -1377,8 +1432,15 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
 
 def campaign_command(args: argparse.Namespace) -> int:
     """The ``slungload campaign`` command: run, then print the result (or its JSON)."""
-    result = run_campaign(args.file, scheduler=args.scheduler, workers=args.workers,
-                          out=args.out, progress=None)  # fmt: skip
+    spec = load_campaign(args.file)
+    out = Path(args.out) if args.out is not None else Path("campaigns") / spec.name
+    try:
+        result = run_campaign(spec, scheduler=args.scheduler, workers=args.workers, out=out,
+                              progress=None)  # fmt: skip
+    except KeyboardInterrupt:
+        stored = len(read_runs(out)) if (out / "runs").is_dir() else 0
+        raise KeyboardInterrupt(f"{stored} of {spec.n_runs} runs stored in {out}; run the "
+                                "same command again to resume") from None
     if args.json:
         print(result.to_json())
         return 0

@@ -36,7 +36,12 @@ from slungload.model.rotation import euler_to_quat, quat_to_dcm
 from slungload.model.rotor import hover_solution
 from slungload.params import ParameterError, PointMassParams
 
-__all__ = ["TrimResult", "trim", "initial_state", "hover_effectiveness"]
+__all__ = ["TrimError", "TrimResult", "trim", "initial_state", "hover_effectiveness"]
+
+
+class TrimError(RuntimeError):
+    """No equilibrium found: the vehicles cannot hold the hover asked for (the message
+    names the positions, the wind and the point-mass estimate of what it would take)."""
 
 
 @dataclass(frozen=True)
@@ -155,13 +160,21 @@ def trim(
     residual = x_dot[rows.tolist()]
     fn = ca.Function("trim_residual", [z], [residual])
     solver = ca.rootfinder("trim", "newton", fn, {"abstol": 1e-13, "max_iter": 100,
-                                                  "error_on_fail": False})  # fmt: skip
+                                                  "error_on_fail": False,
+                                                  "show_eval_warnings": False})  # fmt: skip
     z_sol = solver(ca.DM(guess))
     res = np.abs(np.array(fn(z_sol))).max()
     if not np.isfinite(res) or res > 1e-8:
-        raise RuntimeError(
-            f"trim did not converge (largest acceleration {res:.3g}) for r1 = {r1.tolist()}, "
-            f"r2 = {r2.tolist()}, wind = {wind.tolist()}"
+        f_c = u_bar[0:3]
+        tilt = np.degrees(np.arccos(min(1.0, f_c[2] / np.linalg.norm(f_c))))
+        cable = np.degrees(np.arcsin(min(1.0, span / 2 / p[1])))
+        raise TrimError(
+            f"no equilibrium found for r1 = {r1.tolist()} m, r2 = {r2.tolist()} m, wind = "
+            f"{wind.tolist()} m/s, cable L = {p[1]:g} m (largest residual acceleration "
+            f"{res:.3g}): the vehicles' rotors cannot hold this hover (the still-air "
+            f"point-mass estimate asks each for {np.linalg.norm(f_c):.0f} N at {tilt:.1f} deg "
+            f"tilt, the cables {cable:.1f} deg from vertical); use a longer cable, a "
+            "narrower formation or less wind"
         )
     state = ca.Function("trim_state", [z], [x, u, ca.horzcat(*eta).T])
     x_num, u_num, eta_num = (np.array(v) for v in state(z_sol))

@@ -40,6 +40,7 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from slungload.control.payload_mpc import MPCSpec
+from slungload.limits import RUN_BYTES_PER_TICK, memory_problem
 from slungload.params import (
     CableParams,
     Finite,
@@ -75,6 +76,10 @@ Attitude = tuple[Angle90, Angle90, Finite]
 """ZYX Tait-Bryan [roll, pitch, yaw], deg; roll and pitch inside (-90, 90) deg."""
 
 _DERIVED_SYSTEM_SECTIONS = ("formation", "sampling")
+MAX_DELAY_S = 1.0
+"""Longest sensor and link delay, s."""
+MIN_RUN_SAMPLES = 10
+"""Fewest flight-computer samples a run may have (the indicators need data)."""
 
 
 def _issue(path: str, value: Any, text: str) -> tuple[str, str]:
@@ -354,7 +359,8 @@ class SensorSpec(Record):
         (paper 0.034, 0.005).
     rate_hz : flight-computer rate, Hz (paper 100; sample time 1/rate_hz).
     delay_s : fixed delay t_d for local processing and the exchange between agents, s; a
-        whole number of samples (paper 0.04).
+        whole number of samples, at most :data:`MAX_DELAY_S` (its buffers are compiled into
+        the closed loop, whose size grows with it) (paper 0.04).
     """
 
     enabled: bool = True
@@ -368,7 +374,7 @@ class SensorSpec(Record):
     sigma_pos_z_m: NonNegative = 0.034
     sigma_vel_z_m_s: NonNegative = 0.005
     rate_hz: Positive = 100.0
-    delay_s: NonNegative = 0.04
+    delay_s: Annotated[float, Field(ge=0.0, le=MAX_DELAY_S, allow_inf_nan=False)] = 0.04
 
     @model_validator(mode="after")
     def _whole_samples(self) -> SensorSpec:
@@ -593,6 +599,9 @@ class Scenario(Record):
                         f"must not exceed duration_s = {self.duration_s:g} s",
                     )
                 )
+        problem = self.run_length_problem(self.duration_s)
+        if problem is not None:
+            issues.append(_issue("duration_s", self.duration_s, problem))
         if not self.stop.hold_s <= self.duration_s:
             issues.append(
                 _issue(
@@ -603,6 +612,15 @@ class Scenario(Record):
             )
         _raise(issues)
         return self
+
+    def run_length_problem(self, duration_s: float) -> str | None:
+        """Why a run of ``duration_s`` (s) cannot run at all (too few samples for the
+        indicators, or more memory than there is), or None."""
+        samples = duration_s * self.sensors.rate_hz
+        if not samples >= MIN_RUN_SAMPLES:
+            return (f"must be at least {MIN_RUN_SAMPLES} samples "
+                    f"({MIN_RUN_SAMPLES / self.sensors.rate_hz:g} s at sensors.rate_hz)")
+        return memory_problem(samples * RUN_BYTES_PER_TICK, f"a run of {samples:.3g} ticks")
 
     # --- output -------------------------------------------------------------------------
 
