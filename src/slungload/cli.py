@@ -16,7 +16,6 @@ import numpy as np
 
 from slungload.jsonout import json_text
 from slungload.limits import LIMITS
-from slungload.model.simulator import SimulationDiverged
 from slungload.params import (
     Formation,
     ParameterError,
@@ -25,7 +24,7 @@ from slungload.params import (
     check_formation_fits,
 )
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "add_campaign_arguments"]
 
 PAPER_CASE2_PAYLOAD_KG = 99.76  # the paper's Case 1 estimate, used for Eqs. 50-53
 
@@ -48,6 +47,22 @@ def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | Non
                    help="vehicle mass m, kg (default 70)")
     p.add_argument("--g", type=LIMITS["--g"], default=9.80665, metavar="G",
                    help="gravity g, m/s^2 (default 9.80665)")
+
+
+def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``FILE [--scheduler ADDRESS] [--workers N] [--out DIR] [--json]``."""
+    parser.add_argument("file", metavar="FILE",
+                        help="campaign TOML file (or a packaged example's name)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="address of a running Dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
+                        help="local worker processes (default one per core); with "
+                        "--scheduler, wait for N workers")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="results directory (default campaigns/NAME); runs stored there "
+                        "are not run again")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,8 +153,6 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--overwrite", action="store_true",
                       help="replace earlier slungload results at --out (never other files)")
     cmp_.add_argument("--json", action="store_true", help="print one JSON object")
-
-    from slungload.analysis.campaign import add_campaign_arguments
 
     add_campaign_arguments(sub.add_parser(
         "campaign", help="run a campaign of closed-loop runs on Dask",
@@ -493,13 +506,28 @@ def _report(message: str) -> None:
     print(f"slungload: {_one_line(message)}", file=sys.stderr)
 
 
+def _failure(exc: Exception) -> tuple[str, int]:
+    """The one line and the exit status for an exception a command raised."""
+    from pydantic import ValidationError
+
+    from slungload.model.simulator import SimulationDiverged
+    from slungload.model.trim import TrimError
+
+    if isinstance(exc, ParameterError | ValidationError):
+        return f"error: {exc}", 2
+    if isinstance(exc, TrimError):  # the scenario asks for a hover that cannot be held
+        return f"error: the scenario cannot start: {exc}", 2
+    if isinstance(exc, SimulationDiverged):
+        return f"simulation diverged: {exc}", 1
+    if isinstance(exc, OSError):
+        where = f": {exc.filename}" if exc.filename else ""
+        return f"error: {exc.strerror or exc}{where}", 1
+    return f"error: {type(exc).__name__}: {exc}", 1  # a failed run: a line, not a traceback
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line: exit 0 on success, 1 for a run that failed, 2 for bad input,
     130 when interrupted; every failure is one line on stderr, never a traceback."""
-    from pydantic import ValidationError
-
-    from slungload.model.trim import TrimError
-
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -515,29 +543,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         except KeyboardInterrupt as exc:
             _report(f"interrupted{f': {exc}' if str(exc) else ''}")
             return 130
-        except (ParameterError, ValidationError) as exc:
-            _report(f"error: {exc}")
-            return 2
-        except SimulationDiverged as exc:
-            _report(f"simulation diverged: {exc}")
-            return 1
-        except TrimError as exc:  # the scenario asks for a hover that cannot be held
-            _report(f"error: the scenario cannot start: {exc}")
-            return 2
         except BrokenPipeError:  # output piped into e.g. `head`
             sys.stderr.close()
             return 0
-        except OSError as exc:
-            where = f": {exc.filename}" if exc.filename else ""
-            _report(f"error: {exc.strerror or exc}{where}")
-            return 1
-        except Exception as exc:  # a failed run: one line, not a traceback
-            _report(f"error: {type(exc).__name__}: {exc}")
-            return 1
+        except Exception as exc:
+            message, code = _failure(exc)
+            _report(message)
+            return code
     for w in caught:  # only after success: a failure is its one line
         _report(f"warning: {w.message}")
     return code
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1336,8 +1336,7 @@ def _campaign_out(out: str | Path, spec: CampaignSpec) -> Path:
     """The checked results directory: new, empty, or this campaign's own (resumed)."""
     from slungload.output_dir import OutputPathError, check_dir, read_marker
 
-    path = check_dir(out, "campaign", resume=True)
-    found = read_marker(path)
+    found = read_marker(out)
     if found is not None and found.get("kind") != "campaign":
         raise OutputPathError(f"--out = {str(out)!r}: holds slungload {found.get('kind')} "
                               "results, not a campaign's; name another directory")
@@ -1345,7 +1344,7 @@ def _campaign_out(out: str | Path, spec: CampaignSpec) -> Path:
         raise OutputPathError(f"--out = {str(out)!r}: holds campaign "
                               f"{found.get('campaign')!r}, not {spec.name!r}; name another "
                               "directory")  # fmt: skip
-    return path
+    return check_dir(out, "campaign", resume=True)
 
 
 def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, on_result,
@@ -1414,20 +1413,9 @@ def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, o
 # ====================================================================================== CLI
 def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``FILE [--scheduler ADDRESS] [--workers N] [--out DIR] [--json]``."""
-    parser.add_argument("file", metavar="FILE",
-                        help="campaign TOML file (or a packaged example's name)")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="address of a running Dask scheduler (default: a local cluster)")
-    from slungload.limits import LIMITS
+    from slungload.cli import add_campaign_arguments as add
 
-    parser.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
-                        help="local worker processes (default one per core); with "
-                        "--scheduler, wait for N workers")
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="results directory (default campaigns/NAME); runs stored there "
-                        "are not run again")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    return parser
+    return add(parser)
 
 
 def campaign_command(args: argparse.Namespace) -> int:

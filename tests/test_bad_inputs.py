@@ -1,0 +1,279 @@
+"""Bad inputs through the real command line (a subprocess per case): each must exit with
+the right status and exactly one line on stderr naming the field or path, no traceback,
+and leave the disk as it was (no results, no temporary files, the user's files intact).
+
+Bad input fails before any simulation, so a case costs about one interpreter start."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+CLI = [sys.executable, "-m", "slungload.cli"]
+LIN = ["linearize"]
+MASS = ["mass", "--gamma-bar", "0", "10", "0", "--attitude", "8", "0",
+        "--disturbance", "0", "0", "0"]  # fmt: skip
+BAD_SCENARIO_FILES = {
+    "empty.toml": b"",
+    "noname.toml": b"duration_s = 10.0\n",
+    "binary.toml": bytes(range(256)),
+    "latin1.toml": 'name = "caf\xe9"\n'.encode("latin-1"),
+    "delay.toml": None,  # case2 with sensors.delay_s = 1000, written below
+    "long.toml": None,  # case2 with duration_s = 1e12
+    "short_cable.toml": None,  # case2 with a 6 m cable at 10 m separation
+    "wind.toml": None,  # case2 in a 30 m/s wind
+}
+CAMPAIGNS = {
+    "short.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.run]\n'
+                  'duration_s = 0.001\n',
+    "huge.toml": '[campaign]\nname = "c"\nscenario = "case2"\nreplicates = 100000000000\n',
+    "zero.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.grid]\n'
+                 '"system.environment.wind_ned_m_s" = { values = [1.0], direction = [0, 0, 0] }\n',
+    "ok.toml": '[campaign]\nname = "c"\nscenario = "case2"\ncontrollers = ["off"]\n'
+               '[campaign.run]\nduration_s = 1.0\n',
+}  # fmt: skip
+
+# (argv, exit status, text stderr must contain); paths are relative to the working
+# directory, which holds `sentinel.txt`, `proj/notes.txt`, the files above and
+# `results/` (earlier slungload run results).
+CASES = [
+    # numeric options: a stated finite range each
+    (LIN + ["--payload-mass", "1e300"], 2, "--payload-mass = 1e300: must be a finite number in"),
+    (LIN + ["--gamma-bar", "0", "1e-300", "0"], 2, "|gamma_bar| >= 0.01 m"),
+    (LIN + ["--gamma-bar", "1e300", "0", "0"], 2, "--gamma-bar = 1e300"),
+    (LIN + ["--cable-length", "1e300"], 2, "--cable-length = 1e300"),
+    (LIN + ["--drag", "1e300"], 2, "--drag = 1e300"),
+    (LIN + ["--dt", "1e300"], 2, "--dt = 1e300"),
+    (LIN + ["--dt", "nan"], 2, "--dt = nan"),
+    (LIN + ["--g=-inf"], 2, "--g = -inf"),
+    (LIN + ["--vehicle-mass", "x"], 2, "--vehicle-mass = 'x'"),
+    (MASS + ["--cable-length", "1e300"], 2, "--cable-length = 1e300"),
+    (MASS[:-3] + ["nan", "0", "0"], 2, "--disturbance = nan"),
+    (MASS[:-3] + ["inf", "0", "0"], 2, "--disturbance = inf"),
+    (MASS[:-3] + ["1e300", "0", "0"], 2, "--disturbance = 1e300"),
+    (MASS + ["--rel-tol", "0"], 2, "--rel-tol = 0"),
+    (["mass", "--gamma-bar", "0", "40", "0", "--attitude", "8", "0", "--disturbance", "0",
+      "0", "0"], 2, "gamma_bar_m = [0.0, 40.0, 0.0]: |gamma_bar| = 40 m must be below 2 L"),
+    (["run", "case2", "--duration", "inf"], 2, "--duration = inf"),
+    (["run", "case2", "--duration", "-1"], 2, "--duration = -1"),
+    (["run", "case2", "--duration", "nan"], 2, "--duration = nan"),
+    (["run", "case2", "--duration", "1e9"], 2, "--duration = 1e9"),
+    (["run", "case2", "--duration", "0.001"], 2, "Scenario.duration_s = 0.001"),
+    (["run", "case1", "--duration", "3"], 2, "Scenario.stop.hold_s = 5.0: must not exceed"),
+    (["run", "case2", "--seed", "-1"], 2, "--seed = -1"),
+    (["tune-fgdf", "case2", "--seed", "-1"], 2, "--seed = -1"),
+    (["tune-fgdf", "case2", "--betas", "0"], 2, "--betas = 0"),
+    (["compare", "case2", "--duration", "inf"], 2, "--duration = inf"),
+    (["compare", "case2", "--duration", "-1"], 2, "--duration = -1"),
+    (["compare", "case2", "--duration", "nan"], 2, "--duration = nan"),
+    (["compare", "case2", "--duration", "0.001"], 2, "Scenario.duration_s = 0.001"),
+    (["compare", "case2", "--seeds", "0"], 2, "--seeds = 0"),
+    (["compare", "case1", "--controllers", "pd"], 2, "only 'off' can run"),
+    (["compare", "case2", "--controllers", ""], 2, "--controllers = ''"),
+    (["compare", "case2", "--controllers", "off,off"], 2, "twice"),
+    (["compare", "case2", "--controllers", "pid"], 2, "'pid' is not one of"),
+    (["campaign", "ok.toml", "--workers", "100000"], 2, "--workers = 100000"),
+    (["campaign", "ok.toml", "--workers", str(os.cpu_count() + 1)], 2, "cores"),
+    (["campaign", "ok.toml", "--scheduler", "not a url"], 2, "--scheduler = 'not a url'"),
+    (["campaign", "ok.toml", "--scheduler", "tcp://127.0.0.1:1"], 2, "cannot connect"),
+    (["campaign", "short.toml"], 2, "campaign.run.duration_s = 0.001"),
+    (["campaign", "huge.toml"], 2, "campaign.replicates = 100000000000: a plan of 1e+11 runs"),
+    (["campaign", "zero.toml"], 2, "direction = [0.0, 0.0, 0.0]: must not be zero"),
+    (["campaign", "empty.toml"], 2, "[campaign] table"),
+    (["campaign", "binary.toml"], 2, "binary.toml: not UTF-8"),
+    # scenario files
+    (["run", "empty.toml"], 2, "Scenario.duration_s: required field is missing"),
+    (["run", "noname.toml"], 2, "Scenario.name: required field is missing"),
+    (["run", "binary.toml"], 2, "binary.toml: not UTF-8"),
+    (["run", "latin1.toml"], 2, "latin1.toml: not UTF-8"),
+    (["run", "nosuch.toml"], 2, "neither a packaged case"),
+    (["run", "delay.toml"], 2, "Scenario.sensors.delay_s = 1000.0"),
+    (["run", "long.toml"], 2, "a run of 1e+14 ticks needs about"),
+    (["run", "short_cable.toml"], 2, "cannot hold this hover"),
+    (["run", "wind.toml"], 2, "cannot hold this hover"),
+    # output paths: checked before any work, never a file slungload did not write
+    (["run", "case2", "--duration", "6", "--out", "."], 2, "--out = '.'"),
+    (["run", "case2", "--duration", "6", "--out", ".."], 2, "--out = '..'"),
+    (["run", "case2", "--duration", "6", "--out", "proj"], 2, "did not write"),
+    (["run", "case2", "--duration", "6", "--out", "proj", "--overwrite"], 2, "did not write"),
+    (["run", "case2", "--duration", "6", "--out", "sentinel.txt"], 2, "not a directory"),
+    (["run", "case2", "--duration", "6", "--out", "sentinel.txt/x"], 2, "not a directory"),
+    (["run", "case2", "--duration", "6", "--out", ""], 2, "--out = ''"),
+    (["run", "case2", "--duration", "6", "--out", "results"], 2, "pass --overwrite"),
+    (["compare", "case2", "--out", "proj"], 2, "did not write"),
+    (["compare", "case2", "--out", "."], 2, "--out = '.'"),
+    (["reproduce", "--out", "proj"], 2, "did not write"),
+    (["reproduce", "--out", "results"], 2, "pass --overwrite"),
+    (["model", "export", "--format", "latex", "--out", ""], 2, "--out = ''"),
+    (["model", "export", "--format", "c", "--out", "."], 2, "--out = '.'"),
+    (["model", "export", "--format", "c", "--out", "proj", "--overwrite"], 2, "did not write"),
+    (["campaign", "ok.toml", "--out", "proj"], 2, "did not write"),
+    (["campaign", "ok.toml", "--out", "results"], 2, "not a campaign's"),
+    (["tune-fgdf", "case2", "--plot", "out.xyz"], 2, "unknown format '.xyz'"),
+    (["tune-fgdf", "case2", "--plot", "proj"], 2, "is a directory"),
+    (["tune-fgdf", "case2", "--plot", "nodir/plot.png"], 2, "not an existing directory"),
+    (["tune-fgdf", "case2", "--plot", "sentinel.txt"], 2, "unknown format"),
+    (["tune-fgdf", "case1"], 2, "no filter model"),
+]  # fmt: skip
+
+
+def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    """Every path under ``root``; files with their size and modification time."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        st = p.lstat()
+        out[str(p.relative_to(root))] = (st.st_size, st.st_mtime_ns) if p.is_file() else (-1, 0)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory):
+    """tmp/work (the working directory) inside tmp, with the user's files around."""
+    root = tmp_path_factory.mktemp("bad")
+    (root / "outside.txt").write_text("the parent's file")
+    work = root / "work"
+    (work / "proj").mkdir(parents=True)
+    (work / "sentinel.txt").write_text("keep me")
+    (work / "proj" / "notes.txt").write_text("the user's notes")
+    for name, data in BAD_SCENARIO_FILES.items():
+        if data is not None:
+            (work / name).write_bytes(data)
+    from slungload.sim.scenario import load_scenario
+
+    case2 = load_scenario("case2")
+    # written as TOML by hand where the scenario itself would refuse the value
+    (work / "delay.toml").write_text(case2.to_toml().replace("delay_s = 0.04",
+                                                             "delay_s = 1000.0"))
+    (work / "long.toml").write_text(case2.to_toml().replace(
+        f"duration_s = {case2.duration_s!r}", "duration_s = 1e12"))
+    case2.updated({"system.cable.length_m": 6.0}).to_toml(work / "short_cable.toml")
+    case2.updated({"system.environment.wind_ned_m_s": [30.0, 0.0, 0.0]}).to_toml(
+        work / "wind.toml")
+    for name, text in CAMPAIGNS.items():
+        (work / name).write_text(text)
+    from slungload.output_dir import results_dir
+
+    with results_dir(work / "results", "run") as tmp:  # earlier results of ours
+        (tmp / "summary.json").write_text("{}")
+    return root
+
+
+def _cli(args, cwd, **kw):
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+    return subprocess.run(CLI + list(args), cwd=cwd, capture_output=True, text=True,
+                          timeout=120, env=env, **kw)  # fmt: skip
+
+
+@pytest.mark.parametrize("argv, status, needle", CASES, ids=[" ".join(c[0])[:60] for c in CASES])
+def test_bad_input_is_one_line_and_touches_nothing(tree, argv, status, needle):
+    work = tree / "work"
+    before = _tree(tree)
+    res = _cli(argv, work)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == status, res.stderr
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr  # one line only
+    assert needle in lines[0], lines[0]
+    assert res.stdout == ""
+    assert _tree(tree) == before  # nothing written, nothing removed, nothing half-done
+    assert len(lines[0]) < 600  # a message, not a dump of the input
+
+
+def test_data_loss_cases_keep_the_sentinel(tree):
+    """--out naming the working directory, its parent, or a user's directory (the
+    cases above) refuses; a new directory is created, marked and a second run needs
+    --overwrite, which replaces only that directory."""
+    work = tree / "work"
+    outside = tree / "outside.txt"
+    res = _cli(["model", "export", "--format", "latex", "--out", "new/export"], work)
+    assert res.returncode == 0, res.stderr
+    marker = json.loads((work / "new" / "export" / ".slungload-results.json").read_text())
+    assert marker["tool"] == "slungload" and marker["kind"] == "model-export"
+    again = _cli(["model", "export", "--format", "c", "--out", "new/export", "--overwrite"],
+                 work)  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert not (work / "new" / "export" / "pointmass_model.tex").exists()  # replaced whole
+    assert (work / "sentinel.txt").read_text() == "keep me"
+    assert (work / "proj" / "notes.txt").read_text() == "the user's notes"
+    assert outside.read_text() == "the parent's file"
+    assert sorted(p.name for p in (work / "new").iterdir()) == ["export"]  # no temporaries
+
+
+def _strict(text: str):
+    def reject(name):
+        raise ValueError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=reject)
+
+
+@pytest.mark.parametrize("argv", [
+    LIN + ["--json"],
+    LIN + ["--drag", "1e6", "--dt", "10", "--json"],  # the ranges' far corner
+    MASS + ["--json"],
+    ["mass", "--gamma-bar", "0", "10", "0", "--attitude", "0", "0", "--disturbance", "0",
+     "0", "0", "--json"],  # undecided: mass_kg is null, not NaN
+    ["run", "case2", "--duration", "6", "--json"],
+    ["compare", "case2", "--controllers", "off", "--duration", "6", "--json"],
+])  # fmt: skip
+def test_json_output_is_strict_json(tmp_path, argv):
+    res = _cli(argv, tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert isinstance(_strict(res.stdout), dict)
+
+
+def test_campaign_json_is_strict_and_resumes_into_its_own_directory(tree, tmp_path):
+    (tmp_path / "ok.toml").write_text(CAMPAIGNS["ok.toml"])
+    args = ["campaign", "ok.toml", "--scheduler", "inline", "--out", "c", "--json"]
+    first = _cli(args, tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert _strict(first.stdout)["runs"] == 1
+    again = _cli(args, tmp_path)  # resumes: its own marked directory, nothing re-run
+    assert again.returncode == 0 and _strict(again.stdout)["runs"] == 1
+
+
+@pytest.mark.slow
+def test_tune_fgdf_json_is_strict(tmp_path):
+    res = _cli(["tune-fgdf", "case2", "--json", "--plot", "p.png"], tmp_path)
+    assert res.returncode == 0, res.stderr
+    _strict(res.stdout)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.png"]
+
+
+def test_interrupt_is_one_line_and_exit_130(tmp_path):
+    proc = subprocess.Popen(CLI + ["run", "case2", "--duration", "20000", "--out", "res"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # a 35 s run  # fmt: skip
+    time.sleep(5)  # imported, building or running
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["slungload: interrupted"]
+    assert list(tmp_path.iterdir()) == []  # no half-written results
+
+
+def test_every_numeric_option_has_a_stated_range():
+    """The mechanism: no numeric option parses without a Limit."""
+    import argparse
+
+    from slungload.cli import build_parser
+    from slungload.limits import Limit
+
+    def walk(parser):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from walk(sub)
+            elif action.type is not None:
+                yield action
+
+    actions = list(walk(build_parser()))
+    assert actions
+    for action in actions:
+        if action.choices is None:
+            assert isinstance(action.type, Limit), action.option_strings
