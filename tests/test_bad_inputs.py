@@ -277,3 +277,14 @@ def test_every_numeric_option_has_a_stated_range():
     for action in actions:
         if action.choices is None:
             assert isinstance(action.type, Limit), action.option_strings
+
+
+def test_readme_states_every_limit():
+    from slungload.limits import LIMITS
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Limits and exit codes")[1].split("\n## ")[0]
+    for option in LIMITS:
+        assert f"`{option}" in section, option
+    for status in ("**0**", "**1**", "**2**", "**130**", "--overwrite"):
+        assert status in section

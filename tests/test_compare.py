@@ -37,11 +37,12 @@ def test_compare_rejects_unknown_controllers():
 
 
 def test_cli_compare_tune_and_mpc_run(capsys):
-    assert main(["compare", "case3", "--controllers", "off,pd", "--duration", "3",
+    # durations at the stop criterion's 5 s hold: a shorter run is refused, as in a TOML
+    assert main(["compare", "case2", "--controllers", "off,pd", "--duration", "5",
                  "--json"]) == 0  # fmt: skip
     d = json.loads(capsys.readouterr().out)
     assert len(d["results"]) == 2 and d["mpc_solve_ms"] is None
-    assert main(["run", "case2", "--payload-controller", "mpc", "--duration", "3",
+    assert main(["run", "case2", "--payload-controller", "mpc", "--duration", "5",
                  "--json"]) == 0  # fmt: skip
     d = json.loads(capsys.readouterr().out)
     assert d["controller"] == "mpc" and "solve_ms" in d["mpc"]
@@ -70,7 +71,7 @@ def test_scenario_selects_the_mpc(tmp_path, capsys):
 
     path = tmp_path / "mpc_case2.toml"
     load_scenario("case2").updated({"payload_control.controller": "mpc"}).to_toml(path)
-    assert main(["run", str(path), "--duration", "2", "--json"]) == 0
+    assert main(["run", str(path), "--duration", "5", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["controller"] == "mpc"
-    assert main(["run", str(path), "--pc", "on", "--duration", "2", "--json"]) == 0
+    assert main(["run", str(path), "--pc", "on", "--duration", "5", "--json"]) == 0
     assert "on" in json.loads(capsys.readouterr().out)["runs"]  # --pc on means PD
