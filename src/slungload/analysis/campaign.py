@@ -70,7 +70,9 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import tomllib
 import types
@@ -1026,6 +1028,20 @@ def _check_address(address: str) -> None:
 
 
 @contextlib.contextmanager
+def _children_ignore_interrupt() -> Iterator[None]:
+    """Processes started inside ignore SIGINT: Ctrl-C reaches the whole process group,
+    and this process stops the workers itself (they would print tracebacks)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
 def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
@@ -1051,8 +1067,9 @@ def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         return
     n = workers or _cores()
     env = {"SLUNGLOAD_CACHE_DIR": str(Path(cache_dir()).expanduser().resolve())}
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR, env=env)
+    with _children_ignore_interrupt():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR, env=env)
     try:
         client = Client(cluster)
         try:
