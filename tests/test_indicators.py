@@ -1,4 +1,4 @@
-"""Sec. 4.4 indicators (analysis/indicators.py) on synthetic signals with known answers."""
+"""Sec. 4.4 indicators (sim/indicators.py) on synthetic signals with known answers."""
 
 import json
 import math
