@@ -212,7 +212,7 @@ def test_random_draws_deterministic_and_in_range():
 
 
 def test_controller_registry():
-    assert {"off", "pd", "feedforward", "scenario"} <= set(CONTROLLERS)
+    assert {"off", "feedforward", "scenario"} <= set(CONTROLLERS)
     with pytest.raises(ParameterError, match="already registered"):
         register_controller(Controller("pd", True))
     with pytest.raises(ParameterError, match="Controller.name"):
@@ -409,9 +409,14 @@ def test_a_run_that_kills_its_worker_is_recorded_as_lost(tmp_path):
     assert lost["error"].str.startswith("KilledWorker").all()
 
 
-def test_mpc_is_a_registered_controller():
-    from slungload.analysis.campaign import CONTROLLERS
+def test_registry_payload_controllers_are_campaign_controllers():
+    """The controller axis reads the one registry: mpc, damper (and any a user registers)."""
+    from slungload.analysis.campaign import controller, controller_names
     from slungload.sim.scenario import load_scenario
 
-    kwargs = CONTROLLERS["mpc"].run_kwargs(load_scenario("case2"))
-    assert kwargs["payload_control"] is True and callable(kwargs["payload_controller"])
+    assert {"off", "feedforward", "scenario", "pd", "mpc", "damper"} <= set(controller_names())
+    kwargs = controller("mpc").run_kwargs(load_scenario("case2"))
+    assert kwargs == {"payload_control": True, "pc_law": "paper", "payload_controller": "mpc"}
+    assert controller("feedforward").run_kwargs(load_scenario("case2"))["pc_law"] == "feedforward"
+    with pytest.raises(ParameterError, match="controller = 'nope'"):
+        controller("nope")

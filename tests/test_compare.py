@@ -44,8 +44,9 @@ def test_cli_compare_tune_and_mpc_run(capsys):
     assert len(d["results"]) == 2 and d["mpc_solve_ms"] is None
     assert main(["run", "case2", "--payload-controller", "mpc", "--duration", "5",
                  "--json"]) == 0  # fmt: skip
-    d = json.loads(capsys.readouterr().out)
-    assert d["controller"] == "mpc" and "solve_ms" in d["mpc"]
+    d = json.loads(capsys.readouterr().out)["runs"]["on"]
+    assert d["payload_controller"] == "mpc" and d["engine"] == "stepped"
+    assert d["solver"]["ticks"] == 500 and d["solver"]["solve_ms"]["median"] > 0
     assert main(["tune-fgdf", "case2", "--betas", "0.99", "0.998", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert "beta_star" in d and d["beta_paper"] == 0.998
@@ -72,6 +73,11 @@ def test_scenario_selects_the_mpc(tmp_path, capsys):
     path = tmp_path / "mpc_case2.toml"
     load_scenario("case2").updated({"payload_control.controller": "mpc"}).to_toml(path)
     assert main(["run", str(path), "--duration", "5", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["controller"] == "mpc"
-    assert main(["run", str(path), "--pc", "on", "--duration", "5", "--json"]) == 0
-    assert "on" in json.loads(capsys.readouterr().out)["runs"]  # --pc on means PD
+    assert json.loads(capsys.readouterr().out)["runs"]["on"]["payload_controller"] == "mpc"
+    # --pc switches the scenario's controller; --payload-controller overrides it
+    assert main(["run", str(path), "--pc", "both", "--duration", "5", "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert runs["on"]["payload_controller"] == "mpc" and "solver" not in runs["off"]
+    assert main(["run", str(path), "--payload-controller", "pd", "--duration", "5",
+                 "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["runs"]["on"]["payload_controller"] == "pd"

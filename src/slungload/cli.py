@@ -111,9 +111,16 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", metavar="SCENARIO")
     run.add_argument("--pc", choices=("on", "off", "both"), default=None,
                      help="payload control (Eq. 47); default: as the scenario says")
-    run.add_argument("--payload-controller", choices=("off", "pd", "mpc"), default=None,
-                     help="payload controller: off, pd (Eq. 47) or mpc (OSQP); --pc on|off "
-                     "is shorthand for pd|off")
+    run.add_argument("--payload-controller", default=None, metavar="NAME",
+                     help="off, or a registered payload controller: pd (Eq. 47), mpc "
+                     "(OSQP), damper, ... (default: the scenario's; --pc on|off|both "
+                     "switches it)")
+    run.add_argument("--estimator", default=None, metavar="NAME",
+                     help="a registered swing estimator: fgdf, kf, ideal, ... (default: the "
+                     "scenario's)")
+    run.add_argument("--engine", choices=("compiled", "stepped"), default=None,
+                     help="compiled: one C call per tick; stepped: the same stages one by one "
+                     "(default compiled, stepped for plain-Python plug-ins)")
     run.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
                      "generator (default paper)")
@@ -144,8 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "controller and scenario, overlay plots, MPC solve times.")
     cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     cmp_.add_argument("--controllers", default=None,
-                      help="comma-separated, of off, pd, mpc (default: each the scenario "
-                      "can run; payload control needs estimation.payload_mass_kg)")
+                      help="comma-separated: off and registered payload controllers (pd, "
+                      "mpc, damper, ...; default off,pd,mpc, or off where the scenario "
+                      "has no estimation.payload_mass_kg)")
+    cmp_.add_argument("--estimator", default=None, metavar="NAME",
+                      help="a registered swing estimator (default: the scenario's)")
     cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1,
                       help="seeds 0..N-1 (default 1)")
     cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S")
@@ -317,24 +327,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_dir(args.out, "run", overwrite=args.overwrite)
     scenario = _with_duration(load_scenario(args.scenario), args.duration)
-    pcs_default = scenario.payload_control
-    wants_mpc = args.payload_controller == "mpc" or (
-        args.payload_controller is None and args.pc is None and pcs_default.enabled
-        and pcs_default.controller == "mpc")
-    if wants_mpc:
-        return _run_mpc(args, scenario)
-    modes = {"on": [True], "off": [False], "both": [False, True], "pd": [True]}
-    choice = args.payload_controller or args.pc
-    pcs = modes[choice] if choice else [scenario.payload_control.enabled]
+    choice = args.payload_controller
+    if choice == "off" or args.pc == "off":
+        pcs = [False]
+    elif args.pc == "both":
+        pcs = [False, True]
+    elif choice is not None or args.pc == "on":
+        pcs = [True]
+    else:
+        pcs = [scenario.payload_control.enabled]
+    options = {"estimator": args.estimator, "engine": args.engine,
+               "payload_controller": None if choice == "off" else choice}
     runs = run_and_save(scenario, pcs, seed=args.seed,
                         pc_law=args.pc_law, out=args.out, figures=case_figures,
                         progress=sys.stderr.isatty() and not args.json,
-                        overwrite=args.overwrite)  # fmt: skip
+                        overwrite=args.overwrite, run_options=options)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
     if args.json:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
-                "mass_estimate_kg": r.mass_estimate_kg} for k, r in table.items()}}
+                "mass_estimate_kg": r.mass_estimate_kg,
+                **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine")},
+                **_solver_stats(r)} for k, r in table.items()}}
         print(json_text(out))
         return 0
     rows = [("t_m [s]", "t_m_s"), ("I_zeta(t_m) [deg s]", "I_zeta_deg_s"),
@@ -342,7 +356,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             ("zeta RMS error [deg]", "zeta_rms_error_deg"),
             ("R measured [rad^2]", "R_measured_rad2"), ("peak tension [N]", "peak_tension_n")]
     cols = list(table)
-    print(f"scenario {scenario.name} (PC law: {args.pc_law})")
+    first = runs[-1].summary
+    print(f"scenario {scenario.name} (estimator {first['estimator']}, payload controller "
+          f"{first['payload_controller']}, PC law {args.pc_law}, {first['engine']} engine)")
     header = f"{'index':<24}" + "".join(f"{'with PC' if c == 'on' else 'without PC':>14}"
                                          for c in cols)  # fmt: skip
     print(header + (f"{'change [%]':>12}" if len(cols) == 2 else ""))
@@ -358,37 +374,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
         done = "completed" if r.indicators.completed else "stop criterion never met"
         mass = "" if r.mass_estimate_kg is None else f", mass estimate {r.mass_estimate_kg:.2f} kg"
         print(f"{'with PC' if c == 'on' else 'without PC'}: {done}{mass}")
+        stats = _solver_stats(r).get("solver")
+        if stats:
+            ms = stats["solve_ms"]
+            print(f"  OSQP solve: median {ms['median']:.3f} ms, p99 {ms['p99']:.3f} ms, max "
+                  f"{ms['max']:.3f} ms; fallbacks to PD: {stats.get('fallbacks', 0)}")
     if args.out:
         print(f"results in {args.out}")
     return 0
 
 
-def _run_mpc(args: argparse.Namespace, scenario) -> int:
-    from slungload.analysis.compare import run_with_controller
-
-    if args.pc_law != "paper":
-        raise ParameterError("--payload-controller mpc predicts with the paper's law: "
-                             "use --pc-law paper")
-    seed = scenario.seed if args.seed is None else args.seed
-    result, stats = run_with_controller(scenario, "mpc", seed)
-    ind = {key: result.indicators.to_dict()[key] for key in RUN_KEYS}
-    summary = stats.summary()
-    if args.out:
-        from slungload.analysis.plots import case_figures
-        from slungload.sim.results import write_results
-
-        write_results([result], args.out, figures=case_figures, overwrite=args.overwrite)
-    if args.json:
-        print(json_text({"scenario": scenario.name, "controller": "mpc",
-                         "runs": {"mpc": ind}, "mpc": summary}))  # fmt: skip
-        return 0
-    print(f"scenario {scenario.name}, MPC payload controller")
-    for key, value in ind.items():
-        print(f"  {key:<22} {value}")
-    s = summary["solve_ms"]
-    print(f"  OSQP solve: median {s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max "
-          f"{s['max']:.3f} ms; fallbacks to PD: {summary.get('fallbacks', 0)}")
-    return 0
+def _solver_stats(result) -> dict:
+    """{"solver": the payload controller's statistics summary} where it keeps one (MPC)."""
+    stats = getattr(result.plugins.get("payload_controller"), "stats", None)
+    return {"solver": stats.summary()} if stats is not None and result.payload_control else {}
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
@@ -417,7 +416,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from slungload.analysis.compare import CONTROLLERS, compare
+    from slungload.analysis.compare import CONTROLLERS, compare, controller_names
     from slungload.output_dir import check_dir
     from slungload.sim.scenario import load_scenario
 
@@ -430,9 +429,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     else:
         controllers = tuple(c.strip() for c in args.controllers.split(","))
         for c in controllers:
-            if c not in CONTROLLERS:
+            if c not in controller_names():
                 raise ParameterError(f"--controllers = {args.controllers!r}: {c!r} is not one "
-                                     f"of {', '.join(CONTROLLERS)}")  # fmt: skip
+                                     f"of {', '.join(controller_names())}")  # fmt: skip
         if len(set(controllers)) != len(controllers):
             raise ParameterError(f"--controllers = {args.controllers!r}: lists a controller "
                                  "twice")  # fmt: skip
@@ -442,7 +441,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      f"{sc.name!r} has no filter model (estimation."
                                      "payload_mass_kg is not set), so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
-                     overwrite=args.overwrite)  # fmt: skip
+                     overwrite=args.overwrite, estimator=args.estimator)  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))
         return 0

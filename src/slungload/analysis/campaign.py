@@ -17,7 +17,8 @@ The TOML format (a ``[campaign]`` table; see ``docs/campaigns.md``)::
     seed = 2026                     # the campaign's seed: random draws, replicate seeds
     replicates = 4                  # noise seeds per point, drawn from `seed` ...
     # seeds = [0, 1, 2]             # ... or listed (not both; neither: the scenario's)
-    controllers = ["off", "pd"]     # names in CONTROLLERS (default ["scenario"])
+    controllers = ["off", "pd"]     # off, feedforward, scenario or a registered payload
+                                    # controller: pd, mpc, damper, ... (default ["scenario"])
 
     [campaign.run]                  # options of every run (run_scenario's keywords)
     duration_s = 60.0
@@ -106,6 +107,8 @@ __all__ = [
     "load_campaign",
     "read_runs",
     "register_controller",
+    "controller",
+    "controller_names",
     "run_campaign",
     "summarize",
 ]
@@ -135,12 +138,13 @@ _FLUSH_ROWS = 64
 class Controller:
     """One value of the controller axis: how a run's payload control is set up.
 
-    ``payload_control`` (None: as the scenario says) and ``pc_law`` go to
+    ``payload_control`` (None: as the scenario says), ``pc_law`` and ``payload_controller``
+    (a name in :mod:`slungload.sim.registry`; None: the scenario's) go to
     :func:`~slungload.sim.runner.run_scenario`; ``options``, if given, is called with the
     run's scenario and returns further keywords for it (e.g. ``{"payload_controller":
-    MyMPC(scenario)}`` for a plug-in, or ``{"pc_law": "mpc"}`` once the compiled loop
-    knows such a law). A controller is sent to the workers with each run, so ``options``
-    must be picklable (a module-level function, or anything cloudpickle can ship).
+    MyPlugin(scenario)}`` for an unregistered plug-in object). A controller is sent to the
+    workers with each run, so ``options`` must be picklable (a module-level function, or
+    anything cloudpickle can ship).
     """
 
     name: str
@@ -148,18 +152,25 @@ class Controller:
     pc_law: str = "paper"
     description: str = ""
     options: Callable[[Scenario], Mapping[str, Any]] | None = None
+    payload_controller: str | None = None
 
     def run_kwargs(self, scenario: Scenario) -> dict[str, Any]:
-        """Keywords for run_scenario (payload_control, pc_law and the options')."""
+        """Keywords for run_scenario (payload_control, pc_law, the payload controller and
+        the options')."""
         kwargs: dict[str, Any] = {"payload_control": self.payload_control,
                                   "pc_law": self.pc_law}  # fmt: skip
+        if self.payload_controller is not None:
+            kwargs["payload_controller"] = self.payload_controller
         if self.options is not None:
             kwargs.update(self.options(scenario))
         return kwargs
 
 
 CONTROLLERS: dict[str, Controller] = {}
-"""The registered controllers by name (:func:`register_controller`)."""
+"""The campaign's own controller names (:func:`register_controller`): ``off``,
+``feedforward`` (PD through the set-point generator), ``scenario``. Every payload
+controller of :mod:`slungload.sim.registry` (``pd``, ``mpc``, ``damper``, ...) is a
+controller too, by its name (:func:`controller`)."""
 
 
 def register_controller(controller: Controller, *, replace: bool = False) -> Controller:
@@ -174,34 +185,39 @@ def register_controller(controller: Controller, *, replace: bool = False) -> Con
     if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", controller.name or ""):
         raise ParameterError(f"Controller.name = {controller.name!r}: must be letters, "
                              "digits, _ and -, starting with a letter")  # fmt: skip
-    if controller.name in CONTROLLERS and not replace:
+    if controller.name in controller_names() and not replace:
         raise ParameterError(f"Controller.name = {controller.name!r}: already registered "
                              "(pass replace=True)")  # fmt: skip
     CONTROLLERS[controller.name] = controller
     return controller
 
 
+def controller_names() -> tuple[str, ...]:
+    """Every name the controller axis takes: :data:`CONTROLLERS` and the registry's
+    payload controllers."""
+    from slungload.sim.registry import names
+
+    return (*CONTROLLERS, *(n for n in names("payload_controller") if n not in CONTROLLERS))
+
+
+def controller(name: str) -> Controller:
+    """The controller ``name`` (:func:`controller_names`)."""
+    from slungload.sim.registry import lookup, names
+
+    if name in CONTROLLERS:
+        return CONTROLLERS[name]
+    if name in names("payload_controller"):
+        return Controller(name, True, "paper", description=lookup("payload_controller",
+                          name).description, payload_controller=name)  # fmt: skip
+    raise ParameterError(f"controller = {name!r}: must be one of {', '.join(controller_names())}")
+
+
 register_controller(Controller("off", False, description="payload control off"))
-register_controller(Controller("pd", True, "paper",
-                               description="Eq. 47 on the FGDF estimate, added to a_sp "
-                               "(Eq. 43 as printed)"))  # fmt: skip
 register_controller(Controller("feedforward", True, "feedforward",
                                description="Eq. 47 fed through the set-point generator "
-                               "(pc_law 'feedforward')"))  # fmt: skip
+                               "(pc_law 'feedforward')", payload_controller="pd"))  # fmt: skip
 register_controller(Controller("scenario", None, description="payload control as the "
-                               "scenario's payload_control.enabled says"))  # fmt: skip
-
-
-def _mpc_options(scenario: Scenario) -> dict[str, Any]:
-    """A fresh MPC plug-in for the run (it keeps state from tick to tick)."""
-    from slungload.control.payload_mpc import make_payload_controller
-
-    return {"payload_controller": make_payload_controller("mpc", scenario)}
-
-
-register_controller(Controller("mpc", True, "paper", description="the model-predictive "
-                               "payload controller (OSQP; plain-Python loop, slower)",
-                               options=_mpc_options))  # fmt: skip
+                               "scenario's payload_control says"))  # fmt: skip
 
 
 # ============================================================================ distributions
@@ -360,9 +376,9 @@ class _CampaignTable(Record):
         if self.seeds is not None and len(set(self.seeds)) != len(self.seeds):
             raise _issue_error("seeds", self.seeds, "seeds must be distinct")
         for k, name in enumerate(self.controllers):
-            if name not in CONTROLLERS:
+            if name not in controller_names():
                 raise _issue_error(f"controllers.{k}", name, "unknown controller (registered: "
-                                   f"{', '.join(CONTROLLERS)})")  # fmt: skip
+                                   f"{', '.join(controller_names())})")  # fmt: skip
             if name in self.controllers[:k]:
                 raise _issue_error(f"controllers.{k}", name, "listed twice")
         return self
@@ -742,7 +758,7 @@ def load_campaign(source: str | Path | Mapping[str, Any],
         seeds = _replicate_seeds(table.seed, table.replicates)
     else:
         seeds = (base.seed,)
-    controllers = tuple(CONTROLLERS[n] for n in table.controllers)
+    controllers = tuple(controller(n) for n in table.controllers)
     spec = CampaignSpec(table.name, table.description, base, table.seed, tuple(seeds),
                         controllers, grid, rand, table.random.draws if table.random else 0,
                         table.run.model_dump(), path,

@@ -6,9 +6,10 @@ and spread per scenario and controller, and the MPC's OSQP solve-time statistics
 all its runs. With ``out`` it writes ``comparison.json``, ``comparison.md`` and overlay
 plots per scenario (seed 0): swing angle, formation error and agent 1's shaft power.
 
-Controllers: ``"off"`` (no payload control), ``"pd"`` (Eq. 47 compiled into the tick, the
-runner's standard law), ``"mpc"`` (:class:`slungload.control.payload_mpc.PayloadMPC` as a
-plain-Python plug-in: slower). All use the paper's law of where a_PC enters (Eq. 43).
+Controllers: ``"off"`` (no payload control) and every payload controller of the registry
+(:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
+(:class:`slungload.control.payload_mpc.PayloadMPC`, plain Python: slower), ``"damper"``
+and any you registered. All use the paper's law of where a_PC enters (Eq. 43).
 """
 
 from __future__ import annotations
@@ -18,30 +19,36 @@ from pathlib import Path
 
 import numpy as np
 
-from slungload.control.payload_mpc import make_payload_controller
 from slungload.jsonout import json_text
 from slungload.params import ParameterError
+from slungload.sim.registry import names
 
-__all__ = ["CONTROLLERS", "Comparison", "compare", "run_with_controller"]
+__all__ = ["CONTROLLERS", "controller_names", "Comparison", "compare", "run_with_controller"]
 
 CONTROLLERS = ("off", "pd", "mpc")
+"""The default comparison: no payload control, the paper's PD and the MPC."""
 INDICATOR_KEYS = ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ", "completed")
 
 
-def run_with_controller(scenario, controller: str, seed: int, duration_s=None):
-    """(RunResult, MPC stats summary or None) of ``scenario`` under ``controller``."""
+def controller_names() -> tuple[str, ...]:
+    """``"off"`` and the registered payload controllers."""
+    return ("off", *names("payload_controller"))
+
+
+def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
+                        estimator=None):  # fmt: skip
+    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``."""
     from slungload.sim.runner import run_scenario
 
-    if controller not in CONTROLLERS:
-        raise ParameterError(f"controller = {controller!r}: must be one of {CONTROLLERS}")
+    if controller not in controller_names():
+        raise ParameterError(f"controller = {controller!r}: must be one of "
+                             f"{', '.join(controller_names())}")  # fmt: skip
     if controller == "off":
-        return run_scenario(scenario, False, seed=seed, duration_s=duration_s), None
-    if controller == "pd":
-        return run_scenario(scenario, True, seed=seed, duration_s=duration_s), None
-    mpc = make_payload_controller("mpc", scenario)
+        return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
+                            estimator=estimator), None
     result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
-                          payload_controller=mpc, pc_law="paper")  # fmt: skip
-    return result, mpc.stats
+                          payload_controller=controller, estimator=estimator)  # fmt: skip
+    return result, getattr(result.plugins.get("payload_controller"), "stats", None)
 
 
 @dataclass
@@ -115,7 +122,7 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
-            duration_s=None, overwrite: bool = False) -> Comparison:  # fmt: skip
+            duration_s=None, overwrite: bool = False, estimator=None) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
     atomically; ``overwrite`` replaces earlier slungload results there."""
@@ -128,8 +135,9 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
     if seeds < 1:
         raise ParameterError(f"seeds = {seeds!r}: must be >= 1")
     for c in controllers:
-        if c not in CONTROLLERS:
-            raise ParameterError(f"controller = {c!r}: must be one of {CONTROLLERS}")
+        if c not in controller_names():
+            raise ParameterError(f"controller = {c!r}: must be one of "
+                                 f"{', '.join(controller_names())}")  # fmt: skip
     rows, solve_ms, first_runs = [], [], {}
     for spec in scenarios:
         sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
@@ -137,7 +145,8 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             if controller != "off" and sc.estimation.payload_mass_kg is None:
                 continue  # no filter model (Case 1): no payload control
             for seed in range(seeds):
-                result, stats = run_with_controller(sc, controller, seed, duration_s)
+                result, stats = run_with_controller(sc, controller, seed, duration_s,
+                                                    estimator=estimator)  # fmt: skip
                 ind = result.indicators.to_dict()
                 rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
                              **{k: ind[k] for k in INDICATOR_KEYS}})  # fmt: skip

@@ -55,9 +55,13 @@ def write_results(runs: list[RunResult], out: str | Path, figures=None, *,
 
 def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
                  duration_s=None, pc_law="paper", out=None, progress=False,
-                 figures=None, overwrite=False) -> list[RunResult]:  # fmt: skip
+                 figures=None, overwrite=False, run_options=None) -> list[RunResult]:  # fmt: skip
     """Run the scenario once per entry of ``payload_control``; write ``out`` if given
-    (checked before running). ``progress``: show a tqdm bar of simulated time."""
+    (checked before running). ``progress``: show a tqdm bar of simulated time.
+    ``run_options``: ``estimator``, ``engine``, ``payload_controller`` for
+    :func:`~slungload.sim.runner.run_scenario` (None: the scenario's; the payload
+    controller is passed to the runs with payload control only)."""
+    options = {k: v for k, v in (run_options or {}).items() if v is not None}
     if out is not None:
         check_dir(out, "run", overwrite=overwrite)
     runs = []
@@ -73,8 +77,9 @@ def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
             if bar is not None:
                 bar.update(k - bar.n)
 
+        kw = options if pc else {k: v for k, v in options.items() if k != "payload_controller"}
         runs.append(run_scenario(scenario, pc, seed=seed, duration_s=duration_s,
-                                 pc_law=pc_law, progress=tick))  # fmt: skip
+                                 pc_law=pc_law, progress=tick, **kw))  # fmt: skip
         if bar is not None:
             bar.close()
     if out is not None:
