@@ -126,36 +126,30 @@ def test_equals_filterpy_fading_memory_kalman_filter(lin):
 
 
 # ----------------------------------------------------------------------------- CasADi
-def test_casadi_step_equals_python_step(lin):
+def test_component_equals_the_numpy_filter(lin):
+    """The flight software's FGDF component (CasADi) and the NumPy class, tick by tick."""
+    from slungload.core.component import Stepper
+    from slungload.estimation.fgdf import fgdf_component, fgdf_parameters
+
     rng = np.random.default_rng(11)
     n = 2000
     u, x_true = _swing_with_peak(lin, rng, n, 5.0)
     z = x_true[:, 0] + rng.normal(0.0, math.sqrt(R_TRUE), n)
+    z[500] = np.nan  # a missing measurement: both skip the update
     f = FGDF.from_linear(lin)
-    fn = f.casadi_step()
-    assert fn.name_in() == ["x_prior", "E_prior", "z", "u"]
-    assert fn.name_out() == ["x_prior_next", "E_prior_next", "x_hat", "E", "K"]
-    upd, pre = f.casadi_update(), f.casadi_predict()
-    x_c, e_c = f.x_prior, f.E_prior.ravel()
+    comp = fgdf_component()
+    st = Stepper(comp, fgdf_parameters(lin.Phi, lin.Psi),
+                 {"x_prior": f.x_prior, "E_prior": f.E_prior.ravel()})
+    zeros = {name: np.zeros(comp.inputs.width(name)) for name in comp.inputs.names}
     worst = 0.0
     for k in range(n):
         x_hat = f.step(z[k], u[k])
-        x_next, e_next, x_hat_c, e_post_c, k_c = (np.array(v).ravel()
-                                                  for v in fn(x_c, e_c, z[k], u[k]))  # fmt: skip
-        # the same tick composed from the two halves
-        xh2, e2, _ = upd(x_c, e_c, z[k])
-        xn2, en2 = pre(xh2, e2, u[k])
-        assert np.array_equal(np.array(xn2).ravel(), x_next)
-        assert np.array_equal(np.array(en2).ravel(), e_next)
-        worst = max(
-            worst,
-            np.max(np.abs(x_hat_c - x_hat)),
-            np.max(np.abs(x_next - f.x_prior)),
-            np.max(np.abs(k_c - f.gain)),
-            np.max(np.abs(e_post_c - f.E.ravel())) / np.max(np.abs(f.E)),
-            np.max(np.abs(e_next - f.E_prior.ravel())) / np.max(np.abs(f.E_prior)),
-        )
-        x_c, e_c = x_next, e_next  # the CasADi filter carries its own state
+        out = st.step(**(zeros | {"z_rad": [z[k]], "u_ned_n": u[k]}))
+        state = st.state
+        worst = max(worst, np.max(np.abs(out["x_hat"] - x_hat)),
+                    np.max(np.abs(state["x_prior"] - f.x_prior)),
+                    abs(out["trace_E"][0] - f.trace_E) / f.trace_E,
+                    np.max(np.abs(state["E_prior"] - f.E_prior.ravel())) / np.max(f.E_prior))
     assert worst < 1e-12
 
 

@@ -1,4 +1,4 @@
-"""Fading Gaussian Deterministic Filter (FGDF) for the swing state (Sec. 3.2, DESIGN section 4).
+"""Fading Gaussian Deterministic Filter (FGDF) for the swing state (Sec. 3.2).
 
 Model: x^(k+1) = Phi x^(k) + Psi u^(k), z^(k) = H x^(k) + nu^(k), H = [1, 0] (Eq. 39), with
 x = [zeta, zeta_dot] (rad, rad/s), u = [u1; u2] the input forces (6, NED, N) and z = zeta_m
@@ -33,7 +33,12 @@ E (the nominal covariance) is the posterior one, (I - K H) E-, whose trace is wh
 plots in Fig. 10b. Matrices E are flattened row-major (numpy ``E.ravel()``) where a vector is
 needed; they are symmetric, so the column-major order is the same.
 
-Tuning (DESIGN section 4; the paper cites it without detail): after the transient, the
+Two forms: :func:`fgdf_component`, the CasADi step the flight software compiles into its
+tick (the estimator protocol of :mod:`slungload.estimation.interface`), and the NumPy
+class :class:`FGDF`, the same arithmetic with its diagnostics (gain, innovation, residual)
+for offline use and sweeps; tests hold them equal.
+
+Tuning (the paper cites it without detail): after the transient, the
 effective measurement noise is R~ = <rho^2> / (1 - H K), rho = z - H x~ the post-fit residual
 (see :func:`effective_measurement_noise`); sweep beta and take beta* where R~(beta*) = R*
 (:func:`sweep_fading_factor`).
@@ -58,6 +63,7 @@ from slungload.params import ParameterError
 __all__ = [
     "FGDF_PLUGIN",
     "fgdf_component",
+    "fgdf_parameters",
     "H_SWING",
     "DEFAULT_BETA",
     "DEFAULT_R_STAR_RAD2",
@@ -65,9 +71,6 @@ __all__ = [
     "FGDF",
     "FGDFSteadyState",
     "FadingFactorSweep",
-    "fgdf_update_function",
-    "fgdf_predict_function",
-    "fgdf_step_function",
     "fgdf_steady_state",
     "effective_measurement_noise",
     "sweep_fading_factor",
@@ -159,70 +162,6 @@ def _predict_np(x_post, e_post, u, phi, psi, beta):
     x_prior = phi @ x_post + psi @ u
     p = phi @ e_post @ phi.T
     return x_prior, 0.5 * (p + p.T) / beta
-
-
-# --------------------------------------------------------------------------- CasADi
-def fgdf_update_function(r_star: float = DEFAULT_R_STAR_RAD2) -> ca.Function:
-    """The measurement update as a CasADi Function ``fgdf_update``.
-
-    Inputs ``x_prior`` (2: rad, rad/s), ``E_prior`` (4, row-major), ``z`` (rad).
-    Outputs ``x_hat`` (2), ``E`` (4, row-major), ``K`` (2: 1, 1/s).
-    """
-    r_star = _check_r_star(r_star)
-    x = ca.SX.sym("x_prior", 2)
-    e_flat = ca.SX.sym("E_prior", 4)
-    z = ca.SX.sym("z")
-    e = ca.reshape(e_flat, 2, 2).T
-    c = e[:, 0]
-    s = c[0] + r_star
-    k = c / s
-    x_post = x + k * (z - x[0])
-    e_post = e - ca.mtimes(c, c.T) / s
-    return ca.Function("fgdf_update", [x, e_flat, z], [x_post, ca.reshape(e_post.T, 4, 1), k],
-                       ["x_prior", "E_prior", "z"], ["x_hat", "E", "K"])  # fmt: skip
-
-
-def fgdf_predict_function(phi, psi, beta: float = DEFAULT_BETA) -> ca.Function:
-    """The prediction as a CasADi Function ``fgdf_predict``.
-
-    Inputs ``x_hat`` (2), ``E`` (4, row-major), ``u`` (n_u, NED N: u^(k), held over the
-    tick). Outputs ``x_prior_next`` (2), ``E_prior_next`` (4, row-major), for tick k+1.
-    """
-    phi, psi = _check_model(phi, psi)
-    beta = _check_beta(beta)
-    x = ca.SX.sym("x_hat", 2)
-    e_flat = ca.SX.sym("E", 4)
-    u = ca.SX.sym("u", psi.shape[1])
-    e = ca.reshape(e_flat, 2, 2).T
-    phi_dm, psi_dm = ca.DM(phi), ca.DM(psi)
-    x_next = ca.mtimes(phi_dm, x) + ca.mtimes(psi_dm, u)
-    p = ca.mtimes(ca.mtimes(phi_dm, e), phi_dm.T)
-    p = 0.5 * (p + p.T) / beta
-    return ca.Function("fgdf_predict", [x, e_flat, u], [x_next, ca.reshape(p.T, 4, 1)],
-                       ["x_hat", "E", "u"], ["x_prior_next", "E_prior_next"])  # fmt: skip
-
-
-def fgdf_step_function(phi, psi, beta: float = DEFAULT_BETA,
-                       r_star: float = DEFAULT_R_STAR_RAD2) -> ca.Function:  # fmt: skip
-    """One tick (update with z^(k), then predict with u^(k)) as a CasADi Function ``fgdf_step``.
-
-    Inputs: ``x_prior`` (2), ``E_prior`` (4, row-major) - the carried state, x-^(k), E-^(k);
-    ``z`` (zeta_m^(k), rad); ``u`` (u^(k), n_u, NED N).
-    Outputs: ``x_prior_next`` (2), ``E_prior_next`` (4) - the new carried state, x-^(k+1),
-    E-^(k+1); ``x_hat`` (x(k|k): rad, rad/s), ``E`` (posterior nominal covariance, 4,
-    row-major), ``K`` (the gain used, 2). Same arithmetic as :meth:`FGDF.step`.
-    """
-    upd = fgdf_update_function(r_star)
-    pre = fgdf_predict_function(phi, psi, beta)
-    x = ca.SX.sym("x_prior", 2)
-    e = ca.SX.sym("E_prior", 4)
-    z = ca.SX.sym("z")
-    u = ca.SX.sym("u", pre.size1_in(2))
-    x_hat, e_post, k = upd(x, e, z)
-    x_next, e_next = pre(x_hat, e_post, u)
-    return ca.Function("fgdf_step", [x, e, z, u], [x_next, e_next, x_hat, e_post, k],
-                       ["x_prior", "E_prior", "z", "u"],
-                       ["x_prior_next", "E_prior_next", "x_hat", "E", "K"])  # fmt: skip
 
 
 # --------------------------------------------------------------------------- steady state
@@ -532,22 +471,7 @@ class FGDF:
         measurement); rho = (1 - H K) nu."""
         return self._residual
 
-    # ---- CasADi and analysis
-    def casadi_step(self) -> ca.Function:
-        """The tick as a CasADi Function, see :func:`fgdf_step_function`:
-        (x_prior, E_prior[4], z, u) -> (x_prior_next, E_prior_next[4], x_hat, E[4], K).
-        Feed ``x_prior_next``/``E_prior_next`` back as the next tick's ``x_prior``/``E_prior``;
-        start from :attr:`x_prior` and ``E_prior.ravel()`` after :meth:`reset`."""
-        return fgdf_step_function(self._phi, self._psi, self._beta, self._r_star)
-
-    def casadi_update(self) -> ca.Function:
-        """The update alone: (x_prior, E_prior[4], z) -> (x_hat, E[4], K)."""
-        return fgdf_update_function(self._r_star)
-
-    def casadi_predict(self) -> ca.Function:
-        """The prediction alone: (x_hat, E[4], u) -> (x_prior_next, E_prior_next[4])."""
-        return fgdf_predict_function(self._phi, self._psi, self._beta)
-
+    # ---- analysis
     def steady_state(self) -> FGDFSteadyState:
         """Steady E-, E, K (:func:`fgdf_steady_state`)."""
         return fgdf_steady_state(self._phi, self._beta, self._r_star)
@@ -593,10 +517,17 @@ def fgdf_component() -> Component:
         body=_fgdf_body)  # fmt: skip
 
 
+def fgdf_parameters(phi, psi, beta: float = DEFAULT_BETA,
+                    r_star: float = DEFAULT_R_STAR_RAD2) -> dict[str, np.ndarray]:
+    """The component's parameters for a model (Phi, Psi) and a tuning, checked."""
+    phi, psi = _check_model(phi, psi)
+    return {"phi": phi.ravel(), "psi": psi.ravel(), "r_star": _check_r_star(r_star),
+            "beta": _check_beta(beta)}
+
+
 def _fgdf_parameters(context) -> dict:
     est = context.scenario.estimation
-    return {"phi": context.linear.Phi.ravel(), "psi": context.linear.Psi.ravel(),
-            "r_star": _check_r_star(est.r_star_rad2), "beta": _check_beta(est.beta)}
+    return fgdf_parameters(context.linear.Phi, context.linear.Psi, est.beta, est.r_star_rad2)
 
 
 def _fgdf_initial_state(context) -> dict:

@@ -27,9 +27,11 @@ import numpy as np
 
 from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
 from slungload.control.formation import collision_avoidance_parameters
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.setpoint import reference_parameters, smoother_parameters
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.core.plugin import Plugin
+from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.estimation.payload_mass import mass_parameters
 from slungload.estimation.swing_measurement import swing_measurement_parameters
 from slungload.model.plant import build_plant, plant_parameters, vehicle_slices
@@ -314,9 +316,6 @@ class _PythonStage:
     writes its outputs (zeros, or NaN for trace_E, when it is switched off)."""
 
     def __init__(self, obj, bus, active: bool, kind: str) -> None:
-        from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
-        from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
-
         ins, outs, pre_in, pre_out = ((ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS, "est_in", "est_out")
                                       if kind == "est" else
                                       (PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS, "pc_in",

@@ -51,7 +51,7 @@ from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.estimation.payload_mass import mass_component
 from slungload.estimation.swing_measurement import swing_measurement_component
 from slungload.model.multirotor import N_ROTORS
-from slungload.model.plant import MONITOR_NAMES, PAYLOAD_R, STATE_SIZE, Plant, vehicle_slices
+from slungload.model.plant import PAYLOAD_R, STATE_SIZE, Plant, vehicle_slices
 from slungload.model.rotation import euler_to_dcm, quat_to_dcm
 from slungload.sim.disturbance import disturbance_component
 from slungload.sim.sensors import (
@@ -450,5 +450,3 @@ def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function
                        [ca.vertcat(xp_next, s_next), log, monitor],
                        ["X", "noise_k", "wind_k", "t_k", "p"], ["X_next", "log_k", "monitor"])
 
-
-MONITOR_SIZE = len(MONITOR_NAMES) + 1
