@@ -1,6 +1,6 @@
 """Microseconds per call of a toy 100 Hz tick: uncompiled, compiled, compiled + BufferedCall.
 
-The tick is the plant's shape (DESIGN.md, section 6) at a toy's cost: an SX RK4 step of a
+The tick is the plant's shape (48 states, RK4 at 500 Hz) at a toy's cost: an SX RK4 step of a
 chain of damped, coupled pendulums (``--states`` states, ``--inputs`` inputs), called 5
 times by an MX function. It is evaluated (a) uncompiled with numpy arguments, (b) compiled
 with numpy arguments, (c) compiled through :class:`slungload.core.codegen.BufferedCall`,

@@ -189,7 +189,7 @@ def test_tick_semantics(lin):
 
 # ----------------------------------------------------------------------------- steady state
 def test_steady_state_against_closed_forms(lin):
-    """DESIGN's check: E-_11 = (beta^-2 - 1) R* = 7.8e-8, E-_22 ~ omega^2 E-_11 = 9.3e-8.
+    """The steady-state check: E-_11 = (beta^-2 - 1) R* = 7.8e-8, E-_22 ~ omega^2 E-_11 = 9.3e-8.
 
     E-_11 is exact: for 2 states and a scalar measurement, det E = det E- R*/S (update) and
     det E-' = det(Phi)^2 det E / beta^2 (prediction), so in steady state
@@ -213,7 +213,7 @@ def test_steady_state_against_closed_forms(lin):
     assert ss.E_prior[0, 0] == pytest.approx(e11, rel=1e-9)
     assert ss.innovation_variance_rad2 == pytest.approx(r / beta**2, rel=1e-12)
     np.testing.assert_allclose(f.steady_state_gain()[0], 1 - beta**2, rtol=1e-9)
-    # E-_22 against omega^2 E-_11 (DESIGN: "about", 9.3e-8) within 2 %, and the exact series
+    # E-_22 against omega^2 E-_11 (about 9.3e-8) within 2 %, and the exact series
     assert ss.E_prior[1, 1] == pytest.approx(w**2 * e11, rel=0.02)
     s_sum = beta / (1 - beta)
     g = (q := beta * np.exp(2j * w * lin.dt_s)) / (1 - q)
@@ -248,7 +248,7 @@ def test_steady_state_without_fading_is_zero(lin):
 def test_estimate_beats_raw_measurement(lin):
     """A 7 deg noise-driven swing measured with R = 1.98e-5 (0.255 deg): the FGDF with the
     paper's tuning and the true forces. Linear truth: 0.013 deg RMS (19.6x better than raw);
-    nonlinear pendulum truth: 0.014 deg (17x). DESIGN's point-mass prototype saw 8x (its
+    nonlinear pendulum truth: 0.014 deg (17x). A point-mass prototype saw 8x (its
     zeta_m also carried Eq. 38's own -0.65 zeta^3 error)."""
     rng = np.random.default_rng(5)
     n = 6000
@@ -269,7 +269,7 @@ def test_estimate_beats_raw_measurement(lin):
 def test_large_swing_defeats_linear_model(lin):
     """At a 34 deg swing of the pendulum (forces that swing the linear model to 32 deg) the
     linear model's period is wrong and the estimate is worse than the raw measurement, as
-    DESIGN section 4 found (0.8 deg vs 0.255): keep swings moderate. Measured: 0.8-0.9 deg
+    a point-mass prototype found (0.8 deg vs 0.255): keep swings moderate. Measured: 0.8-0.9 deg
     against 0.255 deg raw; 0.20 deg (barely better than raw) at a 20 deg swing."""
     rng = np.random.default_rng(5)
     n = 6000

@@ -72,7 +72,7 @@ def test_equilibrium_force_total_weight():
 
 def test_paper_eqs_50_to_53():
     lin = linearize(PointMassParams(payload_mass_kg=99.76), Formation(), 0.01)
-    assert round(lin.A[13, 6], 5) == -1.18756  # DESIGN section 3
+    assert round(lin.A[13, 6], 5) == -1.18756  # Eq. 50 (with m_l = 99.76 kg, g = 9.80665)
     assert np.round(lin.A_zeta, 4).tolist() == [[0, 1], [-1.1876, 0]]
     assert np.round(lin.B_zeta * 1e3, 4).tolist() == [[0] * 6, [-0.5051, 0, 0, -0.5051, 0, 0]]
     assert round(lin.Phi[0, 0], 4) == 0.9999 and round(lin.Phi[1, 1], 4) == 0.9999

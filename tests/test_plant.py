@@ -78,7 +78,7 @@ def test_static_stretch_equals_tension_over_stiffness(plant, trimmed):
     k = plant.system.cable.stiffness_n_m
     for i in (1, 2):
         assert y[f"stretch_{i}"][0] == pytest.approx(y[f"tension_{i}"][0] / k, rel=1e-12)
-    # DESIGN section 3: about 520 N and 5.72 mm for 100 kg at gamma_bar = [0, 10, 0] m
+    # by hand: about 520 N and 5.72 mm for 100 kg at gamma_bar = [0, 10, 0] m
     assert y["tension_1"][0] == pytest.approx(520.0, rel=2e-3)
     assert y["stretch_1"][0] == pytest.approx(5.718e-3, rel=2e-3)
 
@@ -86,7 +86,7 @@ def test_static_stretch_equals_tension_over_stiffness(plant, trimmed):
 def test_hook_offset_needs_a_roll_torque(plant, trimmed):
     """The slanted cable pulls 5 cm below the CG: the rotors must hold its moment.
 
-    By hand: moment = |p_H| T sin(angle between the cable and body z). DESIGN section 3
+    By hand: moment = |p_H| T sin(angle between the cable and body z). The design figure
     quotes 8.66 N m = 0.05 m x 173 N, the cable's horizontal pull on a LEVEL body; the
     vehicle rolls 8.36 deg into the pull, which leaves 100 N across its z axis: 5.0 N m.
     """

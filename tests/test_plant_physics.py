@@ -422,7 +422,7 @@ def test_swing_period_with_trim_forces_held(drag):
 
     The residual: the cable's static stretch (point-mass model with L + T/K) and the hook
     5 cm below the CG, which lets the cable's swing moment pitch the vehicles (the torques
-    are constant) and lengthens the period to DESIGN's "about 5.784 s". The simulated
+    are constant) and lengthens the period to about 5.784 s. The simulated
     period agrees with the swing eigenvalue of the plant's own Jacobian; with the hook
     moved to the CG the attitude decouples and the period is the stretched point-mass one.
     """
@@ -461,7 +461,7 @@ def test_swing_period_with_trim_forces_held(drag):
     # point mass 5.76320 s (+3.7e-3), stretched 5.76443 s (+3.5e-3), pitch up to 4 deg;
     # hook at CG 5.76455 s (eigenvalue 5.76443 s, +2e-5 from the stretched point mass).
     assert abs(rel(p_off, pm)) < 0.03
-    assert abs(rel(p_off, 5.784)) < 1e-3  # DESIGN section 3
+    assert abs(rel(p_off, 5.784)) < 1e-3  # the hook offset's effect
     assert abs(rel(p_off, periods["offset_eig"])) < 1e-4
     assert abs(rel(p_cg, pm_stretched)) < 1e-4
     assert abs(rel(periods["at_cg_eig"], pm_stretched)) < 1e-5
@@ -497,7 +497,7 @@ def test_force_mode_trim_holds(case):
 
 def test_force_mode_trim_matches_design_figures():
     """Paper formation, 100 kg: tension 520.05 N at g0 (scaled by the local g), static
-    stretch T/K, roll torque about 8.66 N m per vehicle (DESIGN section 3)."""
+    stretch T/K, roll torque about 8.66 N m per vehicle (0.05 m x 173 N)."""
     plant = _plant()
     tr = trim(plant, R1, R2)
     y = _outputs(plant, tr.x[None, :], tr.u)

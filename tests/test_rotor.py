@@ -180,7 +180,7 @@ def test_torque_is_energy_form_and_matches_design_in_axial_flight(f_rotor):
         )
         c_q = c_t * (lam_c + kappa * (lam - lam_c)) + sig * cd0 / 8 * (1 + mu**2)
         assert out["torque"] == pytest.approx(dyn_r * c_q, rel=1e-12)
-        # DESIGN's blade-element C_Q; with kappa = 1 the two differ by mu C_H,i exactly
+        # the blade-element C_Q; with kappa = 1 the two differ by mu C_H,i exactly
         c_q_design = sig * a * lam / 2 * (th0 / 3 + tht / 4 - lam / 2) + sig * cd0 / 8 * (1 + mu**2)
         c_h_i = sig * a * lam * mu / 4 * (th0 + tht / 2)
         out1 = _eval(f1, v, omega)
@@ -250,7 +250,7 @@ def test_omega_for_thrust_inverts_hover():
 
 
 def test_loaded_hover_power_calibration(capsys):
-    """Table 1 propeller, rho = 1.2226 kg/m^3, 1190.3 N over 8 rotors (DESIGN section 3)."""
+    """Table 1 propeller, rho = 1.2226 kg/m^3, 1190.3 N over 8 rotors (the loaded hover)."""
     total_thrust, n_rotors, target = 1190.3, 8, 14.0e3
     # statics of the loaded hover: 70 kg vehicle, cable 520.05 N slanted by a 5 m offset
     g, length, stiff, tension = 9.80665, 15.0, 90950.0, 520.0514
@@ -269,7 +269,7 @@ def test_loaded_hover_power_calibration(capsys):
     cal = RotorParams(profile_drag_coefficient=cd0)
     cal_power = hover_solution(om, RHO, PROP, cal).power
     assert n_rotors * cal_power == pytest.approx(target, rel=1e-12)
-    assert n_rotors * ideal == pytest.approx(10.5e3, rel=0.01)  # DESIGN: "about 10.5 kW"
+    assert n_rotors * ideal == pytest.approx(10.5e3, rel=0.01)  # ideal induced power: about 10.5 kW
     assert n_rotors * model.power == pytest.approx(target, rel=0.05)  # within +/- 5 %
     # the default C_d0 was calibrated on the plant's trim (tests/test_plant.py); this
     # statics-only estimate agrees with it to 1 %

@@ -191,8 +191,9 @@ class RotorParams(Record):
     (+1: counter-clockwise seen from above). ``profile_drag_coefficient`` (C_d0) and
     ``induced_power_factor`` (kappa) set the shaft power (see slungload.model.rotor):
     kappa = 1.15 is a usual hover value, and C_d0 = 0.01671 then makes agent 1's shaft
-    power 14.0 kW in the loaded hover of Case 2's final state (the paper's E_prop / t_m,
-    DESIGN section 3), with the default site's air (1.219 kg/m^3 at 50 m);
+    power 14.0 kW in the loaded hover of Case 2's final state (the paper's E_prop / t_m
+    in all four runs of Tables 2 and 3: 13.98 to 14.07 kW), with the default site's air
+    (1.219 kg/m^3 at 50 m);
     ``inflow_iterations`` is the fixed number of safeguarded Newton steps of a cold inflow
     solution, ``warm_inflow_iterations`` the number of plain Newton steps from a warm start
     (the integrator's previous stage). The motor follows its

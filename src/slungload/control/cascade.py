@@ -1,4 +1,4 @@
-"""PX4-style cascade of one octarotor (paper Fig. 4; DESIGN section 5), in CasADi.
+"""PX4-style cascade of one octarotor (paper Fig. 4), in CasADi.
 
 One 100 Hz tick, from what the flight computer measures to the eight motor commands:
 
@@ -10,7 +10,7 @@ One 100 Hz tick, from what the flight computer measures to the eight motor comma
 3. a_sp = a_VC + a_extra (Eq. 43: collision avoidance, payload control and any injected
    disturbance, summed by the caller), horizontal acceleration limit;
 4. thrust vector: f_sp = m a_sp + u_ff (NED N). ``u_ff`` is the equilibrium force fed
-   forward (DESIGN section 5: u_bar_i of Eq. 22 with the payload-mass estimate; with it
+   forward (u_bar_i of Eq. 22 with the payload-mass estimate; with it
    the velocity integral holds only what the model does not: the disturbance f_d). Tilt
    limit on f_sp, thrust limits; T = |f_sp| is the paper's T~ = m |a_sp| read as the whole
    specific-thrust set point;

@@ -35,9 +35,11 @@ MAX_SEGMENTS = 4
 """Reference segments the compiled reference takes (more: a larger build)."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class SetpointSmoother:
-    """Smooths a 3-D reference (NED m, m/s); horizontal and vertical limits apart."""
+    """The set-point generator's settings: tick ``dt_s`` (s), ``bandwidth_rad_s`` (w; inf
+    passes the target through), horizontal and vertical acceleration (m/s^2) and speed
+    (m/s) limits. :func:`smoother_component` steps it."""
 
     dt_s: float = 0.01
     bandwidth_rad_s: float = 1.0
@@ -45,38 +47,6 @@ class SetpointSmoother:
     speed_xy_max_m_s: float = 2.0
     acc_z_max_m_s2: float = 0.5
     speed_z_max_m_s: float = 1.0
-
-    def reset(self, r_ned_m, v_ned_m_s=(0.0, 0.0, 0.0)) -> None:
-        self.r = np.asarray(r_ned_m, float).copy()
-        self.v = np.asarray(v_ned_m_s, float).copy()
-        self.a = np.zeros(3)
-
-    def step(self, r_target_ned_m, v_target_ned_m_s, a_extra_ned_m_s2=None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-        """Advance one tick towards the target; returns (r_sp, v_sp, a_ff).
-
-        ``a_extra_ned_m_s2`` is added to the follower's (limited) acceleration: the set
-        point then carries it consistently in r_sp, v_sp and a_ff, and the follower's own
-        pull back to the target washes its integrals out (used by the ``feedforward``
-        payload-control law)."""
-        w = self.bandwidth_rad_s
-        a = w**2 * (np.asarray(r_target_ned_m) - self.r) + 2 * w * (
-            np.asarray(v_target_ned_m_s) - self.v)
-        a_xy = np.hypot(a[0], a[1])
-        if a_xy > self.acc_xy_max_m_s2:
-            a[0:2] *= self.acc_xy_max_m_s2 / a_xy
-        a[2] = np.clip(a[2], -self.acc_z_max_m_s2, self.acc_z_max_m_s2)
-        if a_extra_ned_m_s2 is not None:
-            a = a + np.asarray(a_extra_ned_m_s2, float)
-        v = self.v + a * self.dt_s
-        v_xy = np.hypot(v[0], v[1])
-        if v_xy > self.speed_xy_max_m_s:
-            v[0:2] *= self.speed_xy_max_m_s / v_xy
-        v[2] = np.clip(v[2], -self.speed_z_max_m_s, self.speed_z_max_m_s)
-        self.a = (v - self.v) / self.dt_s
-        self.v = v
-        self.r = self.r + v * self.dt_s
-        return self.r.copy(), self.v.copy(), self.a.copy()
 
 
 _SMOOTHER_PARAMS = Layout.of(("enabled", 1), ("w2", 1), ("two_w", 1), ("acc_xy", 1),
@@ -111,7 +81,7 @@ def _smoother_body(s, u, p):
 
 
 def smoother_component() -> Component:
-    """:meth:`SetpointSmoother.step` as a component. State ``r``, ``v`` (NED m, m/s);
+    """One tick of the set-point generator. State ``r``, ``v`` (NED m, m/s);
     inputs ``r_target``, ``v_target``, ``a_extra`` (NED m/s^2, added after the limits);
     outputs ``r_sp``, ``v_sp``, ``a_ff``; parameters from :func:`smoother_parameters`
     (``enabled`` 0 passes the target through, with no feed-forward)."""

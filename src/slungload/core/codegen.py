@@ -3,7 +3,7 @@
 The simulation plant is a CasADi Function (one 100 Hz tick = 5 RK4 steps). Evaluated by
 CasADi's virtual machine it is several times slower than the same function compiled to C,
 and calling either with numpy arguments costs more in numpy <-> DM conversions than the
-plant itself (DESIGN.md, section 6). This module removes both costs:
+plant itself (``benchmarks/buffer_call.py`` measures both). This module removes both costs:
 
 :func:`compile_function`
     Generates C for a Function with :class:`casadi.CodeGenerator`, compiles it with

@@ -74,13 +74,14 @@ class Layout:
         return {name: vector[s] for name, s in self.slices.items()}
 
     def pack(self, values: Mapping[str, object], default: float | None = None) -> np.ndarray:
-        """One float64 vector from ``values`` (every field, or ``default`` for the missing)."""
+        """One float64 vector from ``values`` (every field, or ``default`` for the missing;
+        empty fields may be left out)."""
         out = np.empty(self.size)
         for name, s in self.slices.items():
             if name in values:
                 value = np.asarray(values[name], float).ravel()
-            elif default is not None:
-                value = np.full(s.stop - s.start, default)
+            elif default is not None or s.stop == s.start:
+                value = np.full(s.stop - s.start, default or 0.0)
             else:
                 raise KeyError(f"no value for field {name!r} (layout {self.names})")
             if value.size != s.stop - s.start:

@@ -219,7 +219,7 @@ def fgdf_steady_state(phi, beta: float = DEFAULT_BETA,
 
 # --------------------------------------------------------------------------- tuning
 def effective_measurement_noise(residuals, gain) -> float:
-    """Effective measurement noise R~ = <rho^2> / (1 - H K), rad^2 (DESIGN section 4).
+    """Effective measurement noise R~ = <rho^2> / (1 - H K), rad^2.
 
     Parameters
     ----------

@@ -1,39 +1,22 @@
-"""Input-force reconstruction of Sec. 4.3 (with DESIGN section 5's feed-forward).
+"""Input-force reconstruction of Sec. 4.3, with the equilibrium force fed forward.
 
 With the equilibrium force fed forward into the thrust set point, the cascade's thrust
 set point is f_sp = m a_sp + u_ff and T~ = |f_sp|; the velocity integral holds what the
 model does not, the disturbance: f_d~ = -m a_VC|_I. The control force is the thrust along
 the MEASURED body z axis, f_c~ = T_BE^T(eta~) [0, 0, -T~], and the input of Eq. 38 and of
-the FGDF is u^_i = f_c~ + f_d~ (NED, N). :func:`reconstruction_component` is the flight
-software's form.
+the FGDF is u^_i = f_c~ + f_d~ (NED, N), computed on board by
+:func:`reconstruction_component`.
 """
 
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.model.rotation import euler_to_dcm
 
-__all__ = ["control_force", "disturbance_force", "reconstructed_input",
-           "reconstruction_component"]
-
-
-def control_force(eta_rad, thrust_n: float) -> np.ndarray:
-    """f_c~ = R(eta~) [0, 0, -T~], NED N."""
-    return euler_to_dcm(np.asarray(eta_rad, float)) @ np.array([0.0, 0.0, -thrust_n])
-
-
-def disturbance_force(a_vc_i_m_s2, mass_kg: float) -> np.ndarray:
-    """f_d~ = -m a_VC|_I, NED N."""
-    return -mass_kg * np.asarray(a_vc_i_m_s2, float)
-
-
-def reconstructed_input(eta_rad, thrust_n: float, a_vc_i_m_s2, mass_kg: float) -> np.ndarray:
-    """u^_i = f_c~ + f_d~, NED N."""
-    return control_force(eta_rad, thrust_n) + disturbance_force(a_vc_i_m_s2, mass_kg)
+__all__ = ["reconstruction_component"]
 
 
 def _body(_s, u, p):

@@ -1,4 +1,4 @@
-"""Air, gravity and atmospheric turbulence at the flight site (DESIGN section 3).
+"""Air, gravity and atmospheric turbulence at the flight site.
 
 Units: SI throughout (m, s, K, Pa, kg/m^3, m/s^2, rad); feet appear only inside the
 Dryden scale-length formulas, which MIL-F-8785C writes in ft, and are converted there.

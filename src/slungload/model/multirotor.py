@@ -1,4 +1,4 @@
-"""Octarotor geometry and allocation effectiveness (Sec. 4.1, Table 1; DESIGN section 3).
+"""Octarotor geometry and allocation effectiveness (Sec. 4.1, Table 1).
 
 Component positions are given in the structural frame (ST aft, BL right, WL up, origin on
 the frame's top surface) and used in body FRD axes relative to the CG:
@@ -57,7 +57,8 @@ class OctarotorGeometry:
 def octarotor_geometry(
     vehicle: VehicleParams, rotor: RotorParams, propeller: PropellerParams, cable: CableParams
 ) -> OctarotorGeometry:
-    """The layout of DESIGN section 3; raises ParameterError if propellers overlap."""
+    """The octarotor layout of the module docstring; raises ParameterError if propellers
+    overlap."""
     gap = 2 * rotor.layout_radius_m * np.sin(np.pi / N_ROTORS)
     if not gap > 2 * propeller.radius_m:
         raise ParameterError(

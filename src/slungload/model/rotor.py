@@ -41,7 +41,7 @@ theta_0 = 0.7854 rad at the root, theta_t = -0.6981 rad, so 15 deg at 75 % R):
   mean chord; the paper's blade-element data are not public). The thrust-weighted
   alternative, c_75 = 0.103 m, is offered as ``chord="c75"``; it raises sigma by 20 % and
   lowers the hover Omega by about 6 %, and the ideal hover power does not change (it
-  depends on T only). The calibration of C_d0 and kappa (DESIGN section 3) is made with the
+  depends on T only). The calibration of C_d0 and kappa (14.0 kW loaded hover) is made with the
   mean chord.
 * mu = sqrt(v_x^2 + v_y^2 + eps^2) / (Omega R), eps = :data:`IN_PLANE_EPS_M_S` so that
   derivatives exist at zero in-plane speed;
@@ -57,7 +57,7 @@ theta_0 = 0.7854 rad at the root, theta_t = -0.6981 rad, so 15 deg at 75 % R):
 * T = rho A (Omega R)^2 C_T, H = rho A (Omega R)^2 C_H, Q = rho A (Omega R)^2 R C_Q,
   P = Q Omega = rho A (Omega R)^3 C_P.
 
-Agreement with DESIGN section 3's blade-element torque. DESIGN writes
+Agreement with the usual blade-element torque coefficient,
 C_Q,BE = (sigma a lambda/2)(theta_0/3 + theta_t/4 - lambda/2) + (sigma C_d0/8)(1 + mu^2).
 Expanding C_T above,
 
@@ -66,7 +66,7 @@ Expanding C_T above,
 
 i.e. lambda C_T = C_Q,BE(induced part) + mu C_H,i with C_H,i the induced part of C_H.
 At mu = 0 and kappa = 1, C_T (lambda_c + kappa lambda_i) = C_T lambda, which is exactly
-DESIGN's induced part, so the two forms agree exactly in axial flight (hover and climb).
+the blade-element induced part, so the two forms agree exactly in axial flight (hover and climb).
 In edgewise flight the energy form used here is larger by mu C_H,i (the work of the
 induced H-force counted as shaft power): at the loaded-hover Omega (207 rad/s) and 15 m/s
 in-plane (mu = 0.145) mu C_H,i is 7.5 % of lambda C_T (Table 1 propeller).

@@ -1,4 +1,4 @@
-"""Run scenarios and write results directories (DESIGN section 2).
+"""Run scenarios and write results directories.
 
 A results directory holds ``summary.json`` (indicators, versions, seed, scenario hash),
 ``scenario.toml`` as run, one ``series-pc-on.npz`` / ``series-pc-off.npz`` per run, and

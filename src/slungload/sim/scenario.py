@@ -468,7 +468,8 @@ class StopCriterion(Record):
 
     The maneuver is complete once both hold: (1) the error falls below ``threshold``, and
     (2) |zeta| stays below ``zeta_threshold_deg`` for ``hold_s``. Whether t_m is taken at
-    the start or the end of that window is the analysis' choice (DESIGN section 7).
+    the start or the end of that window is the analysis' choice (the paper does not say;
+    the indicators give both).
 
     Attributes
     ----------

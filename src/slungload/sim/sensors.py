@@ -8,16 +8,13 @@ estimate errors (m, m/s; different sigmas horizontally and vertically). The acce
 reads the specific force at the on-board computer (WL -0.1 m), so it feels the rotational
 terms omega_dot x r and omega x (omega x r) (the plant's ``specific_force_computer_b_i``).
 
-:class:`DelayLine` holds a value for a whole number of ticks (the fixed delay t_d).
-
-The flight software's forms of both, composed into the compiled tick: the
-:func:`measurement_component` (plant outputs plus a tick's noise to what each agent
-senses) and the :func:`delay_line_component` (a shift register).
+The flight software's components: :func:`measurement_component` (the plant's outputs plus
+a tick's noise: what each agent senses) and :func:`delay_line_component` (a shift
+register that holds a value for a whole number of ticks, the fixed delay t_d).
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import casadi as ca
@@ -27,9 +24,9 @@ from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.model.rotation import euler_to_quat
 
-__all__ = ["SensorNoise", "draw_sensor_noise", "Measurement", "measure", "DelayLine",
-           "NOISE_KINDS", "NOISE_LAYOUT", "MEASUREMENT_LAYOUT", "noise_vectors",
-           "measurement_component", "delay_line_component"]
+__all__ = ["SensorNoise", "draw_sensor_noise", "NOISE_KINDS", "NOISE_LAYOUT",
+           "MEASUREMENT_LAYOUT", "noise_vectors", "measurement_component",
+           "delay_line_component"]
 
 
 @dataclass(frozen=True)
@@ -63,56 +60,6 @@ def draw_sensor_noise(spec, n_ticks: int, seed: int) -> SensorNoise:
     return SensorNoise(att, rate, acc, pos, vel)
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """What one agent's flight computer senses at a tick.
-
-    r_ned_m, v_ned_m_s : position and velocity estimates (NED); eta_rad : ZYX attitude;
-    q : the quaternion of eta_rad (body to NED); omega_b_rad_s : body rates (FRD);
-    specific_force_b_m_s2 : accelerometer (body, at the on-board computer).
-    """
-
-    r_ned_m: np.ndarray
-    v_ned_m_s: np.ndarray
-    eta_rad: np.ndarray
-    q: np.ndarray
-    omega_b_rad_s: np.ndarray
-    specific_force_b_m_s2: np.ndarray
-
-
-def measure(y: dict[str, np.ndarray], noise: SensorNoise, k: int) -> tuple[Measurement, ...]:
-    """Both agents' measurements at tick k from the plant's named outputs ``y``."""
-    out = []
-    for i in (1, 2):
-        j = i - 1
-        eta = y[f"eta_{i}"] + noise.attitude_rad[k, j]
-        out.append(Measurement(
-            r_ned_m=y[f"r_{i}"] + noise.position_m[k, j],
-            v_ned_m_s=y[f"v_{i}"] + noise.velocity_m_s[k, j],
-            eta_rad=eta,
-            q=euler_to_quat(eta),
-            omega_b_rad_s=y[f"omega_b_{i}"] + noise.rate_rad_s[k, j],
-            specific_force_b_m_s2=y[f"specific_force_computer_b_{i}"] + noise.acc_m_s2[k, j],
-        ))  # fmt: skip
-    return tuple(out)
-
-
-class DelayLine:
-    """Returns what was pushed ``n_ticks`` pushes ago (the first value until then)."""
-
-    def __init__(self, n_ticks: int) -> None:
-        if n_ticks < 0:
-            raise ValueError(f"n_ticks = {n_ticks}: must be >= 0")
-        self.n_ticks = n_ticks
-        self._queue: deque = deque()
-
-    def push(self, value):
-        if not self._queue:
-            self._queue.extend([value] * self.n_ticks)
-        self._queue.append(value)
-        return self._queue.popleft()
-
-
 NOISE_KINDS = ("attitude_rad", "rate_rad_s", "acc_m_s2", "position_m", "velocity_m_s")
 NOISE_LAYOUT = Layout.of(*[(f"{kind}_{i}", 3) for kind in NOISE_KINDS for i in (1, 2)])
 """One tick's noise: per kind of :class:`SensorNoise`, agent 1's then agent 2's (3 each)."""
@@ -122,7 +69,7 @@ _TRUE_LAYOUT = Layout.of(*[(f"{k}_{i}", 3) for i in (1, 2) for k in (
 MEASUREMENT_LAYOUT = Layout.of(*[(f"{k}_{i}", n) for i in (1, 2) for k, n in (
     ("r", 3), ("v", 3), ("eta", 3), ("q", 4), ("omega", 3), ("f", 3))])
 """Agent i's measurement: r (NED m), v (NED m/s), eta (ZYX rad), q (body to NED), omega
-(body rad/s), f (accelerometer, body m/s^2): the fields of :class:`Measurement`."""
+(body rad/s), f (accelerometer at the on-board computer, body m/s^2)."""
 
 
 def noise_vectors(noise: SensorNoise) -> np.ndarray:
@@ -144,7 +91,7 @@ def _measure_body(_s, u, _p):
 
 
 def measurement_component() -> Component:
-    """:func:`measure` as a component: inputs the plant's true ``eta_i``, ``r_i``, ``v_i``,
+    """Both agents' measurements: inputs the plant's true ``eta_i``, ``r_i``, ``v_i``,
     ``omega_b_i``, ``specific_force_computer_b_i`` and the tick's noise (NOISE_LAYOUT);
     outputs MEASUREMENT_LAYOUT. Stateless, no parameters."""
     return Component.define("measurement", state=Layout(), inputs=_TRUE_LAYOUT + NOISE_LAYOUT,
@@ -152,7 +99,8 @@ def measurement_component() -> Component:
 
 
 def delay_line_component(name: str, width: int, n_ticks: int) -> Component:
-    """:class:`DelayLine` as a component: a shift register of ``n_ticks`` values of
+    """The delay line: returns what was pushed ``n_ticks`` ticks ago, a shift register of
+    ``n_ticks`` values of
     ``width`` (oldest first) and a flag ``first`` (1 until the first push, which fills the
     register with the first value). Input and output ``value``; no parameters."""
 
