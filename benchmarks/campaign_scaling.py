@@ -29,7 +29,7 @@ def campaign(n_runs: int) -> dict:
 
 
 def measure(workers: int, n_runs: int, root: Path) -> dict:
-    from slungload.analysis.campaign import run_campaign
+    from slungload.studies.campaign import run_campaign
 
     r = run_campaign(campaign(n_runs), workers=workers, out=root / f"w{workers}",
                      progress=False, plots=False)  # fmt: skip

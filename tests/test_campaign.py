@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from slungload.analysis.campaign import (
+from slungload.params import ParameterError
+from slungload.studies.campaign import (
     CONTROLLERS,
     Controller,
     add_campaign_arguments,
@@ -29,7 +30,6 @@ from slungload.analysis.campaign import (
     register_controller,
     run_campaign,
 )
-from slungload.params import ParameterError
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "src" / "slungload" / "data" / "campaigns"
 
@@ -370,7 +370,7 @@ def test_crashed_campaign_process_resumes(tmp_path):
 
     spec_path.write_text(tomli_w.dumps(spec))
     out = tmp_path / "out"
-    code = ("import sys; from slungload.analysis.campaign import run_campaign; "
+    code = ("import sys; from slungload.studies.campaign import run_campaign; "
             f"run_campaign({str(spec_path)!r}, workers=2, out={str(out)!r}, progress=False, "
             "flush_every_s=0.0)")  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
@@ -411,8 +411,8 @@ def test_a_run_that_kills_its_worker_is_recorded_as_lost(tmp_path):
 
 def test_registry_payload_controllers_are_campaign_controllers():
     """The controller axis reads the one registry: mpc, damper (and any a user registers)."""
-    from slungload.analysis.campaign import controller, controller_names
     from slungload.sim.scenario import load_scenario
+    from slungload.studies.campaign import controller, controller_names
 
     assert {"off", "feedforward", "scenario", "pd", "mpc", "damper"} <= set(controller_names())
     kwargs = controller("mpc").run_kwargs(load_scenario("case2"))

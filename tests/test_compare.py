@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from slungload.analysis.compare import compare
 from slungload.cli import main
 from slungload.params import ParameterError
+from slungload.studies.compare import compare
 
 
 def test_compare_rows_table_and_solve_times(tmp_path):

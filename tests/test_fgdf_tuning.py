@@ -1,17 +1,17 @@
-"""FGDF tuning (analysis/fgdf_tuning.py) on a short Case 2 record."""
+"""FGDF tuning (studies/fgdf_tuning.py) on a short Case 2 record."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from slungload.analysis.fgdf_tuning import (
+from slungload.sim.scenario import load_scenario
+from slungload.studies.fgdf_tuning import (
     _crossing,
     kalman_sweep,
     plot_tuning,
     tune_fgdf,
 )
-from slungload.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

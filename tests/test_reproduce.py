@@ -5,10 +5,10 @@ import re
 import numpy as np
 import pytest
 
-from slungload.analysis import reproduce as rp
 from slungload.analysis.plots import case_figures
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
+from slungload.studies import reproduce as rp
 
 SHORT = {"duration_s": 3.0}
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -391,9 +391,9 @@ def _solver_stats(result) -> dict:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from slungload.analysis.fgdf_tuning import DEFAULT_BETAS, plot_tuning, tune_fgdf
     from slungload.output_dir import check_file, output_file
     from slungload.sim.scenario import load_scenario
+    from slungload.studies.fgdf_tuning import DEFAULT_BETAS, plot_tuning, tune_fgdf
 
     if args.plot is not None:
         check_file(args.plot, overwrite=args.overwrite)
@@ -416,9 +416,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from slungload.analysis.compare import CONTROLLERS, compare, controller_names
     from slungload.output_dir import check_dir
     from slungload.sim.scenario import load_scenario
+    from slungload.studies.compare import CONTROLLERS, compare, controller_names
 
     if args.out is not None:
         check_dir(args.out, "compare", overwrite=args.overwrite)
@@ -450,13 +450,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
-    from slungload.analysis.campaign import campaign_command
+    from slungload.studies.campaign import campaign_command
 
     return campaign_command(args)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from slungload.analysis.reproduce import reproduce
+    from slungload.studies.reproduce import reproduce
 
     report = reproduce(args.out, run_options={"pc_law": args.pc_law},
                        overwrite=args.overwrite)  # fmt: skip

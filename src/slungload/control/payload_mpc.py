@@ -673,8 +673,8 @@ def make_mpc(scenario, spec: MPCSpec | None = None, *,
 
 def make_payload_controller(name: str, scenario, **kwargs):
     """Superseded by the registry (:func:`slungload.sim.registry.lookup`, names ``"pd"``,
-    ``"mpc"``, ...); kept while :mod:`slungload.analysis.compare` and
-    :mod:`slungload.analysis.campaign` still call it.
+    ``"mpc"``, ...); kept while :mod:`slungload.studies.compare` and
+    :mod:`slungload.studies.campaign` still call it.
 
     ``"off"``: None (run with ``payload_control=False``); ``"pd"``: the registry's Eq. 47
     entry (:data:`~slungload.control.payload_pd.PD_PLUGIN`, the scenario's gains);

@@ -1434,7 +1434,7 @@ def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, o
     os.replace(tmp, out / "summary.csv")
     figures: list[Path] = []
     if plots and len(table):
-        from slungload.analysis.campaign_plots import campaign_figures
+        from slungload.studies.campaign_plots import campaign_figures
 
         figures = campaign_figures(table, spec, out / "plots")
     failed = int((table["status"] != "ok").sum()) if len(table) else 0

@@ -1,4 +1,4 @@
-"""Figures of a campaign's runs table (:mod:`slungload.analysis.campaign`), as PNG files.
+"""Figures of a campaign's runs table (:mod:`slungload.studies.campaign`), as PNG files.
 
 :func:`campaign_figures` draws, from the successful runs:
 
@@ -48,7 +48,7 @@ _MAX_LINES = 8
 
 
 def _metrics(ok) -> list[str]:
-    from slungload.analysis.campaign import METRICS
+    from slungload.studies.campaign import METRICS
 
     return [m for m in METRICS
             if m in ok.columns and np.isfinite(ok[m].to_numpy(float)).any()]  # fmt: skip
