@@ -23,6 +23,7 @@ from slungload.params import (
     SamplingParams,
     check_formation_fits,
 )
+from slungload.studies.campaign.command import add_campaign_arguments
 
 __all__ = ["main", "build_parser", "add_campaign_arguments"]
 
@@ -47,22 +48,6 @@ def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | Non
                    help="vehicle mass m, kg (default 70)")
     p.add_argument("--g", type=LIMITS["--g"], default=9.80665, metavar="G",
                    help="gravity g, m/s^2 (default 9.80665)")
-
-
-def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add ``FILE [--scheduler ADDRESS] [--workers N] [--out DIR] [--json]``."""
-    parser.add_argument("file", metavar="FILE",
-                        help="campaign TOML file (or a packaged example's name)")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="address of a running Dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
-                        help="local worker processes (default one per core); with "
-                        "--scheduler, wait for N workers")
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="results directory (default campaigns/NAME); runs stored there "
-                        "are not run again")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    return parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -450,7 +435,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
-    from slungload.studies.campaign import campaign_command
+    from slungload.studies.campaign.command import campaign_command
 
     return campaign_command(args)
 

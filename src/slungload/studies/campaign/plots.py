@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from slungload.studies.campaign.columns import METRICS
+
 __all__ = ["LABELS", "campaign_figures"]
 
 LABELS = {
@@ -48,8 +50,6 @@ _MAX_LINES = 8
 
 
 def _metrics(ok) -> list[str]:
-    from slungload.studies.campaign import METRICS
-
     return [m for m in METRICS
             if m in ok.columns and np.isfinite(ok[m].to_numpy(float)).any()]  # fmt: skip
 
@@ -158,7 +158,8 @@ def _against(ok, param: str, params: list[str], metrics, controllers, path: Path
 
 
 def campaign_figures(table, spec, directory: str | Path) -> list[Path]:
-    """Draw the campaign's figures into ``directory``; returns the files written."""
+    """Draw the figures of ``table`` (the runs table) into ``directory``; ``spec``: the
+    campaign (its controllers and parameter columns). Returns the files written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     ok = table[table["status"] == "ok"]
