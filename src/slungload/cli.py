@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="replace earlier slungload results at --out (never other files)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
 
-    tune = sub.add_parser("tune-fgdf", help="tune the FGDF's fading factor (DESIGN sec. 4)",
+    tune = sub.add_parser("tune-fgdf", help="tune the FGDF's fading factor",
                           description="Runs the scenario without payload control, sweeps "
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")

@@ -1,4 +1,4 @@
-"""FGDF tuning on a closed-loop run (DESIGN section 4): R~(beta), beta*, the true error,
+"""FGDF tuning on a closed-loop run: R~(beta), beta*, the true error,
 and a standard Kalman filter with process noise on the same measurements.
 
 :func:`tune_fgdf` runs the scenario with payload control off (so the filter does not

@@ -1,4 +1,4 @@
-"""Paper-vs-ours report: the numbers the paper reports (DESIGN section 7) against ours.
+"""Paper-vs-ours report: the numbers the paper reports against ours.
 
 :func:`reproduce` runs each case with payload control off and on (only off when the
 scenario has no filter model, i.e. Case 1, whose payload mass is to be estimated), writes
@@ -12,8 +12,8 @@ The paper's numbers are data here (:data:`PAPER_LINEAR`, :data:`PAPER_CASE1`,
 each comparison knows the printed precision: a value of ours "agrees" when it lies within
 half a unit of the paper's last printed digit.
 
-Maneuver time. Sec. 4.4 leaves open whether the 5 s hold on |zeta| counts towards t_m
-(DESIGN section 7). The primary convention is the indicators' (``Indicators.t_m_counting``,
+Maneuver time. Sec. 4.4 leaves open whether the 5 s hold on |zeta| counts towards t_m.
+The primary convention is the indicators' (``Indicators.t_m_counting``,
 by default the window end: the stop criterion fires then, and the simulation and the energy
 bill end then); the report gives both, I_zeta, zeta_av and E_prop recomputed to each t_m.
 
@@ -159,9 +159,9 @@ EXPLANATIONS: dict[str, str] = dict.fromkeys(explanation_keys(), "")
 EXPLANATIONS.update({
     "case1.mass": (
         "Theorem 1 needs the disturbance force f_d; Sec. 4.3 reads it from the velocity "
-        "integral, f_d~ = -m a_VC|_I. With the equilibrium force u_bar(m_ff) fed forward "
-        "(DESIGN section 5), the integral holds exactly what u_bar(m_ff) misses, so at "
-        "equilibrium the quadratic is solved by the fed-forward mass m_ff, whatever the "
+        "integral, f_d~ = -m a_VC|_I. With the equilibrium force u_bar(m_ff) fed forward, "
+        "the integral holds exactly what u_bar(m_ff) misses, so at equilibrium the "
+        "quadratic is solved by the fed-forward mass m_ff, whatever the "
         "true mass: the estimate returns its own input (tests/test_runner.py shows 99.76 kg "
         "fed forward giving 99.76 kg with 100 kg true; feeding 90 kg forward gives 90.8 "
         "kg). Case 1 therefore feeds the true 100 kg forward, as the paper's 99.76 kg "
@@ -185,21 +185,21 @@ EXPLANATIONS.update({
         "8.5 s period. The paper's gains, limits and vehicle model are not published."),
     "case2.I_zeta": (
         "Less than half the paper's because our swing is smaller: 6 deg at most against "
-        "the ~20 deg the paper's I_zeta / t_m and decay suggest (DESIGN section 8). The "
+        "the ~20 deg the paper's I_zeta / t_m and decay suggest. The "
         "20 m step of the reference goes through our set-point generator (0.5 m/s^2, "
         "2 m/s, 1 rad/s bandwidth), as a loaded 70 kg octarotor would fly it; the "
         "paper does not say how its vehicles were limited (a raw step at PX4 defaults "
         "swings the payload ~45 deg)."),
     "case2.zeta_av": "I_zeta / t_m: the smaller swing (case2.I_zeta) over a longer t_m.",
     "case2.E_prop": (
-        "E_prop / t_m is 14.0 kW in both, by the rotor calibration (DESIGN section 3), so "
+        "E_prop / t_m is 14.0 kW in both, by the rotor calibration, so "
         "E_prop follows t_m: the difference is case2.t_m's."),
     "case2.t_m.change": (
         "Within 4 pp with the paper's law as printed (Eq. 47 added to a_sp, k_p = 9, "
         "k_d = 2). This needs the horizontal velocity integral at 0.1 1/s^2 instead of "
         "PX4's 0.4: the linearised closed loop gives the swing a damping ratio of 0.099 "
         "with PC and 0.058 without at 0.1, but only 0.031 and 0.022 at 0.4, where the "
-        "integral acts near the swing frequency and fights Eq. 47 (DESIGN section 8); at "
+        "integral acts near the swing frequency and fights Eq. 47; at "
         "0.4 neither run settles within 150 s. The k_d term as printed removes damping "
         "(k_p alone damps more); the 'feedforward' law (run --pc-law feedforward) damps "
         "twice as much (0.19)."),
