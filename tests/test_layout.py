@@ -6,6 +6,10 @@
   ``analysis``, ``studies`` or the command line;
 - ``analysis`` imports nothing from ``studies``; of the rest, only ``cli`` imports
   ``studies`` (tests and benchmarks may);
+- the folders are layered: ``core``; ``model`` (may import ``core``); ``estimation`` and
+  ``control`` (``model``, ``core``); ``sim``; ``analysis``; ``studies``, each importing
+  only the folders before it; the top-level modules (``params``, ``limits``, ...) import
+  no folder, but ``cli`` (and ``__main__``);
 - the campaign package's modules import only those its docstring lists above them, and
   its ``__init__`` exports the public API without importing it (the CLI stays light).
 """
@@ -23,6 +27,16 @@ import slungload
 
 ROOT = Path(slungload.__file__).resolve().parent
 LOWER = ("sim", "model", "estimation", "control", "core")
+LAYERS = {
+    "core": (),
+    "model": ("core",),
+    "estimation": ("core", "model"),
+    "control": ("core", "model"),
+    "sim": ("core", "model", "estimation", "control"),
+    "analysis": ("core", "model", "estimation", "control", "sim"),
+    "studies": ("core", "model", "estimation", "control", "sim", "analysis"),
+}
+"""Each folder of the package and the folders it may import."""
 
 
 def _modules() -> dict[str, Path]:
@@ -174,6 +188,31 @@ def test_only_the_cli_imports_studies():
     users = {m for m in GRAPH if not _in(m, "slungload.studies")
              and any(_in(t, "slungload.studies") for t in GRAPH[m])}  # fmt: skip
     assert users == {"slungload.cli"}
+
+
+def _folder(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else None
+
+
+def test_every_module_is_in_a_known_folder():
+    folders = {p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file()}
+    assert folders == set(LAYERS)
+
+
+@pytest.mark.parametrize("folder", LAYERS)
+def test_folders_import_only_the_folders_below_them(folder):
+    allowed = {folder, *LAYERS[folder]}
+    bad = {m: sorted(t for t in GRAPH[m] if _folder(t) not in (None, *allowed))
+           for m in GRAPH if _folder(m) == folder}  # fmt: skip
+    assert not {m: t for m, t in bad.items() if t}
+
+
+def test_top_level_modules_import_no_folder_but_the_cli():
+    bad = {m: sorted(t for t in GRAPH[m] if _folder(t) is not None)
+           for m in GRAPH if _folder(m) is None
+           and m not in ("slungload.cli", "slungload.__main__")}  # fmt: skip
+    assert not {m: t for m, t in bad.items() if t}
 
 
 def test_campaign_modules_import_only_those_listed_above_them():
