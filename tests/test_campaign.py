@@ -420,3 +420,18 @@ def test_registry_payload_controllers_are_campaign_controllers():
     assert controller("feedforward").run_kwargs(load_scenario("case2"))["pc_law"] == "feedforward"
     with pytest.raises(ParameterError, match="controller = 'nope'"):
         controller("nope")
+
+
+def test_registry_estimators_and_controllers_run_in_a_campaign(tmp_path):
+    """The second estimator (a grid over the scenario's estimation.estimator) and the toy
+    payload controller (the controller axis) run compiled in a campaign, like any run."""
+    spec = campaign(replicates=1, controllers=["pd", "damper"],
+                    grid={"estimation.estimator": ["fgdf", "kf"]}, run={"duration_s": 8.0})
+    r = run_campaign(spec, scheduler="inline", out=tmp_path, progress=False, plots=False)
+    t = r.table
+    assert r.runs == 4 and (t["status"] == "ok").all()
+    assert set(t["controller"]) == {"pd", "damper"}
+    est = t["estimation.estimator"].astype(str).str.strip('"')
+    assert set(est) == {"fgdf", "kf"}
+    # each combination is a different closed loop: four different swing errors
+    assert t["zeta_rms_error_deg"].nunique() == 4
