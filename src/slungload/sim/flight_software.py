@@ -194,8 +194,8 @@ def _sense(plant: Plant, c: dict[str, Component]):
         st_next, own = c["dl_own1"].apply(st, {"value": ca.vertcat(a1_ned, m["r_1"], s["u_hat_1"],
                                                                    swing)}, ca.SX(0, 1))
         upd |= _updates("dl_own1", c["dl_own1"], st_next)
-        a1_d, r1_d, u1_d, swing_d = own["value"][0:3], own["value"][3:6], own["value"][6:9], \
-            own["value"][9:11]
+        own_d = own["value"]
+        a1_d, r1_d, u1_d, swing_d = own_d[0:3], own_d[3:6], own_d[6:9], own_d[9:11]
         u_both = ca.vertcat(u1_d, u2_rx)
         _, z = c["eq38"].apply(ca.SX(0, 1), {"a1_ned_m_s2": a1_d, "r1_ned_m": r1_d,
                                              "r2_ned_m": r2_rx, "u_ned_n": u_both},

@@ -61,6 +61,9 @@ class RunResult:
     plant), ``eta_1_rad`` (n, 3), agent 1's control force (thrust along -z_b) and
     disturbance (the rest: rotor in-plane forces and frame drag), estimated and true:
     ``f_c_hat_1_n``, ``f_c_true_1_n``, ``f_d_hat_1_n``, ``f_d_true_1_n`` (n, 3).
+    ``summary`` adds the estimator, payload controller, engine and PC law of the run;
+    ``plugins`` holds the run's plain-Python plug-in objects (``"estimator"``,
+    ``"payload_controller"``; None for compiled ones), e.g. the MPC with its ``stats``.
     """
 
     scenario: Scenario
