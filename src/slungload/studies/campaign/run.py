@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from slungload.jsonout import json_safe
 from slungload.params import ParameterError
 from slungload.studies.campaign.execute import (
     check_address,
@@ -34,7 +35,7 @@ from slungload.studies.campaign.store import (
     write_plan,
     write_text,
 )
-from slungload.studies.campaign.summary import json_safe, summarize
+from slungload.studies.campaign.summary import summarize
 
 __all__ = ["CampaignResult", "run_campaign"]
 

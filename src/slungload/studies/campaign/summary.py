@@ -2,28 +2,15 @@
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from slungload.jsonout import json_safe
 from slungload.studies.campaign.columns import METRICS
 from slungload.studies.campaign.spec import CampaignSpec
 
-__all__ = ["json_safe", "summarize"]
-
-
-def json_safe(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+__all__ = ["summarize"]
 
 
 def _stats(values) -> dict | None:
