@@ -62,7 +62,7 @@ from slungload.sim.sensors import (
 )
 
 __all__ = ["LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
-           "build_flight_software"]
+           "build_flight_software", "own_acceleration_ned"]
 
 LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("t_s", 1), ("zeta_rad", 1), ("zeta_dot_rad_s", 1), ("zeta_m_rad", 1),
@@ -71,8 +71,16 @@ LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("energy_1_j", 1), ("r1_ned_m", 3), ("r2_ned_m", 3), ("tension_n", 2),
     ("u_hat_1_n", 3), ("u_true_1_n", 3), ("eta_1_rad", 3), ("f_c_hat_1_n", 3),
     ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3),
+    # agent 1's on-board chain (slungload.onboard): its inputs each tick, and a_PC,1
+    ("onboard_eta_1_rad", 3), ("onboard_f_1_b_m_s2", 3), ("onboard_r_1_ned_m", 3),
+    ("onboard_r2_rx_ned_m", 3), ("onboard_u2_rx_ned_n", 3), ("onboard_thrust_1_n", 1),
+    ("onboard_a_vc_i_1_ned_m_s2", 3), ("a_pc_1_ned_m_s2", 3),
 )  # fmt: skip
-"""The log row: (series name, width); see :class:`~slungload.sim.runner.RunResult`."""
+"""The log row: (series name, width); see :class:`~slungload.sim.runner.RunResult`. The
+``onboard_*`` block is what agent 1's on-board chain reads each tick: the measured
+attitude (ZYX rad), accelerometer (body m/s^2) and position (NED m), agent 2's position and
+reconstructed force as received (t_d late), and its cascade's thrust set point (N) and
+velocity-integral acceleration a_VC|_I (NED m/s^2)."""
 LOG_LAYOUT = Layout(LOG_FIELDS)
 
 PLANT_SIDE = Layout.of(("x", STATE_SIZE), ("lam", 2 * N_ROTORS), ("u_prev", 2 * N_ROTORS),
@@ -174,6 +182,12 @@ def _prefixed_dict(b: dict, prefix: str) -> dict:
 
 
 # --------------------------------------------------------------------------- the stages
+def own_acceleration_ned(eta_rad, f_b_m_s2, g_fc_m_s2):
+    """Agent 1's acceleration for Eq. 38, NED m/s^2: the accelerometer (body m/s^2)
+    rotated with the measured attitude (ZYX rad), plus the flight computer's gravity."""
+    return euler_to_dcm(eta_rad) @ f_b_m_s2 + ca.vertcat(0, 0, g_fc_m_s2)
+
+
 def _sense(plant: Plant, c: dict[str, Component]):
     def body(s, b, p, blocks):
         y_all = plant.outputs(b["x"], b["u_prev"], b["wind"], p["plant"])
@@ -188,7 +202,7 @@ def _sense(plant: Plant, c: dict[str, Component]):
                                                ca.SX(0, 1))  # fmt: skip
         upd |= _updates("dl_to_agent1", c["dl_to_agent1"], st_next)
         r2_rx, u2_rx = rx1["value"][0:3], rx1["value"][3:6]
-        a1_ned = euler_to_dcm(m["eta_1"]) @ m["f_1"] + ca.vertcat(0, 0, p["g_fc"])
+        a1_ned = own_acceleration_ned(m["eta_1"], m["f_1"], p["g_fc"])
         swing = ca.vertcat(y["zeta"], y["zeta_dot"])
         st, _ = blocks("dl_own1")
         st_next, own = c["dl_own1"].apply(st, {"value": ca.vertcat(a1_ned, m["r_1"], s["u_hat_1"],
@@ -272,7 +286,7 @@ def _command(plant: Plant, c: dict[str, Component]):
         _, dist = c["dist"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("dist")[1])
         ff = p["pc_feedforward"]
         zero3 = ca.SX.zeros(3)
-        upd, cmds, u_hat, f_d = {}, [], {}, {}
+        upd, cmds, u_hat, f_d, cascade_1 = {}, [], {}, {}, None
         for agent in (1, 2):
             pc = b[f"pc_out.a_pc_{agent}"]
             st, par = blocks(f"smoother_{agent}")[0], blocks("smoother")[1]
@@ -287,6 +301,8 @@ def _command(plant: Plant, c: dict[str, Component]):
                 "u_ff": p["u_ff"][3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
                 ca.SX(0, 1))  # fmt: skip
             upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
+            if agent == 1:
+                cascade_1 = out
             cmds.append(out["omega_cmd"])
             _, rec = c["recon"].apply(ca.SX(0, 1), {
                 "eta_rad": meas[f"eta_{agent}"], "thrust_n": out["thrust_n"],
@@ -297,13 +313,13 @@ def _command(plant: Plant, c: dict[str, Component]):
                                                             "f_d_ned_n": f_d[1]},
                                         blocks("mass")[1])  # fmt: skip
         upd |= _updates("mass", c["mass"], st_next)
-        log = _log_row(plant, b, p, u_hat[1], f_d[1], mass["mass_kg"])
+        log = _log_row(plant, b, p, u_hat[1], f_d[1], mass["mass_kg"], cascade_1)
         return upd, {"u_cmd": ca.vertcat(*cmds), "log": log}
 
     return body
 
 
-def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg):
+def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1):
     """The log row: what this tick's decisions were made on, and the plant's truth."""
     y = {k: b["y"][sl] for k, sl in plant.output_slices.items()}
     x = b["x"]
@@ -332,6 +348,11 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg):
         "tension_n": ca.vertcat(y["tension_1"], y["tension_2"]), "u_hat_1_n": u_hat_1,
         "u_true_1_n": u_true, "eta_1_rad": y["eta_1"], "f_c_hat_1_n": u_hat_1 - f_d_1,
         "f_c_true_1_n": f_c_true, "f_d_hat_1_n": f_d_1, "f_d_true_1_n": u_true - f_c_true,
+        "onboard_eta_1_rad": b["meas.eta_1"], "onboard_f_1_b_m_s2": b["meas.f_1"],
+        "onboard_r_1_ned_m": b["meas.r_1"], "onboard_r2_rx_ned_m": b["est_in.r2_ned_m"],
+        "onboard_u2_rx_ned_n": b["est_in.u_ned_n"][3:6],
+        "onboard_thrust_1_n": cascade_1["thrust_n"],
+        "onboard_a_vc_i_1_ned_m_s2": cascade_1["a_vc_i"], "a_pc_1_ned_m_s2": b["pc_out.a_pc_1"],
     }  # fmt: skip
     return ca.vertcat(*[row[name] for name in LOG_LAYOUT.names])
 
