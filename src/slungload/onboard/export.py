@@ -1,0 +1,518 @@
+"""``slungload export onboard``: agent 1's on-board chain as dependency-free C99, tested.
+
+:func:`export_onboard` writes into a results directory (:mod:`slungload.output_dir`:
+checked first, written atomically, marked):
+
+- ``slungload_chain.c``, ``slungload_chain.h``: CasADi's C of
+  :meth:`~slungload.onboard.chain.OnboardChain.step_function` and ``init_function`` (the
+  simulation's components with the scenario's numbers as constants). CasADi's functions
+  take work arrays and a memory index this chain does not use, so the file starts with
+  ``#pragma GCC diagnostic ignored "-Wunused-parameter"`` (that file only) and with the
+  ``SLUNGLOAD_FLOAT32`` switch of ``casadi_real``;
+- ``slungload_onboard.h``, ``slungload_onboard.c``: the C API (``slungload_init``,
+  ``slungload_step``; structs with named fields and units), from templates in
+  ``onboard/templates`` with the layouts' fields filled in;
+- ``slungload_replay.c``: the harness (replay a recorded run, two instances interleaved,
+  or time the step);
+- ``README.md``: the interface, the build lines, the file format and the measured figures;
+- where a C compiler is found (``$CC``, default ``gcc``): ``replay/inputs.bin`` and
+  ``replay/expected.bin`` from a run of the scenario, and ``figures.json``: both builds
+  compiled with :data:`CFLAGS`, replayed and compared with the simulation, ``nm`` (no heap
+  functions, no writable data), ``-fstack-usage``, ``size`` and the time per step. Without
+  a compiler the C files and the README are written and a warning says they were not
+  tested.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from importlib import metadata, resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from slungload.core.layout import Layout
+from slungload.onboard.chain import (
+    INPUT_DOC,
+    ONBOARD_INPUTS,
+    ONBOARD_OUTPUTS,
+    OUTPUT_DOC,
+    OnboardChain,
+    build_chain,
+    expected_outputs,
+    replay_inputs,
+)
+from slungload.output_dir import check_dir, results_dir
+from slungload.sim.scenario import Scenario
+
+__all__ = ["CFLAGS", "KIND", "ExportResult", "export_onboard", "generate_sources",
+           "compile_builds", "measure", "compare_replay", "write_table", "read_table"]
+
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2")
+"""The flags every build uses (the float32 build adds ``-DSLUNGLOAD_FLOAT32``)."""
+KIND = "onboard"
+CHAIN = "slungload_chain"
+API = "slungload_onboard"
+HARNESS = "slungload_replay"
+PRECISIONS = {"float64": (), "float32": ("-DSLUNGLOAD_FLOAT32",)}
+HEAP_SYMBOLS = ("malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign")
+_MAGIC = b"SLREPLAY"
+_FLOAT_SWITCH = """\
+/* slungload: -DSLUNGLOAD_FLOAT32 builds the chain in single precision. */
+#ifdef SLUNGLOAD_FLOAT32
+#define casadi_real float
+#endif
+"""
+_GENERATED_PREAMBLE = {".h": _FLOAT_SWITCH, ".c": _FLOAT_SWITCH + """\
+/* slungload: CasADi's generated functions take work arrays and a memory index that this
+ * chain does not use: -Wunused-parameter is silenced for this generated file only (the
+ * API and the harness build clean with -Wall -Wextra -Werror). */
+#if defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
+"""}
+
+
+def _version() -> str:
+    try:
+        return metadata.version("slungload")
+    except metadata.PackageNotFoundError:  # pragma: no cover
+        return "unknown"
+
+
+# --------------------------------------------------------------------------- replay files
+def write_table(path: str | Path, rows: np.ndarray) -> Path:
+    """Write (n, columns) float64 as a replay file (the harness's format)."""
+    a = np.ascontiguousarray(rows, dtype="<f8")
+    if a.ndim != 2:
+        raise ValueError(f"rows: shape {a.shape}: must be (n, columns)")
+    with open(path, "wb") as f:
+        f.write(_MAGIC + np.array([a.shape[1], a.shape[0]], dtype="<u4").tobytes())
+        f.write(a.tobytes())
+    return Path(path)
+
+
+def read_table(path: str | Path) -> np.ndarray:
+    """Read a replay file: (rows, columns) float64."""
+    data = Path(path).read_bytes()
+    if data[:8] != _MAGIC or len(data) < 16:
+        raise ValueError(f"{path}: not a replay file (no SLREPLAY header)")
+    cols, rows = np.frombuffer(data[8:16], dtype="<u4")
+    body = np.frombuffer(data[16:], dtype="<f8")
+    if body.size != int(cols) * int(rows):
+        raise ValueError(f"{path}: {body.size} values for {rows} x {cols}")
+    return body.reshape(int(rows), int(cols)).copy()
+
+
+# --------------------------------------------------------------------------- sources
+def _c_number(x: float) -> str:
+    return repr(float(x))
+
+
+def _field_lines(layout: Layout, doc: dict[str, str]) -> str:
+    lines = []
+    for name, width in layout.fields:
+        decl = f"slungload_real {name}" + (f"[{width}]" if width > 1 else "") + ";"
+        lines.append(f"    {decl:<44}/* {doc[name]} */")
+    return "\n".join(lines)
+
+
+def _elements(layout: Layout, var: str) -> list[str]:
+    return [f"{var}->{n}" + (f"[{k}]" if w > 1 else "")
+            for n, w in layout.fields for k in range(w)]  # fmt: skip
+
+
+def _state_lines(state: Layout) -> str:
+    doc = {"started": "1 after the first call", "eta_prev_rad": "the previous call's "
+           "attitude, rad", "u_hat_1": "u^_1 of the previous tick, NED N",
+           "dl_own1.buffer": "t_d delay line: [a_1 (NED m/s^2), r_1 (NED m), u^_1 (NED N)] "
+           "per tick, oldest first", "dl_own1.first": "1 until the first push",
+           "mass.mass_lp_kg": "low-passed mass estimate, kg (NaN until a real root)"}
+    lines = []
+    for name, sl in state.slices.items():
+        what = doc.get(name, "the estimator's state" if name.startswith("est.") else
+                       "the payload controller's state")  # fmt: skip
+        lines.append(f" *   x[{sl.start}, {sl.stop})  {name}: {what}")
+    return "\n".join(lines)
+
+
+def _template(name: str) -> str:
+    return resources.files("slungload.onboard").joinpath("templates", name).read_text(
+        encoding="utf-8")
+
+
+def _fill(text: str, values: dict[str, str]) -> str:
+    for key, value in values.items():
+        text = text.replace(f"@{key}@", value)
+    left = re.findall(r"@[A-Z_0-9]+@", text)
+    if left:  # pragma: no cover - a template out of step with this module
+        raise RuntimeError(f"unfilled template fields {sorted(set(left))}")
+    return text
+
+
+def generate_sources(chain: OnboardChain, directory: str | Path) -> list[Path]:
+    """Write the chain's C (generated and API), the harness; return the paths."""
+    d = Path(directory)
+    with tempfile.TemporaryDirectory(prefix="slungload-onboard-") as work:
+        gen = ca.CodeGenerator(f"{CHAIN}.c", {"with_header": True, "main": False,
+                                              "mex": False, "casadi_int": "int"})
+        gen.add(chain.step_function(CHAIN))
+        gen.add(chain.init_function(f"{CHAIN}_init"))
+        gen.generate(work + os.sep)
+        for suffix in (".c", ".h"):
+            text = Path(work, CHAIN + suffix).read_text(encoding="utf-8")
+            (d / f"{CHAIN}{suffix}").write_text(_GENERATED_PREAMBLE[suffix] + text,
+                                                 encoding="utf-8")
+    sc = chain.scenario
+    values = {
+        "SCENARIO": sc.name, "ESTIMATOR": chain.estimator, "CONTROLLER": chain.payload_controller,
+        "VERSION": _version(), "DT_S": _c_number(chain.context.dt_s),
+        "STATE_SIZE": str(chain.component.state.size), "N_INPUTS": str(ONBOARD_INPUTS.size),
+        "N_OUTPUTS": str(ONBOARD_OUTPUTS.size),
+        "INPUT_FIELDS": _field_lines(ONBOARD_INPUTS, INPUT_DOC),
+        "OUTPUT_FIELDS": _field_lines(ONBOARD_OUTPUTS, OUTPUT_DOC),
+        "STATE_FIELDS": _state_lines(chain.component.state),
+        "PACK_INPUTS": "\n".join(f"    u[{k}] = {e};" for k, e in
+                                 enumerate(_elements(ONBOARD_INPUTS, "in"))),
+        "UNPACK_OUTPUTS": "\n".join(f"    {e} = y[{k}];" for k, e in
+                                    enumerate(_elements(ONBOARD_OUTPUTS, "out"))),
+        "FILL_INPUTS": "\n".join(f"    {e} = (slungload_real)row[{k}];" for k, e in
+                                 enumerate(_elements(ONBOARD_INPUTS, "in"))),
+        "READ_OUTPUTS": "\n".join(f"    row[{k}] = (double){e};" for k, e in
+                                  enumerate(_elements(ONBOARD_OUTPUTS, "out"))),
+        "OUTPUT_NAMES": ",\n".join(f'    "{n}"' for n in ONBOARD_OUTPUTS.element_names()),
+    }  # fmt: skip
+    paths = [d / f"{CHAIN}.c", d / f"{CHAIN}.h"]
+    for name in (f"{API}.h", f"{API}.c", f"{HARNESS}.c"):
+        (d / name).write_text(_fill(_template(name + ".in"), values), encoding="utf-8")
+        paths.append(d / name)
+    return paths
+
+
+# --------------------------------------------------------------------------- builds
+def compiler() -> list[str] | None:
+    """The C compiler command (``$CC`` split shell-like, default ``gcc``), if found."""
+    command = shlex.split(os.environ.get("CC") or "gcc")
+    if not command or shutil.which(command[0]) is None:
+        return None
+    return command
+
+
+def _run(command: list[str], cwd: Path) -> str:
+    proc = subprocess.run(command, cwd=cwd, capture_output=True, text=True, check=False,
+                          timeout=300)  # fmt: skip
+    if proc.returncode != 0:
+        lines = (proc.stderr or proc.stdout).strip().splitlines()
+        raise RuntimeError(f"{shlex.join(command)} exited with {proc.returncode}: "
+                           + " | ".join(lines[:6]))  # fmt: skip
+    return proc.stdout
+
+
+def build_lines(cc: str = "gcc") -> dict[str, str]:
+    """The build command of each precision, run in the export directory."""
+    out = {}
+    for precision, extra in PRECISIONS.items():
+        flags = " ".join([*CFLAGS, *extra])
+        exe = HARNESS if precision == "float64" else f"{HARNESS}_f32"
+        out[precision] = f"{cc} {flags} -o {exe} {HARNESS}.c {API}.c {CHAIN}.c -lm"
+    return out
+
+
+def compile_builds(source_dir: Path, build_dir: Path, cc: list[str]) -> dict[str, dict]:
+    """Compile both precisions with :data:`CFLAGS` (objects with ``-fstack-usage``) and
+    link the harness; {precision: {"harness", "objects", "stack_usage"}}."""
+    builds = {}
+    for precision, extra in PRECISIONS.items():
+        out = build_dir / precision
+        out.mkdir(parents=True, exist_ok=True)
+        objects = {}
+        for name in (CHAIN, API, HARNESS):
+            obj = out / f"{name}.o"
+            _run([*cc, *CFLAGS, *extra, "-fstack-usage", f"-I{source_dir}", "-c",
+                  str(source_dir / f"{name}.c"), "-o", str(obj)], out)  # fmt: skip
+            objects[name] = obj
+        harness = out / HARNESS
+        _run([*cc, *CFLAGS, *extra, "-o", str(harness), *map(str, objects.values()), "-lm"],
+             out)  # fmt: skip
+        builds[precision] = {"harness": harness, "objects": objects,
+                             "stack_usage": {n: o.with_suffix(".su") for n, o in objects.items()}}
+    return builds
+
+
+def _symbols(obj: Path) -> list[tuple[str, str]]:
+    """(type, name) of every symbol of an object file (``nm``)."""
+    out = []
+    for line in _run(["nm", str(obj)], obj.parent).splitlines():
+        parts = line.split()
+        if len(parts) >= 2:
+            out.append((parts[-2], parts[-1]))
+    return out
+
+
+def _stack(su: Path) -> dict[str, tuple[int, str]]:
+    """{function: (bytes, qualifier)} from a ``-fstack-usage`` file."""
+    out = {}
+    for line in su.read_text().splitlines():
+        where, size, qualifier = line.rsplit("\t", 2) if line.count("\t") >= 2 else (line, "0", "")
+        out[where.rsplit(":", 1)[-1]] = (int(size), qualifier.strip())
+    return out
+
+
+def measure(build: dict, inputs_path: Path, *, seconds: float = 0.5) -> dict:
+    """The step's figures for one build: heap and writable-data symbols (``nm``), stack
+    bytes per call (``-fstack-usage``: slungload_step's frame plus the generated
+    function's and the deepest of its helpers'; the libm calls are not counted), text
+    bytes of the step's two objects (``size``), state bytes and ns per step (the
+    harness's ``--bench`` over the recorded inputs)."""
+    step_objects = [build["objects"][CHAIN], build["objects"][API]]
+    heap, writable = [], []
+    for obj in step_objects:
+        for kind, name in _symbols(obj):
+            if name.lstrip("_") in HEAP_SYMBOLS:
+                heap.append(name)
+            if kind in "DdBbCGgSsVv" and len(kind) == 1:
+                writable.append(name)
+    su_api = _stack(build["stack_usage"][API])
+    su_chain = _stack(build["stack_usage"][CHAIN])
+    helpers = [b for f, (b, _) in su_chain.items() if f.startswith("casadi_")
+               and f not in ("casadi_f0", "casadi_f1")]  # fmt: skip
+    stack = (su_api["slungload_step"][0] + su_chain[CHAIN][0]
+             + su_chain.get("casadi_f0", (0, ""))[0] + max(helpers, default=0))
+    qualifiers = sorted({q for _, q in [*su_api.values(), *su_chain.values()]})
+    text = None
+    if shutil.which("size"):
+        text = 0
+        for obj in step_objects:
+            lines = _run(["size", str(obj)], obj.parent).splitlines()
+            text += int(lines[1].split()[0])
+    bench = json.loads(_run([str(build["harness"]), "--bench", str(inputs_path),
+                             str(seconds)], build["harness"].parent).strip().splitlines()[-1])
+    return {"heap_symbols": sorted(set(heap)), "writable_data_symbols": sorted(set(writable)),
+            "stack_bytes": int(stack), "stack_qualifiers": qualifiers, "text_bytes": text,
+            "state_bytes": int(bench["state_bytes"]), "ns_per_step": float(bench["ns_per_step"]),
+            "bench_steps": int(bench["steps"])}  # fmt: skip
+
+
+def compare_replay(outputs: np.ndarray, expected: np.ndarray) -> dict:
+    """{output field: {"max_abs_error", "nan_mismatches"}} of a replay against the log
+    (NaN where both are NaN is agreement)."""
+    out = {}
+    for name, sl in ONBOARD_OUTPUTS.slices.items():
+        a, b = outputs[:, sl], expected[:, sl]
+        both = np.isnan(a) & np.isnan(b)
+        mismatch = int(np.count_nonzero(np.isnan(a) != np.isnan(b)))
+        diff = np.abs(a - b)[~(np.isnan(a) | np.isnan(b))]
+        out[name] = {"max_abs_error": float(diff.max()) if diff.size else 0.0,
+                     "nan_mismatches": mismatch, "both_nan": int(np.count_nonzero(both))}
+    return out
+
+
+# --------------------------------------------------------------------------- the export
+@dataclass
+class ExportResult:
+    """What :func:`export_onboard` did: ``tested`` is False without a C compiler (then
+    ``reason`` says why); ``figures`` is figures.json's content."""
+
+    directory: Path
+    files: list[str]
+    tested: bool
+    reason: str = ""
+    figures: dict = field(default_factory=dict)
+
+
+def _recorded(chain: OnboardChain, duration_s: float | None):
+    from slungload.sim.runner import run_scenario
+
+    result = run_scenario(chain.scenario, duration_s=duration_s)
+    series = result.series
+    expected = expected_outputs(series)
+    expected[0, ONBOARD_OUTPUTS["u_hat_prev_ned_n"]] = chain.initial_state[
+        chain.component.state["u_hat_1"]]
+    return result, replay_inputs(series), expected
+
+
+def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | None) -> dict:
+    result, inputs, expected = _recorded(chain, duration_s)
+    replay = tmp / "replay"
+    replay.mkdir()
+    write_table(replay / "inputs.bin", inputs)
+    write_table(replay / "expected.bin", expected)
+    version = _run([*cc, "--version"], tmp).splitlines()
+    figures = {"scenario": chain.scenario.name, "estimator": chain.estimator,
+               "payload_controller": chain.payload_controller,
+               "payload_control": result.payload_control, "ticks": int(inputs.shape[0]),
+               "duration_s": float(inputs.shape[0] * chain.context.dt_s),
+               "compiler": version[0].strip() if version else shlex.join(cc),
+               "cflags": list(CFLAGS), "builds": {}}  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="slungload-onboard-build-") as work:
+        builds = compile_builds(tmp, Path(work), cc)
+        for precision, build in builds.items():
+            out_path = Path(work) / f"outputs-{precision}.bin"
+            _run([str(build["harness"]), str(replay / "inputs.bin"), str(out_path)], tmp)
+            errors = compare_replay(read_table(out_path), expected)
+            figures["builds"][precision] = {"replay": errors,
+                                            **measure(build, replay / "inputs.bin")}
+    return figures
+
+
+def export_onboard(scenario: Scenario, out: str | Path, *, overwrite: bool = False,
+                   duration_s: float | None = None) -> ExportResult:  # fmt: skip
+    """Export agent 1's on-board chain of ``scenario`` to directory ``out`` (see the module
+    docstring); ``duration_s``: the length of the recorded run it is tested on (default
+    the scenario's)."""
+    check_dir(out, KIND, overwrite=overwrite)
+    chain = build_chain(scenario, duration_s=duration_s)
+    cc = compiler()
+    with results_dir(out, KIND, overwrite=overwrite) as tmp:
+        files = [p.name for p in generate_sources(chain, tmp)]
+        figures, reason = {}, ""
+        if cc is None:
+            reason = (f"no C compiler ({os.environ.get('CC') or 'gcc'!r} not found): the C "
+                      "files are written but were not compiled or tested")  # fmt: skip
+        else:
+            figures = _test(chain, tmp, cc, duration_s)
+            (tmp / "figures.json").write_text(json.dumps(figures, indent=2) + "\n")
+            files += ["figures.json", "replay/inputs.bin", "replay/expected.bin"]
+        (tmp / "README.md").write_text(readme(chain, figures, reason), encoding="utf-8")
+        files.append("README.md")
+    if reason:
+        warnings.warn(reason, RuntimeWarning, stacklevel=2)
+    return ExportResult(Path(out), files, cc is not None, reason, figures)
+
+
+# --------------------------------------------------------------------------- README
+def _table(layout: Layout, doc: dict[str, str]) -> str:
+    rows = ["| field | size | meaning, unit |", "|---|---|---|"]
+    rows += [f"| `{n}` | {w} | {doc[n]} |" for n, w in layout.fields]
+    return "\n".join(rows)
+
+
+def _figures_md(figures: dict, reason: str) -> str:
+    if not figures:
+        return f"**Not tested**: {reason}. Build and replay with the lines above.\n"
+    lines = [f"Measured by `slungload export onboard` with {figures['compiler']}, "
+             f"`{' '.join(figures['cflags'])}`, on this scenario's run of "
+             f"{figures['duration_s']:g} s ({figures['ticks']} ticks, payload control "
+             f"{'on' if figures['payload_control'] else 'off'}), replayed through the step "
+             "and compared with the simulation's log:", "",
+             "| | float64 | float32 |", "|---|---|---|"]  # fmt: skip
+    b64, b32 = figures["builds"]["float64"], figures["builds"]["float32"]
+    for name in ONBOARD_OUTPUTS.names:
+        e64, e32 = b64["replay"][name], b32["replay"][name]
+        lines.append(f"| max abs error `{name}` | {e64['max_abs_error']:.3g} | "
+                     f"{e32['max_abs_error']:.3g} |")
+    for key, label in (("ns_per_step", "time per step, ns"),
+                       ("stack_bytes", "stack per call, bytes (without libm)"),
+                       ("text_bytes", "code (text) of the step's objects, bytes"),
+                       ("state_bytes", "sizeof(slungload_state), bytes")):
+        fmt = (lambda v: f"{v:.0f}") if key == "ns_per_step" else str
+        lines.append(f"| {label} | {fmt(b64[key])} | {fmt(b32[key])} |")
+    heap = b64["heap_symbols"] + b32["heap_symbols"]
+    data = b64["writable_data_symbols"] + b32["writable_data_symbols"]
+    lines += ["", f"Heap functions referenced by the step's objects (`nm`): "
+              f"{', '.join(heap) or 'none'}; writable data symbols: {', '.join(data) or 'none'}."
+              " Mismatched NaNs (one side NaN, the other not): "
+              f"{sum(e['nan_mismatches'] for e in b64['replay'].values())} (float64), "
+              f"{sum(e['nan_mismatches'] for e in b32['replay'].values())} (float32)."]
+    return "\n".join(lines) + "\n"
+
+
+def readme(chain: OnboardChain, figures: dict, reason: str) -> str:
+    """The export directory's README.md."""
+    sc = chain.scenario
+    lines = build_lines()
+    return f"""# Agent 1's on-board chain, scenario `{sc.name}`
+
+Dependency-free C99 of agent 1's on-board estimation and payload-control chain, written
+by slungload {_version()} (`slungload export onboard {sc.name}`): Eq. 38's swing
+measurement, the `{chain.estimator}` estimator, agent 1's share of the
+`{chain.payload_controller}` payload controller, force reconstruction and the Theorem 1
+payload-mass estimate, with the scenario's numbers. `slungload_chain.c` is generated by
+CasADi from the same component definitions the simulation runs; `slungload_onboard.[ch]`
+is the API; `slungload_replay.c` the test harness.
+
+## Interface (`slungload_onboard.h`)
+
+```c
+slungload_state s;                 /* all the chain's memory: {chain.component.state.size} reals */
+slungload_init(&s);                /* once, at the start of the flight */
+slungload_step(&s, &in, &out);     /* once per {chain.context.dt_s:g} s tick; 0 = ok */
+```
+
+No heap, no global or static variables, re-entrant: instances are independent (the tests
+run two interleaved). Units SI; NED frame (z down); ZYX Euler angles.
+
+Timing. Call k (tick k) takes this tick's measurements and agent 2's data as received,
+and the cascade's thrust set point and velocity-integral acceleration of tick k-1 (computed
+after call k-1's a_PC was applied). It finishes tick k-1 first (force reconstruction with
+the attitude of call k-1, kept in the state, then Theorem 1), then runs tick k (Eq. 38 on
+agent 1's own data delayed by t_d = {chain.context.delay_ticks} ticks, the estimator, the
+payload controller). So `u_hat_prev_ned_n` and `mass_estimate_prev_kg` are tick k-1's; the
+rest tick k's. This is the simulation's arithmetic and order.
+
+Inputs (`slungload_inputs`):
+
+{_table(ONBOARD_INPUTS, INPUT_DOC)}
+
+Outputs (`slungload_outputs`):
+
+{_table(ONBOARD_OUTPUTS, OUTPUT_DOC)}
+
+Send `zeta_hat_rad`, `zeta_dot_hat_rad_s` and your position to agent 2 (its share of the
+payload controller); agent 2 sends its position and u^_2.
+
+## Build
+
+float64 (default) and float32:
+
+```sh
+{lines["float64"]}
+{lines["float32"]}
+```
+
+The generated `slungload_chain.c` starts with `#pragma GCC diagnostic ignored
+"-Wunused-parameter"`: CasADi's functions take work arrays and a memory index this chain
+does not use. The API and the harness build clean. The float32 build stores and computes
+in `float`; the math.h calls (sqrt, sin, cos, tan, acos, hypot) are the double ones,
+rounded to float.
+
+## Replay
+
+```sh
+./{HARNESS} replay/inputs.bin outputs.bin            # or outputs.csv (with a header)
+./{HARNESS} a.bin a-out.bin b.bin b-out.bin           # two instances, interleaved
+./{HARNESS} --bench replay/inputs.bin 0.5             # ns per step, state bytes (JSON)
+```
+
+A replay file is an 8-byte magic `SLREPLAY`, two little-endian uint32 (columns, rows), and
+rows x columns little-endian float64, one row per tick in the fields' order above.
+`replay/inputs.bin` and `replay/expected.bin` (the simulation's values of the outputs)
+come from a run of this scenario. From any `slungload run --out DIR` (the
+`series-pc-*.npz` log the `onboard_*` inputs and `a_pc_1_ned_m_s2`):
+
+```python
+import numpy as np
+from slungload.onboard.chain import replay_inputs, expected_outputs
+from slungload.onboard.export import write_table, read_table
+series = dict(np.load("DIR/series-pc-on.npz"))
+write_table("inputs.bin", replay_inputs(series))
+# ./{HARNESS} inputs.bin outputs.bin, then compare read_table("outputs.bin") with
+# expected_outputs(series) (row 0's u_hat_prev is u_bar_1, which the log does not hold)
+```
+
+## Measured
+
+{_figures_md(figures, reason)}
+Not exported: the `mpc` payload controller (a constrained QP solved by OSQP in Python each
+tick, with its own observer; the simulation has no C form of it to check against). A
+scenario that selects it is refused; export it with `pd`.
+"""
