@@ -172,6 +172,23 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", required=True, metavar="DIR", help="output directory")
     export.add_argument("--overwrite", action="store_true",
                         help="replace earlier slungload results at --out (never other files)")
+
+    exp = sub.add_parser("export", help="export on-board code")
+    exp_sub = exp.add_subparsers(dest="export_command", required=True, parser_class=_Parser)
+    onboard = exp_sub.add_parser(
+        "onboard", help="agent 1's estimation and payload control as dependency-free C99",
+        description="Writes C99 of agent 1's on-board chain (Eq. 38, the estimator, the "
+        "payload controller, force reconstruction, Theorem 1) with the scenario's numbers, "
+        "generated from the simulation's components, with a C API, a replay harness and a "
+        "README; with a C compiler ($CC, default gcc) it compiles both precisions, replays "
+        "the scenario's run against the simulation and measures the step.")
+    onboard.add_argument("scenario", metavar="SCENARIO")
+    onboard.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
+                         help="length of the run it is tested on (default: the scenario's)")
+    onboard.add_argument("--overwrite", action="store_true",
+                         help="replace earlier slungload results at --out (never other files)")
+    onboard.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
 
@@ -457,6 +474,31 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from slungload.onboard.export import KIND, export_onboard
+    from slungload.output_dir import check_dir
+    from slungload.sim.scenario import load_scenario
+
+    check_dir(args.out, KIND, overwrite=args.overwrite)
+    scenario = _with_duration(load_scenario(args.scenario), args.duration)
+    result = export_onboard(scenario, args.out, overwrite=args.overwrite)
+    if args.json:
+        print(json_text({"directory": str(result.directory), "files": result.files,
+                         "tested": result.tested, "reason": result.reason,
+                         "figures": result.figures}))  # fmt: skip
+        return 0
+    print(f"on-board C of scenario {scenario.name} in {args.out}: "
+          f"{', '.join(result.files)}")
+    for precision, b in result.figures.get("builds", {}).items():
+        worst = max(e["max_abs_error"] for e in b["replay"].values())
+        nans = sum(e["nan_mismatches"] for e in b["replay"].values())
+        print(f"{precision}: replay max abs error {worst:.3g} (NaN mismatches {nans}), "
+              f"{b['ns_per_step']:.0f} ns/step, stack {b['stack_bytes']} B, text "
+              f"{b['text_bytes']} B, state {b['state_bytes']} B, heap symbols "
+              f"{len(b['heap_symbols'])}")  # fmt: skip
+    return 0
+
+
 def _with_duration(scenario, duration_s: float | None):
     """``scenario`` with ``--duration`` applied, through the scenario's own checks."""
     if duration_s is None:
@@ -519,7 +561,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
-                "compare": _cmd_compare, "campaign": _campaign}
+                "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:

@@ -147,8 +147,12 @@ def _plugin(kind: str, name: str) -> Plugin:
     plugin = registry.lookup(kind, name)
     label = "estimation.estimator" if kind == "estimator" else "payload_control.controller"
     if plugin.component is None:
-        raise ParameterError(f"{label} = {name!r}: a plain-Python plug-in (it has no CasADi "
-                             "component), so it cannot be exported as C")  # fmt: skip
+        exportable = [n for n in registry.names(kind)
+                      if registry.lookup(kind, n).component is not None]  # fmt: skip
+        raise ParameterError(f"{label} = {name!r}: a plain-Python plug-in with no CasADi "
+                             "component (the MPC solves a QP with OSQP each tick), so it "
+                             f"cannot be exported as C; export with one of "
+                             f"{', '.join(exportable)}")  # fmt: skip
     return plugin
 
 
