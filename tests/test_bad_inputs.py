@@ -29,6 +29,7 @@ BAD_SCENARIO_FILES = {
     "long.toml": None,  # case2 with duration_s = 1e12
     "short_cable.toml": None,  # case2 with a 6 m cable at 10 m separation
     "wind.toml": None,  # case2 in a 30 m/s wind
+    "mpc.toml": None,  # case2 with the MPC, which has no C form
 }
 CAMPAIGNS = {
     "short.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.run]\n'
@@ -121,6 +122,14 @@ CASES = [
     (["tune-fgdf", "case2", "--plot", "nodir/plot.png"], 2, "not an existing directory"),
     (["tune-fgdf", "case2", "--plot", "sentinel.txt"], 2, "unknown format"),
     (["tune-fgdf", "case1"], 2, "no filter model"),
+    # the on-board C export
+    (["export", "onboard", "nosuch.toml", "--out", "ob"], 2, "neither a packaged case"),
+    (["export", "onboard", "case2", "--out", "sentinel.txt"], 2, "not a directory"),
+    (["export", "onboard", "case2", "--out", "proj"], 2, "did not write"),
+    (["export", "onboard", "case2", "--out", "results"], 2, "pass --overwrite"),
+    (["export", "onboard", "case2", "--out", "ob", "--duration", "nan"], 2, "--duration = nan"),
+    (["export", "onboard", "mpc.toml", "--out", "ob"], 2,
+     "payload_control.controller = 'mpc': a plain-Python plug-in"),
 ]  # fmt: skip
 
 
@@ -156,6 +165,7 @@ def tree(tmp_path_factory):
     case2.updated({"system.cable.length_m": 6.0}).to_toml(work / "short_cable.toml")
     case2.updated({"system.environment.wind_ned_m_s": [30.0, 0.0, 0.0]}).to_toml(
         work / "wind.toml")
+    case2.updated({"payload_control.controller": "mpc"}).to_toml(work / "mpc.toml")
     for name, text in CAMPAIGNS.items():
         (work / name).write_text(text)
     from slungload.output_dir import results_dir

@@ -2,14 +2,15 @@
 
 - no import cycles between slungload modules (every import counts, also those inside
   functions; only ``if TYPE_CHECKING:`` blocks are left out);
-- ``sim``, ``model``, ``estimation``, ``control`` and ``core`` import nothing from
-  ``analysis``, ``studies`` or the command line;
+- ``onboard``, ``sim``, ``model``, ``estimation``, ``control`` and ``core`` import nothing
+  from ``analysis``, ``studies`` or the command line;
 - ``analysis`` imports nothing from ``studies``; of the rest, only ``cli`` imports
   ``studies`` (tests and benchmarks may);
 - the folders are layered: ``core``; ``model`` (may import ``core``); ``estimation`` and
-  ``control`` (``model``, ``core``); ``sim``; ``analysis``; ``studies``, each importing
-  only the folders before it; the top-level modules (``params``, ``limits``, ...) import
-  no folder, but ``cli`` (and ``__main__``);
+  ``control`` (``model``, ``core``); ``sim``; ``onboard`` (the on-board C export, up to
+  ``sim``); ``analysis``; ``studies``, each importing only the folders before it, but
+  ``onboard``, which only the command line imports; the top-level modules (``params``,
+  ``limits``, ...) import no folder, but ``cli`` (and ``__main__``);
 - the campaign package's modules import only those its docstring lists above them, and
   its ``__init__`` exports the public API without importing it (the CLI stays light).
 """
@@ -26,13 +27,14 @@ import pytest
 import slungload
 
 ROOT = Path(slungload.__file__).resolve().parent
-LOWER = ("sim", "model", "estimation", "control", "core")
+LOWER = ("onboard", "sim", "model", "estimation", "control", "core")
 LAYERS = {
     "core": (),
     "model": ("core",),
     "estimation": ("core", "model"),
     "control": ("core", "model"),
     "sim": ("core", "model", "estimation", "control"),
+    "onboard": ("core", "model", "estimation", "control", "sim"),
     "analysis": ("core", "model", "estimation", "control", "sim"),
     "studies": ("core", "model", "estimation", "control", "sim", "analysis"),
 }

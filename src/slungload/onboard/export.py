@@ -340,7 +340,8 @@ def _recorded(chain: OnboardChain, duration_s: float | None):
     return result, replay_inputs(series), expected
 
 
-def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | None) -> dict:
+def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | None,
+          bench_seconds: float) -> dict:  # fmt: skip
     result, inputs, expected = _recorded(chain, duration_s)
     replay = tmp / "replay"
     replay.mkdir()
@@ -360,15 +361,17 @@ def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | Non
             _run([str(build["harness"]), str(replay / "inputs.bin"), str(out_path)], tmp)
             errors = compare_replay(read_table(out_path), expected)
             figures["builds"][precision] = {"replay": errors,
-                                            **measure(build, replay / "inputs.bin")}
+                                            **measure(build, replay / "inputs.bin",
+                                                      seconds=bench_seconds)}
     return figures
 
 
 def export_onboard(scenario: Scenario, out: str | Path, *, overwrite: bool = False,
-                   duration_s: float | None = None) -> ExportResult:  # fmt: skip
+                   duration_s: float | None = None,
+                   bench_seconds: float = 0.5) -> ExportResult:  # fmt: skip
     """Export agent 1's on-board chain of ``scenario`` to directory ``out`` (see the module
     docstring); ``duration_s``: the length of the recorded run it is tested on (default
-    the scenario's)."""
+    the scenario's); ``bench_seconds``: how long each build's step is timed."""
     check_dir(out, KIND, overwrite=overwrite)
     chain = build_chain(scenario, duration_s=duration_s)
     cc = compiler()
@@ -379,7 +382,7 @@ def export_onboard(scenario: Scenario, out: str | Path, *, overwrite: bool = Fal
             reason = (f"no C compiler ({os.environ.get('CC') or 'gcc'!r} not found): the C "
                       "files are written but were not compiled or tested")  # fmt: skip
         else:
-            figures = _test(chain, tmp, cc, duration_s)
+            figures = _test(chain, tmp, cc, duration_s, bench_seconds)
             (tmp / "figures.json").write_text(json.dumps(figures, indent=2) + "\n")
             files += ["figures.json", "replay/inputs.bin", "replay/expected.bin"]
         (tmp / "README.md").write_text(readme(chain, figures, reason), encoding="utf-8")
