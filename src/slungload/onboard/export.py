@@ -283,10 +283,12 @@ def measure(build: dict, inputs_path: Path, *, seconds: float = 0.5) -> dict:
                 writable.append(name)
     su_api = _stack(build["stack_usage"][API])
     su_chain = _stack(build["stack_usage"][CHAIN])
-    helpers = [b for f, (b, _) in su_chain.items() if f.startswith("casadi_")
-               and f not in ("casadi_f0", "casadi_f1")]  # fmt: skip
+    # the generated entry point, its body (casadi_f0, when gcc did not inline it) and, as
+    # an upper bound for the deepest helper it calls (casadi_fmin, ...), the largest frame
+    # of any other function of the generated file
+    others = [b for f, (b, _) in su_chain.items() if f not in (CHAIN, "casadi_f0")]
     stack = (su_api["slungload_step"][0] + su_chain[CHAIN][0]
-             + su_chain.get("casadi_f0", (0, ""))[0] + max(helpers, default=0))
+             + su_chain.get("casadi_f0", (0, ""))[0] + max(others, default=0))
     qualifiers = sorted({q for _, q in [*su_api.values(), *su_chain.values()]})
     text = None
     if shutil.which("size"):
