@@ -70,7 +70,8 @@ LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("e_rs", 1), ("gamma_error_m", 1), ("mass_estimate_kg", 1), ("power_1_w", 1),
     ("energy_1_j", 1), ("r1_ned_m", 3), ("r2_ned_m", 3), ("tension_n", 2),
     ("u_hat_1_n", 3), ("u_true_1_n", 3), ("eta_1_rad", 3), ("f_c_hat_1_n", 3),
-    ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3),
+    ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3), ("eta_2_rad", 3),
+    ("r_payload_ned_m", 3), ("r_ref_ned_m", 3),
 )  # fmt: skip
 """The log row: (series name, width); see :class:`~slungload.sim.runner.RunResult`."""
 LOG_LAYOUT = Layout(LOG_FIELDS)
@@ -332,6 +333,7 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg):
         "tension_n": ca.vertcat(y["tension_1"], y["tension_2"]), "u_hat_1_n": u_hat_1,
         "u_true_1_n": u_true, "eta_1_rad": y["eta_1"], "f_c_hat_1_n": u_hat_1 - f_d_1,
         "f_c_true_1_n": f_c_true, "f_d_hat_1_n": f_d_1, "f_d_true_1_n": u_true - f_c_true,
+        "eta_2_rad": y["eta_2"], "r_payload_ned_m": y["r_l"], "r_ref_ned_m": r_r,
     }  # fmt: skip
     return ca.vertcat(*[row[name] for name in LOG_LAYOUT.names])
 

@@ -60,7 +60,9 @@ class RunResult:
     ``u_hat_1_n`` (n, 3), ``u_true_1_n`` (n, 3: control plus disturbance force from the
     plant), ``eta_1_rad`` (n, 3), agent 1's control force (thrust along -z_b) and
     disturbance (the rest: rotor in-plane forces and frame drag), estimated and true:
-    ``f_c_hat_1_n``, ``f_c_true_1_n``, ``f_d_hat_1_n``, ``f_d_true_1_n`` (n, 3).
+    ``f_c_hat_1_n``, ``f_c_true_1_n``, ``f_d_hat_1_n``, ``f_d_true_1_n`` (n, 3); for the
+    animation, ``eta_2_rad`` (n, 3), the payload position ``r_payload_ned_m`` and the
+    reference point ``r_ref_ned_m`` (n, 3).
     """
 
     scenario: Scenario
