@@ -116,7 +116,33 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="DIR", help="write the results directory here")
     run.add_argument("--overwrite", action="store_true",
                      help="replace earlier slungload results at --out (never other files)")
+    run.add_argument("--animate", nargs="?", const="animation.gif", default=None,
+                     metavar="NAME", help="also write a 3D animation of the runs into the "
+                     "results directory as NAME, .gif or .mp4 (default animation.gif; 10 "
+                     "frames/s in real time; needs --out; 'slungload animate' has the "
+                     "options)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
+
+    anim = sub.add_parser("animate", help="3D animation of a run (GIF or MP4)",
+                          description="A 3D view of both vehicles, the cables (coloured by "
+                          "tension, dashed when slack), the payload, the reference point "
+                          "and trails, beside the swing angle and its estimate, from a "
+                          "results directory written by 'slungload run --out'.")
+    anim.add_argument("results", metavar="RESULTS_DIR")
+    anim.add_argument("--out", metavar="FILE", default=None,
+                      help="FILE.gif (Pillow) or FILE.mp4 (ffmpeg on the PATH or the "
+                      "imageio-ffmpeg package); default RESULTS_DIR/animation-pc-RUN.gif")
+    anim.add_argument("--speed", type=LIMITS["--speed"], default=1.0, metavar="X",
+                      help="simulated seconds per real second (default 1)")
+    anim.add_argument("--fps", type=LIMITS["--fps"], default=10, metavar="N",
+                      help="frames per second (default 10)")
+    anim.add_argument("--pc", choices=("on", "off", "both"), default=None,
+                      help="which run: with or without payload control, or both side by "
+                      "side (default: every run the directory holds)")
+    anim.add_argument("--overwrite", action="store_true",
+                      help="replace an existing file at --out")
+    anim.add_argument("--json", action="store_true",
+                      help="print one JSON object (frames, render_s, out, ...)")
 
     tune = sub.add_parser("tune-fgdf", help="tune the FGDF's fading factor (DESIGN sec. 4)",
                           description="Runs the scenario without payload control, sweeps "
@@ -311,6 +337,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_dir(args.out, "run", overwrite=args.overwrite)
+    figures = case_figures
+    if args.animate is not None:
+        figures = _animated_figures(args)
     scenario = _with_duration(load_scenario(args.scenario), args.duration)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
@@ -324,7 +353,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options = {"estimator": args.estimator, "engine": args.engine,
                "payload_controller": None if choice == "off" else choice}
     runs = run_and_save(scenario, pcs, seed=args.seed,
-                        pc_law=args.pc_law, out=args.out, figures=case_figures,
+                        pc_law=args.pc_law, out=args.out, figures=figures,
                         progress=sys.stderr.isatty() and not args.json,
                         overwrite=args.overwrite, run_options=options)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
@@ -366,6 +395,66 @@ def _cmd_run(args: argparse.Namespace) -> int:
                   f"{ms['max']:.3f} ms; fallbacks to PD: {stats.get('fallbacks', 0)}")
     if args.out:
         print(f"results in {args.out}")
+    return 0
+
+
+def _animated_figures(args: argparse.Namespace):
+    """The run's figures plus its animation, written into the results directory (checked
+    now, before the run: a plain file name, .gif or .mp4, ffmpeg for MP4, and --out)."""
+    import os
+
+    from slungload.analysis.animation import (
+        check_animation_format,
+        recording_from_series,
+        render_animation,
+    )
+    from slungload.analysis.plots import case_figures
+
+    name = args.animate
+    if args.out is None:
+        raise ParameterError(f"--animate = {name!r}: needs --out DIR (the animation is "
+                             "written into the results directory)")  # fmt: skip
+    if not name or os.path.basename(name) != name or name in (".", ".."):
+        raise ParameterError(f"--animate = {name!r}: must be a file name (NAME.gif or "
+                             "NAME.mp4) without a directory")  # fmt: skip
+    check_animation_format(name, what="--animate")
+    progress = sys.stderr.isatty() and not args.json
+
+    def figures(runs, directory):
+        case_figures(runs, directory)
+        recs = [recording_from_series("on" if r.payload_control else "off", r.series,
+                                      r.scenario) for r in runs]  # fmt: skip
+        render_animation(recs, directory / name, fps=10, speed=1.0, progress=progress,
+                         what="--animate")  # fmt: skip
+
+    return figures
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from slungload.analysis.animation import (
+        check_animation_output,
+        load_recordings,
+        render_animation,
+    )
+
+    out = args.out
+    if out is not None:  # a bad --out costs nothing: checked before reading the runs
+        check_animation_output(out, overwrite=args.overwrite)
+    recs = load_recordings(args.results, args.pc)
+    if out is None:
+        key = "both" if len(recs) == 2 else recs[0].key
+        out = str(Path(args.results) / f"animation-pc-{key}.gif")
+    result = render_animation(recs, out, fps=args.fps, speed=args.speed,
+                              overwrite=args.overwrite,
+                              progress=sys.stderr.isatty() and not args.json)  # fmt: skip
+    if args.json:
+        print(json_text(result.to_dict()))
+        return 0
+    print(f"wrote {result.out}: {result.frames} frames at {result.fps} frames/s "
+          f"({result.speed:g}x real time), {result.bytes / 1e6:.2f} MB, rendered in "
+          f"{result.render_s:.1f} s")
     return 0
 
 
@@ -519,7 +608,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
-                "compare": _cmd_compare, "campaign": _campaign}
+                "compare": _cmd_compare, "campaign": _campaign, "animate": _cmd_animate}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:

@@ -115,5 +115,7 @@ LIMITS: dict[str, Limit] = {
     "--betas": Limit(0.0, 1.0, lo_open=True),
     "--seeds": Limit(1, 1000, integer=True),
     "--workers": Limit(1, 1024, integer=True),
+    "--fps": Limit(1, 60, "frames/s", integer=True),
+    "--speed": Limit(0.01, 100.0, "simulated s per real s"),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

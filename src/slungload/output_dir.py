@@ -215,11 +215,11 @@ def check_file(path: str | Path, *, suffixes: tuple[str, ...] = PLOT_SUFFIXES,
 
 
 @contextlib.contextmanager
-def output_file(path: str | Path, *, overwrite: bool = False,
-                what: str = "--plot") -> Iterator[Path]:  # fmt: skip
-    """Yield a temporary path beside ``path`` (same suffix); rename it into place on
-    success, remove it on any error."""
-    out = check_file(path, overwrite=overwrite, what=what)
+def output_file(path: str | Path, *, overwrite: bool = False, what: str = "--plot",
+                suffixes: tuple[str, ...] = PLOT_SUFFIXES) -> Iterator[Path]:  # fmt: skip
+    """Yield a temporary path beside ``path`` (same suffix; checked as
+    :func:`check_file` does); rename it into place on success, remove it on any error."""
+    out = check_file(path, suffixes=suffixes, overwrite=overwrite, what=what)
     tmp = out.with_name(f".{out.stem}.{uuid.uuid4().hex}.tmp{out.suffix}")
     try:
         yield tmp
