@@ -231,6 +231,8 @@ def effective_measurement_noise(residuals, gain) -> float:
         The gain K (only H K = K[0] is used): one steady gain, or the gain of every sample,
         in which case R~ = <rho_k^2 / (1 - H K_k)>, the same for a constant gain.
 
+    Notes
+    -----
     Why: rho = (1 - H K) nu with nu = z - H x- the innovation, and 1 - H K = R*/S with
     S = H E- H^T + R* the nominal innovation variance, so R~ = (1 - H K) <nu^2> = R* <nu^2>/S.
     R~ = R* exactly when the innovations have the variance the filter assumes (the normalised
@@ -322,6 +324,8 @@ class FGDF:
     x0 : prior state x-^(0) = [zeta, zeta_dot] (rad, rad/s) (paper 0)
     dt_s : the tick Phi, Psi were computed for, s (informational)
 
+    Notes
+    -----
     ``u`` is the input force the model was linearised in: the total u = [u1; u2] (NED N) of
     Eq. 30. For the hover models of :func:`slungload.model.linear.linearize`,
     B_zeta u_bar = 0 to round-off (B_zeta sees the forces along x_H; u_bar's horizontal part

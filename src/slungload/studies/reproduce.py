@@ -669,6 +669,8 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
     closed_loop : append the linearised closed loop's swing modes behind the tuning
         (:func:`closed_loop_section`, about 20 s).
 
+    Notes
+    -----
     ``out_dir`` is checked first and written atomically (:mod:`slungload.output_dir`): an
     exception leaves it as it was; ``overwrite`` replaces earlier slungload results there.
     """

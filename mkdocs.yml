@@ -1,0 +1,41 @@
+# The API reference, generated from the docstrings: `mkdocs build --strict` (pip install
+# '.[docs]'); the site goes to site/.
+site_name: slungload
+site_description: Cooperative transport of a cable-suspended payload by two rotorcraft
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: mkdocs
+nav:
+  - API reference:
+      - Overview: api/index.md
+      - Parameters, limits, outputs, CLI: api/core-api.md
+      - Model: api/model.md
+      - Estimation: api/estimation.md
+      - Control: api/control.md
+      - Core: api/core.md
+      - Simulation: api/sim.md
+      - Analysis: api/analysis.md
+      - Studies: api/studies.md
+  - Guides:
+      - Campaigns: campaigns.md
+      - Extending: extending.md
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: false
+            show_root_toc_entry: false
+            show_submodules: false
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 3
+            show_signature_annotations: true
+            separate_signature: true
