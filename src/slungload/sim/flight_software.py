@@ -70,7 +70,8 @@ LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("e_rs", 1), ("gamma_error_m", 1), ("mass_estimate_kg", 1), ("power_1_w", 1),
     ("energy_1_j", 1), ("r1_ned_m", 3), ("r2_ned_m", 3), ("tension_n", 2),
     ("u_hat_1_n", 3), ("u_true_1_n", 3), ("eta_1_rad", 3), ("f_c_hat_1_n", 3),
-    ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3),
+    ("f_c_true_1_n", 3), ("f_d_hat_1_n", 3), ("f_d_true_1_n", 3), ("eta_2_rad", 3),
+    ("r_payload_ned_m", 3), ("r_ref_ned_m", 3),
     # agent 1's on-board chain (slungload.onboard): its inputs each tick, and a_PC,1
     ("onboard_eta_1_rad", 3), ("onboard_f_1_b_m_s2", 3), ("onboard_r_1_ned_m", 3),
     ("onboard_r2_rx_ned_m", 3), ("onboard_u2_rx_ned_n", 3), ("onboard_thrust_1_n", 1),
@@ -348,6 +349,7 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1):
         "tension_n": ca.vertcat(y["tension_1"], y["tension_2"]), "u_hat_1_n": u_hat_1,
         "u_true_1_n": u_true, "eta_1_rad": y["eta_1"], "f_c_hat_1_n": u_hat_1 - f_d_1,
         "f_c_true_1_n": f_c_true, "f_d_hat_1_n": f_d_1, "f_d_true_1_n": u_true - f_c_true,
+        "eta_2_rad": y["eta_2"], "r_payload_ned_m": y["r_l"], "r_ref_ned_m": r_r,
         "onboard_eta_1_rad": b["meas.eta_1"], "onboard_f_1_b_m_s2": b["meas.f_1"],
         "onboard_r_1_ned_m": b["meas.r_1"], "onboard_r2_rx_ned_m": b["est_in.r2_ned_m"],
         "onboard_u2_rx_ned_n": b["est_in.u_ned_n"][3:6],
