@@ -207,10 +207,12 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the loops
 def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimator=None,
-             payload_controller=None, progress=None) -> np.ndarray:
+             payload_controller=None, progress=None, stop=None) -> np.ndarray:
     """Run ``ctx``; returns the log, (n_ticks, LOG_LAYOUT.size). ``estimator`` and
     ``payload_controller``: plain-Python plug-in objects (``step(inputs) -> outputs``) in
-    place of their stages (stepped engine only)."""
+    place of their stages (stepped engine only). ``stop``: optional ``(every, fn)``:
+    ``fn(log, k)`` is called after every ``every`` ticks with the k rows logged so far;
+    when it returns True the loop ends there and returns those k rows."""
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
     fs = build.software
@@ -221,12 +223,12 @@ def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimat
     if engine == "compiled":
         if estimator is not None or payload_controller is not None:
             raise ValueError("plain-Python plug-ins run in the stepped engine only")
-        return _compiled_loop(build, x0, par, noise, ctx, checker, progress)
+        return _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop)
     return _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                         payload_controller)  # fmt: skip
+                         payload_controller, stop)  # fmt: skip
 
 
-def _compiled_loop(build, x0, par, noise, ctx, checker, progress) -> np.ndarray:
+def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> np.ndarray:
     call = BufferedCall(build.compiled("tick"))
     X, noise_in, wind_in, t_in, p_in = call.inputs
     X_next, log_k, monitor = call.outputs
@@ -237,6 +239,8 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress) -> np.ndarray:
     evaluate = call.evaluate if call.buffered else call
     alarm = monitor.size - 1
     xp = slice(0, PLANT_SIDE.size)
+    every, stop_fn = stop if stop is not None else (n + 1, None)
+    check_at = every - 1  # one int comparison a tick; the check itself every `every` ticks
     for k in range(n):
         noise_in[:] = noise[k]
         wind_in[:] = winds[k]
@@ -248,11 +252,15 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress) -> np.ndarray:
         log[k] = log_k
         if progress is not None and k % 100 == 0:
             progress(k, n)
+        if k == check_at:
+            check_at += every
+            if stop_fn(log, k + 1):
+                return log[: k + 1]
     return log
 
 
 def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                  payload_controller) -> np.ndarray:  # fmt: skip
+                  payload_controller, stop=None) -> np.ndarray:  # fmt: skip
     fs = build.software
     bus = fs.bus
     plugins = {"estimator": (estimator, ctx.has_estimator, "est"),
@@ -284,6 +292,8 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     n, dt, winds = ctx.n_ticks, ctx.dt_s, ctx.winds
     log = np.empty((n, LOG_LAYOUT.size))
     alarm = monitor.size - 1
+    every, stop_fn = stop if stop is not None else (n + 1, None)
+    check_at = every - 1
     for k in range(n):
         b[sl["t_s"]] = k * dt
         b[noise_sl] = noise[k]
@@ -308,6 +318,10 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
         log[k] = b[sl["log"]]
         if progress is not None and k % 100 == 0:
             progress(k, n)
+        if k == check_at:
+            check_at += every
+            if stop_fn(log, k + 1):
+                return log[: k + 1]
     return log
 
 

@@ -35,14 +35,17 @@ from slungload.sim.flight_software import LOG_LAYOUT
 from slungload.sim.indicators import (
     Indicators,
     compute_indicators,
+    maneuver_time,
     measurement_noise_variance,
     rms_error_deg,
 )
 from slungload.sim.scenario import Scenario
 
-__all__ = ["RunResult", "run_scenario", "finish_run", "resolve_plugin", "warm_build"]
+__all__ = ["RunResult", "run_scenario", "finish_run", "final_indicators_watch",
+           "resolve_plugin", "warm_build"]
 
 TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
+STOP_CHECK_S = 1.0  # how often (simulated time) stop_at_final looks at the log
 
 
 @dataclass
@@ -99,44 +102,87 @@ def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dic
                has_filter: bool) -> RunResult:  # fmt: skip
     """Indicators and summary of a run's logged ``series`` (shared by both loops).
 
+    Every indicator is final once the stop criterion has fired: t_m, I_zeta, zeta_av and
+    E_prop run up to t_m by definition, and the figures of the whole run (the swing
+    estimate's RMS error and the measured R after the 5 s transient, the peak tension) are
+    taken up to t_m too when the maneuver completes (over the whole record when it does
+    not), so they do not depend on how long the record goes on after the maneuver
+    (``summary["indicators_until_s"]``). The mass estimate (the mean over the last
+    ``estimation.mass_average_last_s`` of the record) is the one figure of the record's
+    end: a run that estimates the mass is never stopped early (:func:`run_scenario`).
+
     The estimate's RMS error and the paper's R are taken against the swing at the tick
     the estimate is used (what the payload controller lives with). Their values against
     the swing t_d earlier, the time of the data the estimator's path delays, are in the
-    summary (``zeta_rms_error_delayed_deg``, ``R_delayed_rad2``): they come out LARGER
-    (Case 2 without PC: 0.099 against 0.065 deg), because Eq. 38 pairs the acceleration
-    with forces reconstructed one tick earlier, and the force changes that go with the
-    swing give zeta_m a phase lead that more than makes up for the delay."""
+    summary (``zeta_rms_error_delayed_deg``, ``R_delayed_rad2``, over the same samples):
+    they come out LARGER (Case 2 without PC, whole record: 0.099 against 0.065 deg),
+    because Eq. 38 pairs the acceleration with forces reconstructed one tick earlier, and
+    the force changes that go with the swing give zeta_m a phase lead that more than makes
+    up for the delay."""
     est = scenario.estimation
     stop = scenario.stop
     d = scenario.sensors.delay_samples
     zeta = series["zeta_rad"]
-    then = np.concatenate([np.full(d, np.nan), zeta[: zeta.size - d]]) if d else zeta
+    t = series["t_s"]
     error_signal = series["e_r"] if stop.kind == "formation" else series["e_rs"]
+    mt = maneuver_time(t, error_signal, zeta, e_threshold=stop.threshold,
+                       zeta_threshold_rad=math.radians(stop.zeta_threshold_deg),
+                       hold_s=stop.hold_s)  # fmt: skip
+    n = t.size  # the samples the indicators judge: up to t_m when the maneuver completed
+    if mt.completed:
+        n = min(t.size, max(2, int(np.searchsorted(t, mt.window_end_s, side="right"))))
     ind = compute_indicators(
-        series["t_s"], error_signal, zeta,
-        cumulative_energy_j=series["energy_1_j"], tension_n=series["tension_n"],
+        t[:n], error_signal[:n], zeta[:n],
+        cumulative_energy_j=series["energy_1_j"][:n], tension_n=series["tension_n"][:n],
         e_threshold=stop.threshold, zeta_threshold_rad=math.radians(stop.zeta_threshold_deg),
         hold_s=stop.hold_s,
     )  # fmt: skip
-    t = series["t_s"]
+    tj, zj = t[:n], zeta[:n]
+    then = np.concatenate([np.full(d, np.nan), zj[: zj.size - d]]) if d else zj
     delayed = {}
-    if has_filter and t.size and t[-1] > t[0] + TRANSIENT_S:
+    if has_filter and tj.size and tj[-1] > tj[0] + TRANSIENT_S:
+        hat, meas = series["zeta_hat_rad"][:n], series["zeta_m_rad"][:n]
         ind = replace(ind,
-                      zeta_rms_error_deg=rms_error_deg(zeta, series["zeta_hat_rad"], t,
-                                                       TRANSIENT_S),
-                      R_measured_rad2=measurement_noise_variance(series["zeta_m_rad"], zeta, t,
-                                                                 TRANSIENT_S))  # fmt: skip
-        delayed = {"zeta_rms_error_delayed_deg": rms_error_deg(then, series["zeta_hat_rad"], t,
-                                                               TRANSIENT_S),
-                   "R_delayed_rad2": measurement_noise_variance(series["zeta_m_rad"], then, t,
-                                                                TRANSIENT_S)}  # fmt: skip
+                      zeta_rms_error_deg=rms_error_deg(zj, hat, tj, TRANSIENT_S),
+                      R_measured_rad2=measurement_noise_variance(meas, zj, tj, TRANSIENT_S))
+        delayed = {"zeta_rms_error_delayed_deg": rms_error_deg(then, hat, tj, TRANSIENT_S),
+                   "R_delayed_rad2": measurement_noise_variance(meas, then, tj, TRANSIENT_S)}
     last = t >= (t[-1] if t.size else 0.0) - est.mass_average_last_s
     estimated = est.payload_mass_kg is None and t.size > 0
     mass = float(np.nanmean(series["mass_estimate_kg"][last])) if estimated else None
     summary = {"scenario": scenario.name, "scenario_hash": scenario.scenario_hash(),
                "payload_control": pc, "seed": seed, "indicators": ind.to_dict(),
+               "indicators_until_s": float(tj[-1]) if tj.size else None,
                "mass_estimate_kg": mass, "feedforward_payload_kg": m_ff, **delayed}
     return RunResult(scenario, pc, series, ind, mass, summary)
+
+
+def final_indicators_watch(scenario: Scenario, every: int):
+    """``(every, fn)`` for :func:`~slungload.sim.engine.run_loop`'s ``stop``: ``fn(log,
+    k)`` is True once the stop criterion has fired within the ``k`` rows logged (every
+    indicator of :func:`finish_run` is then final). Each call looks only at the rows
+    logged since the last one, plus the hold window before them."""
+    stop = scenario.stop
+    sl = LOG_LAYOUT.slices
+    cols = [sl[name].start for name in
+            ("t_s", "e_r" if stop.kind == "formation" else "e_rs", "zeta_rad")]  # fmt: skip
+    back = math.ceil(stop.hold_s / scenario.sensors.dt_s) + 2  # the window before new rows
+    zeta_threshold = math.radians(stop.zeta_threshold_deg)
+    seen = [0]
+
+    def fired(log: np.ndarray, k: int) -> bool:
+        # a window that starts in the slice is judged as on the whole record; one that
+        # would start before it is not a hit here (and was judged by an earlier call)
+        j0 = max(0, seen[0] - back)
+        seen[0] = k
+        if k - j0 < 2:
+            return False
+        block = log[j0:k]
+        return maneuver_time(block[:, cols[0]], block[:, cols[1]], block[:, cols[2]],
+                             e_threshold=stop.threshold, zeta_threshold_rad=zeta_threshold,
+                             hold_s=stop.hold_s).completed  # fmt: skip
+
+    return every, fired
 
 
 _PYTHON_PART = {kind: Plugin("python", kind, "a plain-Python plug-in object",
@@ -173,6 +219,7 @@ def run_scenario(
     feedforward_payload_kg: float | None = None,
     duration_s: float | None = None,
     progress=None,
+    stop_at_final: bool = False,
 ) -> RunResult:
     """Run ``scenario`` (payload control as the scenario says unless ``payload_control``).
 
@@ -194,6 +241,15 @@ def run_scenario(
     reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward
     (default the on-board mass, or the true mass when that is unknown). ``progress``:
     optional callable(k, n) called every 100 ticks.
+
+    ``stop_at_final``: end the run once every indicator is final (:func:`finish_run`):
+    the loop looks at its log once per simulated second (:data:`STOP_CHECK_S`) and stops
+    at the first look after the stop criterion fired (t_m), so the record ends up to 1 s
+    after t_m (``summary["stopped_at_s"]``, None when the run went to its end). The
+    indicators are identical to the full run's. A run whose scenario estimates the
+    payload mass (``estimation.payload_mass_kg`` not set: its estimate is the mean over
+    the record's last seconds) or whose criterion never fires runs to its end. Default
+    off: the record, and so the figures of ``run`` and ``reproduce``, go to the end.
     """
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
@@ -223,15 +279,20 @@ def run_scenario(
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
         pc_obj = pc_plugin.python(ctx)
+    watch = None
+    if stop_at_final and scenario.estimation.payload_mass_kg is not None:
+        watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))
     log = run_loop(build, ctx, engine, estimator=est_obj, payload_controller=pc_obj,
-                   progress=progress)  # fmt: skip
+                   progress=progress, stop=watch)  # fmt: skip
     series = {}
     for name, sl in LOG_LAYOUT.slices.items():
         col = log[:, sl]
         series[name] = np.ascontiguousarray(col[:, 0] if sl.stop - sl.start == 1 else col)
     result = finish_run(scenario, ctx.pc, ctx.seed, ctx.m_ff, series, ctx.has_estimator)
     result.summary |= {"estimator": est_plugin.name, "payload_controller": pc_plugin.name,
-                       "engine": engine, "pc_law": pc_law}
+                       "engine": engine, "pc_law": pc_law,
+                       "stopped_at_s": (float(series["t_s"][-1]) if len(log) < ctx.n_ticks
+                                        else None)}  # fmt: skip
     result.plugins = {"estimator": est_obj, "payload_controller": pc_obj}
     return result
 
