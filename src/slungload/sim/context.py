@@ -25,7 +25,8 @@ from slungload.params import Formation, ParameterError, PointMassParams
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import SensorNoise, draw_sensor_noise
 
-__all__ = ["RunContext", "PC_LAWS", "TICK_S", "prepare_run", "smoother_settings"]
+__all__ = ["RunContext", "PC_LAWS", "TICK_S", "onboard_linearization", "prepare_run",
+           "smoother_settings"]
 
 TICK_S = 0.01  # the plant's tick (PlantOptions: 5 RK4 steps at 500 Hz)
 PC_LAWS = ("paper", "feedforward")
@@ -96,6 +97,33 @@ def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: 
     return pc
 
 
+_LINEAR_MEMO: dict[tuple[float, ...], LinearModel] = {}
+_LINEAR_MEMO_SIZE = 64  # linearisations kept in a process before the memo is cleared
+
+
+def onboard_linearization(vehicle_mass_kg: float, payload_mass_kg: float, cable_length_m: float,
+                          g_m_s2: float, gamma_bar_m, dt_s: float) -> LinearModel:  # fmt: skip
+    """The on-board estimator's point-mass linearisation about the hover of formation
+    ``gamma_bar_m`` (m), discretised at ``dt_s``: memoised per process on exactly these
+    numbers (runs that differ in seed or controller share it). Its arrays are read-only."""
+    key = (float(vehicle_mass_kg), float(payload_mass_kg), float(cable_length_m),
+           float(g_m_s2), *(float(v) for v in np.ravel(gamma_bar_m)), float(dt_s))
+    hit = _LINEAR_MEMO.get(key)
+    if hit is None:
+        hit = linearize(PointMassParams(vehicle_mass_kg=vehicle_mass_kg,
+                                        payload_mass_kg=payload_mass_kg,
+                                        cable_length_m=cable_length_m, g_m_s2=g_m_s2),
+                        Formation(gamma_bar_m=tuple(float(v) for v in np.ravel(gamma_bar_m))),
+                        dt_s)  # fmt: skip
+        for value in vars(hit).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        if len(_LINEAR_MEMO) >= _LINEAR_MEMO_SIZE:
+            _LINEAR_MEMO.clear()
+        _LINEAR_MEMO[key] = hit
+    return hit
+
+
 def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
                 gains: CascadeGains | None = None, seed=None, duration_s=None,
                 pc_law: str = "paper", smoother=None,
@@ -137,9 +165,7 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar)
     lin = None
     if m_filter is not None:
-        lin = linearize(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_filter,
-                                        cable_length_m=length, g_m_s2=g_fc),
-                        Formation(gamma_bar_m=tuple(gamma_bar)), dt)  # fmt: skip
+        lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)
     return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
                       pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,
                       g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin)

@@ -15,7 +15,7 @@ register that holds a value for a whole number of ticks, the fixed delay t_d).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -32,32 +32,40 @@ __all__ = ["SensorNoise", "draw_sensor_noise", "NOISE_KINDS", "NOISE_LAYOUT",
 @dataclass(frozen=True)
 class SensorNoise:
     """Noise of a whole run, arrays (n_ticks, 2 agents, 3): ``attitude_rad``, ``rate_rad_s``,
-    ``acc_m_s2`` (noise plus bias, body), ``position_m``, ``velocity_m_s`` (NED)."""
+    ``acc_m_s2`` (noise plus bias, body), ``position_m``, ``velocity_m_s`` (NED).
+    ``vectors``: when given, the same numbers as (n_ticks, NOISE_LAYOUT.size), the five
+    arrays being views of it (:func:`draw_sensor_noise`; :func:`noise_vectors`)."""
 
     attitude_rad: np.ndarray
     rate_rad_s: np.ndarray
     acc_m_s2: np.ndarray
     position_m: np.ndarray
     velocity_m_s: np.ndarray
+    vectors: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def draw_sensor_noise(spec, n_ticks: int, seed: int) -> SensorNoise:
     """Draw a run's noise from a :class:`~slungload.sim.scenario.SensorSpec` (zeros when
-    ``spec.enabled`` is False). Tick k's noise does not depend on ``n_ticks``."""
-    shape = (n_ticks, 2, 3)
+    ``spec.enabled`` is False). Tick k's noise does not depend on ``n_ticks``.
+
+    One draw of unit normals, tick-major in NOISE_LAYOUT's order (kind, agent, axis),
+    scaled in place by each entry's sigma (rad, rad/s, m/s^2, m, m/s) and the
+    accelerometer biases added: the tick vectors the loop reads, with no copy."""
     if not spec.enabled:
-        z = np.zeros(shape)
-        return SensorNoise(z, z.copy(), z.copy(), z.copy(), z.copy())
+        z = np.zeros((n_ticks, 5, 2, 3))
+        return SensorNoise(*(z[:, j] for j in range(5)), vectors=z.reshape(n_ticks, 30))
     # one draw, tick-major: the first k ticks of a longer run get the same noise
     unit = np.random.default_rng(seed).standard_normal((n_ticks, 5, 2, 3))
     xyz = np.array([1.0, 1.0, 0.0])
-    att = unit[:, 0] * np.radians(spec.sigma_attitude_deg)
-    rate = unit[:, 1] * np.radians(spec.sigma_rate_deg_s)
-    acc = unit[:, 2] * spec.sigma_acc_m_s2
-    acc += np.array([spec.bias_acc1_m_s2, spec.bias_acc2_m_s2])[None, :, :]
-    pos = unit[:, 3] * (xyz * spec.sigma_pos_xy_m + (1 - xyz) * spec.sigma_pos_z_m)
-    vel = unit[:, 4] * (xyz * spec.sigma_vel_xy_m_s + (1 - xyz) * spec.sigma_vel_z_m_s)
-    return SensorNoise(att, rate, acc, pos, vel)
+    scale = np.empty((5, 2, 3))
+    scale[0] = np.radians(spec.sigma_attitude_deg)
+    scale[1] = np.radians(spec.sigma_rate_deg_s)
+    scale[2] = spec.sigma_acc_m_s2
+    scale[3] = xyz * spec.sigma_pos_xy_m + (1 - xyz) * spec.sigma_pos_z_m
+    scale[4] = xyz * spec.sigma_vel_xy_m_s + (1 - xyz) * spec.sigma_vel_z_m_s
+    unit *= scale
+    unit[:, 2] += np.array([spec.bias_acc1_m_s2, spec.bias_acc2_m_s2])[None, :, :]
+    return SensorNoise(*(unit[:, j] for j in range(5)), vectors=unit.reshape(n_ticks, 30))
 
 
 NOISE_KINDS = ("attitude_rad", "rate_rad_s", "acc_m_s2", "position_m", "velocity_m_s")
@@ -73,7 +81,10 @@ MEASUREMENT_LAYOUT = Layout.of(*[(f"{k}_{i}", n) for i in (1, 2) for k, n in (
 
 
 def noise_vectors(noise: SensorNoise) -> np.ndarray:
-    """(n_ticks, NOISE_LAYOUT.size) C-contiguous: each tick's noise in NOISE_LAYOUT order."""
+    """(n_ticks, NOISE_LAYOUT.size) C-contiguous: each tick's noise in NOISE_LAYOUT order
+    (``noise.vectors`` itself when it is there)."""
+    if noise.vectors is not None:
+        return noise.vectors
     stacked = np.stack([getattr(noise, k) for k in NOISE_KINDS], axis=1)  # (n, kind, agent, 3)
     return np.ascontiguousarray(stacked.reshape(stacked.shape[0], NOISE_LAYOUT.size))
 
