@@ -308,6 +308,25 @@ def test_command_line_wiring(tmp_path, capsys):
         run_campaign(path, workers=0, out=tmp_path / "o")
 
 
+def test_stopping_runs_at_final_indicators_changes_no_row(tmp_path):
+    """Campaign runs stop once their indicators are final (the default): the same rows
+    as full-length runs (stop_at_final = false), under the same run ids."""
+    spec = campaign(replicates=1, run={"duration_s": 150.0})
+    short = run_campaign(spec, scheduler="inline", out=tmp_path / "short", progress=False,
+                         plots=False)  # fmt: skip
+    full_spec = campaign(replicates=1, run={"duration_s": 150.0, "stop_at_final": False})
+    full = run_campaign(full_spec, scheduler="inline", out=tmp_path / "full", progress=False,
+                        plots=False)  # fmt: skip
+    assert short.table["completed"].all() and (short.table["status"] == "ok").all()
+    pd.testing.assert_frame_equal(without_wall_time(short.table), without_wall_time(full.table))
+    # the option changes how runs execute, not what they compute: it resumes the same runs
+    again = run_campaign(full_spec, scheduler="inline", out=tmp_path / "short",
+                         progress=False, plots=False)  # fmt: skip
+    assert (again.executed, again.skipped) == (0, 2)
+    with pytest.raises(ParameterError, match="stop_at_final"):
+        load_campaign(campaign(run={"stop_at_final": "sometimes"}))
+
+
 # ---------------------------------------------------------------------- on Dask
 @pytest.fixture(scope="module")
 def cluster():
@@ -334,6 +353,22 @@ def test_same_table_whatever_the_number_of_workers(tmp_path, cluster):
     pd.testing.assert_frame_equal(without_wall_time(one.table), without_wall_time(inline.table))
     pd.testing.assert_frame_equal(without_wall_time(two.table), without_wall_time(inline.table))
     assert list(two.table["run_id"]) == sorted(two.table["run_id"])
+
+
+def test_same_rows_whatever_the_batching(cluster):
+    """Several runs to a Dask task (an uneven split too): the rows of the runs one by one."""
+    from slungload.studies.campaign.execute import execute_run, run_dask
+
+    spec = load_campaign(campaign(replicates=3, run={"duration_s": 3.0}))
+    tasks = spec.plan()
+    inline = [execute_run(spec.base, t) for t in tasks]
+    for batch in (1, 4):
+        rows = []
+        run_dask(cluster[1], spec, tasks, rows.append, window=8, batch=batch)
+        table = pd.DataFrame(rows).drop(columns="wall_s").sort_values("run_id")
+        expected = pd.DataFrame(inline).drop(columns="wall_s").sort_values("run_id")
+        pd.testing.assert_frame_equal(table.reset_index(drop=True),
+                                      expected.reset_index(drop=True))  # fmt: skip
 
 
 def test_killed_worker_loses_no_run(tmp_path, cluster):

@@ -160,25 +160,36 @@ def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dic
 def final_indicators_watch(scenario: Scenario, every: int):
     """``(every, fn)`` for :func:`~slungload.sim.engine.run_loop`'s ``stop``: ``fn(log,
     k)`` is True once the stop criterion has fired within the ``k`` rows logged (every
-    indicator of :func:`finish_run` is then final). Each call looks only at the rows
-    logged since the last one, plus the hold window before them."""
+    indicator of :func:`finish_run` is then final).
+
+    Each call looks only at the rows logged since the last one (carrying the time of the
+    last loud swing sample), the conditions of
+    :func:`~slungload.sim.indicators.maneuver_time`; a hit is confirmed by
+    ``maneuver_time`` on all the rows so far, the function :func:`finish_run` uses, so
+    the record handed on always holds the t_m of the full record."""
     stop = scenario.stop
     sl = LOG_LAYOUT.slices
-    cols = [sl[name].start for name in
-            ("t_s", "e_r" if stop.kind == "formation" else "e_rs", "zeta_rad")]  # fmt: skip
-    back = math.ceil(stop.hold_s / scenario.sensors.dt_s) + 2  # the window before new rows
+    tc, ec, zc = (sl[name].start for name in
+                  ("t_s", "e_r" if stop.kind == "formation" else "e_rs", "zeta_rad"))  # fmt: skip
     zeta_threshold = math.radians(stop.zeta_threshold_deg)
-    seen = [0]
+    hold = float(stop.hold_s)
+    state = {"seen": 0, "last_loud_s": -math.inf}
 
     def fired(log: np.ndarray, k: int) -> bool:
-        # a window that starts in the slice is judged as on the whole record; one that
-        # would start before it is not a hit here (and was judged by an earlier call)
-        j0 = max(0, seen[0] - back)
-        seen[0] = k
-        if k - j0 < 2:
+        a = state["seen"]
+        if k <= a:
             return False
-        block = log[j0:k]
-        return maneuver_time(block[:, cols[0]], block[:, cols[1]], block[:, cols[2]],
+        state["seen"] = k
+        t = log[a:k, tc]
+        loud_t = np.where(np.abs(log[a:k, zc]) < zeta_threshold, -np.inf, t)  # NaN is loud
+        last = np.maximum(np.maximum.accumulate(loud_t), state["last_loud_s"])
+        state["last_loud_s"] = float(last[-1])
+        tol = 1e-9 * max(1.0, abs(float(t[-1])))
+        ok = ((log[a:k, ec] < stop.threshold) & (last < t - hold - tol)
+              & (t - hold >= log[0, tc] - tol))  # fmt: skip
+        if not ok.any() or k < 2:
+            return False
+        return maneuver_time(log[:k, tc], log[:k, ec], log[:k, zc],
                              e_threshold=stop.threshold, zeta_threshold_rad=zeta_threshold,
                              hold_s=stop.hold_s).completed  # fmt: skip
 

@@ -4,9 +4,10 @@
 a ``"failed"`` row). :func:`dask_client` starts a ``LocalCluster`` (single-threaded worker
 processes sharing the compile cache, ignoring Ctrl-C: this process stops them) or
 connects to a scheduler; :func:`warm_workers` builds the base closed loop on every worker
-first; :func:`run_dask` keeps a window of runs in flight and turns a run whose worker died
-too often (Dask reschedules it up to ``distributed.scheduler.allowed-failures`` times) or
-that was cancelled into a ``"lost"`` row, retried on the next invocation.
+first; :func:`run_dask` keeps a window of runs in flight, several to a Dask task
+(:func:`execute_runs`, :func:`batch_size`), and turns a run whose worker died too often
+(Dask reschedules it up to ``distributed.scheduler.allowed-failures`` times) or that was
+cancelled into a ``"lost"`` row, retried on the next invocation.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ from slungload.studies.campaign.columns import INDICATOR_COLUMNS
 from slungload.studies.campaign.plan import RunTask
 from slungload.studies.campaign.spec import CampaignSpec
 
-__all__ = ["check_address", "dask_client", "execute_run", "local_cores", "run_dask",
-           "warm_worker", "warm_workers"]
+__all__ = ["batch_size", "check_address", "dask_client", "execute_run", "execute_runs",
+           "local_cores", "run_dask", "warm_worker", "warm_workers"]
 
 # The per-worker memo: the only module-level mutable state of a campaign's execution.
 # Each Dask worker is its own process and runs many runs; the engine keeps every closed
@@ -79,7 +80,9 @@ def _float(value: Any) -> float:
 
 def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
     """Run one planned run (on a worker); returns its table row. Never raises for the
-    run's own errors: those are the row's ``status = "failed"`` and ``error``."""
+    run's own errors: those are the row's ``status = "failed"`` and ``error``. The run
+    stops once its indicators are final (``run_scenario(stop_at_final=True)``) unless
+    the campaign's ``[campaign.run] stop_at_final = false``; the row is the same."""
     from slungload.sim.runner import run_scenario
 
     t0 = time.perf_counter()
@@ -92,12 +95,17 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         scenario = base.updated(task.changes) if task.changes else base
         _remember_system(scenario)
         kwargs = task.controller.run_kwargs(scenario) | dict(task.run_options)
+        kwargs.setdefault("stop_at_final", True)  # the same row, sooner
         result = run_scenario(scenario, seed=task.seed, **kwargs)
         ind = result.indicators.to_dict()
         for k in INDICATOR_COLUMNS:
             row[k] = _float(ind[k])
         row["completed"] = bool(ind["completed"])
-        zeta = np.asarray(result.series["zeta_rad"], float)
+        # max |zeta| over the samples the indicators judge (up to t_m when completed)
+        t = result.series["t_s"]
+        until = result.summary.get("indicators_until_s")
+        n = t.size if until is None else int(np.searchsorted(t, until, side="right"))
+        zeta = np.asarray(result.series["zeta_rad"][:n], float)
         row["zeta_max_deg"] = float(np.degrees(np.nanmax(np.abs(zeta)))) if zeta.size else math.nan
         true_mass = scenario.system.payload.mass_kg
         m = result.mass_estimate_kg
@@ -113,6 +121,18 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         row["wind_speed_m_s"] = float(np.linalg.norm(scenario.system.environment.wind_ned_m_s))
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def execute_runs(base: Scenario, tasks: list[RunTask]) -> list[dict[str, Any]]:
+    """:func:`execute_run` for each of ``tasks`` in turn (one Dask task for several runs:
+    one scheduling, one transfer of ``base``); returns their rows in order."""
+    return [execute_run(base, task) for task in tasks]
+
+
+def batch_size(n_runs: int, n_workers: int) -> int:
+    """Runs per Dask task: up to 8, and at least 16 tasks per worker so the work stays
+    balanced at the end (a campaign of a few runs per worker sends them one by one)."""
+    return max(1, min(8, n_runs // (16 * max(1, n_workers))))
 
 
 def _lost_row(task: RunTask, exc: BaseException) -> dict[str, Any]:
@@ -215,36 +235,39 @@ def warm_workers(client, base: Scenario, token: str) -> list[dict]:
 
 
 def run_dask(client, spec: CampaignSpec, todo: list[RunTask], sink: Callable[[dict], None],
-             window: int) -> None:  # fmt: skip
-    """Submit the runs (at most ``window`` in flight), pass each row to ``sink`` as it
-    comes (a run whose execution was lost is a ``"lost"`` row)."""
+             window: int, batch: int = 1) -> None:  # fmt: skip
+    """Submit the runs, ``batch`` per Dask task (:func:`execute_runs`; at most ``window``
+    runs in flight), pass each row to ``sink`` as its task comes back (the runs of a task
+    whose execution was lost are ``"lost"`` rows)."""
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
-    pending = iter(todo)
-    futures: dict[Any, RunTask] = {}
+    batch = max(1, int(batch))
+    pending = iter([todo[i:i + batch] for i in range(0, len(todo), batch)])
+    futures: dict[Any, list[RunTask]] = {}
     done = as_completed()
 
     def submit_next() -> None:
-        task = next(pending, None)
-        if task is not None:
-            fut = client.submit(execute_run, spec.base, task, pure=False,
-                                key=f"slungload-run-{task.run_id}-{token}")  # fmt: skip
-            futures[fut] = task
+        tasks = next(pending, None)
+        if tasks is not None:  # the key names the task's first run (each run is in one)
+            fut = client.submit(execute_runs, spec.base, tasks, pure=False,
+                                key=f"slungload-run-{tasks[0].run_id}-{token}")  # fmt: skip
+            futures[fut] = tasks
             done.add(fut)
 
     try:
-        for _ in range(window):
+        for _ in range(max(1, window // batch)):
             submit_next()
         for fut in done:
-            task = futures.pop(fut)
+            tasks = futures.pop(fut)
             try:
-                row = fut.result()
+                rows = fut.result()
             except Exception as exc:  # KilledWorker, cancelled: recorded as lost
-                row = _lost_row(task, exc)
+                rows = [_lost_row(task, exc) for task in tasks]
             fut.release()
             submit_next()
-            sink(row)
+            for row in rows:
+                sink(row)
     finally:
         if futures:
             with contextlib.suppress(Exception):

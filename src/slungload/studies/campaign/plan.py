@@ -21,7 +21,12 @@ import numpy as np
 from slungload.studies.campaign.axes import GridAxis, RandomAxis
 from slungload.studies.campaign.controllers import Controller
 
-__all__ = ["RunTask", "plan_runs", "replicate_seeds", "run_identity", "variation_points"]
+__all__ = ["NEUTRAL_RUN_OPTIONS", "RunTask", "plan_runs", "replicate_seeds", "run_identity",
+           "variation_points"]
+
+NEUTRAL_RUN_OPTIONS = ("stop_at_final",)
+"""Run options that change how a run is executed, not what it computes: left out of the
+run id (a campaign run with and without them resumes the same runs)."""
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,9 @@ def variation_points(grid: Sequence[GridAxis], random: Sequence[RandomAxis], dra
 def run_identity(base_hash: str, changes: Mapping[str, Any], run_options: Mapping[str, Any],
                  controller: str, seed: int) -> str:  # fmt: skip
     """A run's id: 20 hex digits of the sha256 of what it runs (``base_hash``: the base
-    scenario's :meth:`~slungload.studies.campaign.spec.CampaignSpec.identity_hash`)."""
+    scenario's :meth:`~slungload.studies.campaign.spec.CampaignSpec.identity_hash`;
+    :data:`NEUTRAL_RUN_OPTIONS` are left out)."""
+    run_options = {k: v for k, v in run_options.items() if k not in NEUTRAL_RUN_OPTIONS}
     ident = {"scenario": base_hash, "changes": _canonical(changes),
              "run": _canonical(run_options), "controller": controller,
              "seed": int(seed)}  # fmt: skip

@@ -17,6 +17,7 @@ from typing import Any
 
 from slungload.params import ParameterError
 from slungload.studies.campaign.execute import (
+    batch_size,
     check_address,
     dask_client,
     execute_run,
@@ -179,7 +180,8 @@ def _run_planned(spec, out, scheduler, workers, progress, plots, retry_failed, o
                     n_workers = len(warm_workers(client, spec.base, uuid.uuid4().hex[:8]))
                     warmup = time.perf_counter() - t0
                     t0 = time.perf_counter()
-                    run_dask(client, spec, todo, sink, window=max(32, 4 * n_workers))
+                    run_dask(client, spec, todo, sink, window=max(32, 4 * n_workers),
+                             batch=batch_size(len(todo), n_workers))  # fmt: skip
                     execution = time.perf_counter() - t0
         finally:
             sink.close()

@@ -24,7 +24,9 @@ __all__ = ["DISTRIBUTIONS", "RUN_OPTIONS", "CampaignTable", "Choice", "GridTable
            "LogUniform", "Normal", "RunTable", "Uniform", "field_error", "validate_table"]
 
 RUN_OPTIONS = ("duration_s", "feedforward_payload_kg")
-"""run_scenario keywords a campaign may set (``[campaign.run]``) or vary (``run.<name>``)."""
+"""run_scenario keywords a campaign may set (``[campaign.run]``) or vary (``run.<name>``);
+``[campaign.run]`` also takes ``stop_at_final`` (default true: each run ends once its
+indicators are final; false: every run goes to its end), which changes no result."""
 
 _NAME_PATTERN = r"^[A-Za-z0-9_.\-]+$"
 
@@ -158,6 +160,7 @@ class GridTable(_AxisOptions):
 class RunTable(Record):
     duration_s: Positive | None = None
     feedforward_payload_kg: Positive | None = None
+    stop_at_final: bool | None = None
 
 
 class _RandomTable(Record):
