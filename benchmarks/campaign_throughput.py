@@ -1,0 +1,98 @@
+"""Campaign throughput: 1,000 Case 2 runs (500 noise seeds x off/pd) on 2 workers.
+
+Two campaigns in one call, one after the other, each in a fresh directory (nothing
+skipped) on its own LocalCluster: the runs as campaigns run them (each stops once its
+indicators are final), and full-length runs (``[campaign.run] stop_at_final = false``,
+150 s simulated each) of the first ``--full-seeds`` seeds, so the ratio is measured side
+by side. The full-length runs are the same runs (same run ids): their rows must be
+identical to the stopped runs' (the wall time apart), which the benchmark checks.
+
+    python3 benchmarks/campaign_throughput.py [--json] [--seeds 500] [--full-seeds 100]
+                                              [--workers 2]
+
+``wall_s``: the whole ``run_campaign`` call (cluster start-up, warm-up, the runs, the
+store, the summary; no plots); ``runs_per_s`` = runs / wall_s; ``execution_s`` and
+``execution_runs_per_s``: first submission to last result. ``--json`` prints one
+object: ``runs``, ``wall_s``, ``runs_per_s`` (the stopped campaign), ``full`` (the same
+for the full-length one), ``speedup`` (runs_per_s over full's; ``speedup_execution``
+the same on the execution rates), ``same_rows`` and ``target_met`` (wall_s < 120).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+TARGET_WALL_S = 120.0
+
+
+def campaign(n_seeds: int, stop_at_final: bool) -> dict:
+    return {"campaign": {"name": "throughput", "scenario": "case2", "seed": 7,
+                         "replicates": n_seeds, "controllers": ["off", "pd"],
+                         "run": {"duration_s": 150.0,
+                                 "stop_at_final": stop_at_final}}}  # fmt: skip
+
+
+def measure(n_seeds: int, stop_at_final: bool, workers: int, out: Path) -> dict:
+    from slungload.studies.campaign import run_campaign
+
+    t0 = time.perf_counter()
+    r = run_campaign(campaign(n_seeds, stop_at_final), workers=workers, out=out,
+                     progress=False, plots=False)  # fmt: skip
+    wall = time.perf_counter() - t0
+    assert r.executed == 2 * n_seeds and r.failed == 0, (r.executed, r.failed)
+    return {"runs": r.executed, "wall_s": wall, "runs_per_s": r.executed / wall,
+            "execution_s": r.execution_s, "execution_runs_per_s": r.runs_per_s,
+            "startup_s": r.startup_s, "warmup_s": r.warmup_s, "workers": r.workers,
+            "completed": int(r.table["completed"].sum()),
+            "mean_run_wall_s": float(r.table["wall_s"].mean()),
+            "table": r.table.drop(columns=["wall_s"])}  # fmt: skip
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--seeds", type=int, default=500, help="noise seeds (2 runs each)")
+    parser.add_argument("--full-seeds", type=int, default=100,
+                        help="seeds of the full-length comparison (the first of --seeds)")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    if not 1 <= args.full_seeds <= args.seeds:
+        parser.error("--full-seeds must be in [1, --seeds]")
+    with tempfile.TemporaryDirectory(prefix="campaign-throughput-") as tmp:
+        full = measure(args.full_seeds, False, args.workers, Path(tmp) / "full")
+        stopped = measure(args.seeds, True, args.workers, Path(tmp) / "stopped")
+    # the plan's index depends on the number of seeds; every other column must match
+    a = stopped.pop("table").set_index("run_id").drop(columns="index")
+    b = full.pop("table").set_index("run_id").drop(columns="index")
+    same = bool(b.index.isin(a.index).all()) and a.loc[b.index].equals(b)
+    if not same and not args.json:
+        diff = [c for c in b.columns if not a.loc[b.index, c].equals(b[c])]
+        print(f"columns that differ: {diff}")
+    out = {"runs": stopped["runs"], "wall_s": stopped["wall_s"],
+           "runs_per_s": stopped["runs_per_s"], "full": full,
+           "speedup": stopped["runs_per_s"] / full["runs_per_s"],
+           "speedup_execution": stopped["execution_runs_per_s"] / full["execution_runs_per_s"],
+           "same_rows": same, "compared_rows": len(b), "stopped": stopped,
+           "target_wall_s": TARGET_WALL_S,
+           "target_met": stopped["wall_s"] < TARGET_WALL_S and same}  # fmt: skip
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for name, r in (("stopped at final", stopped), ("full length", full)):
+            print(f"{name:>16}: {r['runs']} runs in {r['wall_s']:.1f} s = {r['runs_per_s']:.2f} "
+                  f"runs/s (execution {r['execution_s']:.1f} s = "
+                  f"{r['execution_runs_per_s']:.2f} runs/s, {r['mean_run_wall_s']:.3f} s a run; "
+                  f"start-up {r['startup_s']:.1f} s, warm-up {r['warmup_s']:.1f} s)")
+        print(f"speedup {out['speedup']:.2f} (execution {out['speedup_execution']:.2f}); "
+              f"{len(b)} full-length rows identical to the stopped runs': {same}; "
+              f"{stopped['runs']} runs under {TARGET_WALL_S:.0f} s: {out['target_met']}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
