@@ -162,8 +162,9 @@ def final_indicators_watch(scenario: Scenario, every: int):
     k)`` is True once the stop criterion has fired within the ``k`` rows logged (every
     indicator of :func:`finish_run` is then final).
 
-    Each call looks only at the rows logged since the last one (carrying the time of the
-    last loud swing sample), the conditions of
+    Each call looks only at the rows logged since the last one it looked at (carrying the
+    time of the last loud swing sample; while that is less than ``hold_s`` ago no window
+    can have ended quiet, and it does not look), the conditions of
     :func:`~slungload.sim.indicators.maneuver_time`; a hit is confirmed by
     ``maneuver_time`` on all the rows so far, the function :func:`finish_run` uses, so
     the record handed on always holds the t_m of the full record."""
@@ -177,8 +178,8 @@ def final_indicators_watch(scenario: Scenario, every: int):
 
     def fired(log: np.ndarray, k: int) -> bool:
         a = state["seen"]
-        if k <= a:
-            return False
+        if k <= a or log[k - 1, tc] - hold <= state["last_loud_s"]:
+            return False  # no window can have ended quiet yet: look at these rows later
         state["seen"] = k
         t = log[a:k, tc]
         loud_t = np.where(np.abs(log[a:k, zc]) < zeta_threshold, -np.inf, t)  # NaN is loud
