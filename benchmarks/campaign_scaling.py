@@ -1,10 +1,12 @@
 """Campaign throughput on a LocalCluster: the same 40-run campaign with 1 and 2 workers.
 
-The campaign: Case 2 (150 s simulated, the full run), payload control off and on, 20
-noise seeds each. Each worker's closed loop is built (loaded from the compile cache)
-before the clock starts: runs per second count from the first submission to the last
-result, so they measure the runs, not the cluster's start-up (reported apart, with the
-warm-up). Each measurement writes into a fresh directory, so no run is skipped.
+The campaign: Case 2 (150 s simulated, the full run: ``stop_at_final = false``, so the
+figures compare with earlier ones; ``benchmarks/campaign_throughput.py`` measures runs
+as campaigns run them), payload control off and on, 20 noise seeds each. Each worker's
+closed loop is built (loaded from the compile cache) before the clock starts: runs per
+second count from the first submission to the last result, so they measure the runs,
+not the cluster's start-up (reported apart, with the warm-up). Each measurement writes
+into a fresh directory, so no run is skipped.
 
     python3 benchmarks/campaign_scaling.py [--json] [--runs N]
 
@@ -25,7 +27,7 @@ from pathlib import Path
 def campaign(n_runs: int) -> dict:
     return {"campaign": {"name": "scaling", "scenario": "case2", "seed": 7,
                          "replicates": n_runs // 2, "controllers": ["off", "pd"],
-                         "run": {"duration_s": 150.0}}}  # fmt: skip
+                         "run": {"duration_s": 150.0, "stop_at_final": False}}}  # fmt: skip
 
 
 def measure(workers: int, n_runs: int, root: Path) -> dict:

@@ -23,6 +23,8 @@ The TOML format (a ``[campaign]`` table; see ``docs/campaigns.md``)::
     [campaign.run]                  # options of every run (run_scenario's keywords)
     duration_s = 60.0
     feedforward_payload_kg = 100.0
+    # stop_at_final = false         # run every run to its end (default: stop each run
+                                    # once its indicators are final; the same rows)
 
     [campaign.grid]                 # dotted paths into the scenario -> values
     "system.payload.mass_kg" = [50.0, 100.0, 150.0]
@@ -49,10 +51,12 @@ Runs: :func:`run_campaign` plans the runs, skips those stored under ``out``, and
 rest on ``dask.distributed`` (a ``LocalCluster``, one single-threaded worker process per
 core, or an existing scheduler given by address). Each worker builds the compiled closed
 loop once (or loads it from the shared compile cache, ``$SLUNGLOAD_CACHE_DIR``) and
-reuses it. A run that raises is stored with ``status = "failed"`` and its error; a run
-whose worker dies is rescheduled by Dask on another worker (up to
-``distributed.scheduler.allowed-failures`` times, then stored as ``"lost"`` and retried
-on the next invocation).
+reuses it, with the trims and on-board linearisations; several runs go to one Dask task.
+Each run stops once its indicators are final (``run_scenario(stop_at_final=True)``:
+the stop criterion has fired), which gives the row of the full-length run. A run that
+raises is stored with ``status = "failed"`` and its error; a run whose worker dies is
+rescheduled by Dask on another worker (up to ``distributed.scheduler.allowed-failures``
+times, then stored as ``"lost"`` and retried on the next invocation).
 
 Results in ``out``: ``runs/part-*.parquet`` (the table, appended in parts, one row per
 run; read it with :func:`read_runs`), ``plan.parquet`` (every planned run),
