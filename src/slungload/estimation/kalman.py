@@ -28,7 +28,7 @@ __all__ = ["KALMAN_PLUGIN", "DEFAULT_Q_RAD2_S4", "kalman_component", "process_no
 
 DEFAULT_Q_RAD2_S4 = 1e-5
 """Default q, rad^2/s^4: the least swing-estimate error over a sweep of q from 1e-6 to
-1e-2 on Case 2 without payload control (0.067 deg RMS; the FGDF: 0.065 deg)."""
+1e-2 on Case 2 without payload control (0.089 deg RMS from 5 s to t_m, as the FGDF's)."""
 
 
 def process_noise(q_rad2_s4: float, dt_s: float) -> np.ndarray:

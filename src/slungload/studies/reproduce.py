@@ -210,13 +210,15 @@ EXPLANATIONS.update({
         "swing, PC shortens the run and lowers the average swing together."),
     "case2.E_prop.change": "Follows case2.t_m.change (E_prop / t_m = 14.0 kW).",
     "case2.fgdf_R": (
-        "Within 12 %: the variance of zeta_m - zeta is the Sec. 4.3 sensor noise carried "
+        "Within 20 %: the variance of zeta_m - zeta, taken from 5 s to t_m (the manoeuvre), "
+        "is the Sec. 4.3 sensor noise carried "
         "through Eq. 38. By hand, with 2 m / (g m_l) = 0.143 rad s^2/m: the accelerometer "
         "(0.015 m/s^2) gives 4.6e-6 rad^2; both vehicles' horizontal position noise "
         "(0.074 m) through alpha_1 (A8,1 = -A8,4 = -0.247 1/s^2) gives 1.4e-5; attitude "
         "noise (0.018 deg) tilting both reconstructed thrusts about 1.2e-6: together "
         "2.0e-5, the paper's 1.98e-5. The accelerometer's lever-arm terms and the lag of "
-        "f_d~ during the manoeuvre add the rest of ours."),
+        "f_d~ during the manoeuvre add the rest of ours (over the whole 150 s record, "
+        "whose quiet tail dilutes that lag, it was 2.2e-5)."),
     "case3.t_m": (
         "15-20 s longer than the paper's. Case 3 stops on the speed error e_rs < 0.02 "
         "m/s, and our formation's slowest mode is the velocity integral's (time constant "
@@ -437,7 +439,7 @@ def _fgdf_rows(runs: Sequence) -> list[Row]:
     r_meas = _finite(run.indicators.R_measured_rad2)
     which = _label(run)
     return [
-        Row("case2.fgdf_R", f"R = var(zeta_m - zeta) after the transient ({which})", "rad^2",
+        Row("case2.fgdf_R", f"R = var(zeta_m - zeta) from 5 s to t_m ({which})", "rad^2",
             PAPER_FGDF["R_rad2"], r_meas),
         Row("case2.fgdf_config", "fading factor beta (input)", "-", PAPER_FGDF["beta"],
             est.beta),
