@@ -239,8 +239,7 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
     evaluate = call.evaluate if call.buffered else call
     alarm = monitor.size - 1
     xp = slice(0, PLANT_SIDE.size)
-    every, stop_fn = stop if stop is not None else (n + 1, None)
-    check_at = every - 1  # one int comparison a tick; the check itself every `every` ticks
+    watch = _Watch(n, progress, stop)
     for k in range(n):
         noise_in[:] = noise[k]
         wind_in[:] = winds[k]
@@ -250,12 +249,8 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
             checker.check(k, X[xp], X_next[xp], wind_in, monitor)
         X[:] = X_next
         log[k] = log_k
-        if progress is not None and k % 100 == 0:
-            progress(k, n)
-        if k == check_at:
-            check_at += every
-            if stop_fn(log, k + 1):
-                return log[: k + 1]
+        if watch.done(k, log):
+            return log[: k + 1]
     return log
 
 
@@ -292,8 +287,7 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     n, dt, winds = ctx.n_ticks, ctx.dt_s, ctx.winds
     log = np.empty((n, LOG_LAYOUT.size))
     alarm = monitor.size - 1
-    every, stop_fn = stop if stop is not None else (n + 1, None)
-    check_at = every - 1
+    watch = _Watch(n, progress, stop)
     for k in range(n):
         b[sl["t_s"]] = k * dt
         b[noise_sl] = noise[k]
@@ -316,13 +310,27 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
             checker.check(k, xp_in, xp_next, wind_in, monitor)
         xp_in[:] = xp_next
         log[k] = b[sl["log"]]
-        if progress is not None and k % 100 == 0:
-            progress(k, n)
-        if k == check_at:
-            check_at += every
-            if stop_fn(log, k + 1):
-                return log[: k + 1]
+        if watch.done(k, log):
+            return log[: k + 1]
     return log
+
+
+class _Watch:
+    """After each tick: the progress call every 100 ticks, and the stop look every
+    ``every`` ticks (``stop = (every, fn)``; ``fn(log, ticks)`` True ends the run)."""
+
+    def __init__(self, n: int, progress, stop) -> None:
+        self.n, self.progress = n, progress
+        self.every, self.stop_fn = stop if stop is not None else (n + 1, None)
+        self.check_at = self.every - 1
+
+    def done(self, k: int, log: np.ndarray) -> bool:
+        if self.progress is not None and k % 100 == 0:
+            self.progress(k, self.n)
+        if k != self.check_at:
+            return False
+        self.check_at += self.every
+        return bool(self.stop_fn(log, k + 1))
 
 
 class _PythonStage:
