@@ -179,6 +179,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     """A Dask client: of the scheduler at ``scheduler`` (waiting up to 120 s for
     ``workers`` workers, default 1), or of a ``LocalCluster`` of ``workers`` (default one
     per core) single-threaded worker processes sharing this process's compile cache."""
+    import dask
     from distributed import Client, LocalCluster
 
     from slungload.core.codegen import cache_dir
@@ -203,7 +204,11 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         return
     n = workers or local_cores()
     env = {"SLUNGLOAD_CACHE_DIR": str(Path(cache_dir()).expanduser().resolve())}
-    with _children_ignore_interrupt():
+    # worker-saturation 1.0: a single-threaded worker holds only the task it runs (Dask's
+    # default 1.1 queues a second one on it), so a run that kills its worker takes no
+    # other run down with it
+    with _children_ignore_interrupt(), dask.config.set(
+            {"distributed.scheduler.worker-saturation": 1.0}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.ERROR, env=env)
     try:
