@@ -49,35 +49,33 @@ class _AxisOptions(Record):
         return self
 
 
-class Uniform(_AxisOptions):
+class _Interval(_AxisOptions):
+    """A distribution on [low, high): high must be above low."""
+
+    @model_validator(mode="after")
+    def _order(self) -> _Interval:
+        if not self.high > self.low:
+            raise field_error("high", self.high, f"must be above low = {self.low!r}")
+        return self
+
+
+class Uniform(_Interval):
     """Uniform on [low, high)."""
 
     dist: Literal["uniform"]
     low: Finite
     high: Finite
 
-    @model_validator(mode="after")
-    def _order(self) -> Uniform:
-        if not self.high > self.low:
-            raise field_error("high", self.high, f"must be above low = {self.low!r}")
-        return self
-
     def sample(self, rng: np.random.Generator, n: int) -> list:
         return rng.uniform(self.low, self.high, n).tolist()
 
 
-class LogUniform(_AxisOptions):
+class LogUniform(_Interval):
     """log-uniform on [low, high), 0 < low < high."""
 
     dist: Literal["loguniform"]
     low: Positive
     high: Positive
-
-    @model_validator(mode="after")
-    def _order(self) -> LogUniform:
-        if not self.high > self.low:
-            raise field_error("high", self.high, f"must be above low = {self.low!r}")
-        return self
 
     def sample(self, rng: np.random.Generator, n: int) -> list:
         return np.exp(rng.uniform(math.log(self.low), math.log(self.high), n)).tolist()
