@@ -49,7 +49,12 @@ __all__ = [
     "cascade_function",
     "cascade_component",
     "CascadeController",
+    "TUNABLE_GAINS",
 ]
+
+TUNABLE_GAINS = ("pos_xy_p", "vel_xy_p", "vel_xy_i", "vel_xy_d")
+"""Gains a cascade may take as run parameters instead of build constants
+(:func:`cascade_component`'s ``tunable``): the horizontal position and velocity loops."""
 
 
 class CascadeGains(Record):
@@ -139,8 +144,19 @@ def _quat_mul(a, b):
     )
 
 
-def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float) -> ca.Function:
+def _gain_vector(*values):
+    """A column of gains: a constant when every entry is a number, else SX."""
+    if all(isinstance(v, (int, float)) for v in values):
+        return ca.DM(list(values))
+    return ca.vertcat(*values)
+
+
+def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
+                     tunable: tuple[str, ...] = ()) -> ca.Function:  # fmt: skip
     """The cascade's tick as a CasADi Function.
+
+    ``tunable``: names of :data:`TUNABLE_GAINS` taken from a last input ``gains`` (in that
+    order) instead of ``gains``' values; without any, every gain is a constant.
 
     Inputs: ``state`` (12, :data:`CASCADE_STATE_NAMES`), ``r`` (NED m), ``v`` (NED m/s),
     ``q`` (measured attitude, body-to-NED quaternion), ``omega`` (body rad/s), ``r_sp``
@@ -167,18 +183,24 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float) -> 
     r_sp, v_ff, a_extra, u_ff = (ca.SX.sym(n, 3) for n in ("r_sp", "v_ff", "a_extra", "u_ff"))
     yaw_sp = ca.SX.sym("yaw_sp")
     vel_int, v_prev, rate_int, w_prev = st[0:3], st[3:6], st[6:9], st[9:12]
+    unknown = sorted(set(tunable) - set(TUNABLE_GAINS))
+    if unknown:
+        raise ValueError(f"tunable gains {unknown}: must be among {TUNABLE_GAINS}")
+    g_sym = ca.SX.sym("gains", len(tunable))
+    g = {n: getattr(gains, n) for n in TUNABLE_GAINS} | {n: g_sym[k] for k, n in
+                                                         enumerate(tunable)}  # fmt: skip
 
     # 1. position P with speed limits
-    kp_pos = ca.DM([gains.pos_xy_p, gains.pos_xy_p, gains.pos_z_p])
+    kp_pos = _gain_vector(g["pos_xy_p"], g["pos_xy_p"], gains.pos_z_p)
     v_sp = v_ff + kp_pos * (r_sp - r)
     v_xy = _axis_clip(v_sp[0:2], gains.speed_xy_max_m_s)
     v_sp = ca.vertcat(v_xy, ca.fmin(ca.fmax(v_sp[2], -gains.speed_z_max_m_s),
                                     gains.speed_z_max_m_s))  # fmt: skip
     # 2. velocity PID (derivative on the measurement)
     e_v = v_sp - v
-    kv = ca.DM([gains.vel_xy_p, gains.vel_xy_p, gains.vel_z_p])
-    ki = ca.DM([gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i])
-    kd = ca.DM([gains.vel_xy_d, gains.vel_xy_d, gains.vel_z_d])
+    kv = _gain_vector(g["vel_xy_p"], g["vel_xy_p"], gains.vel_z_p)
+    ki = _gain_vector(g["vel_xy_i"], g["vel_xy_i"], gains.vel_z_i)
+    kd = _gain_vector(g["vel_xy_d"], g["vel_xy_d"], gains.vel_z_d)
     a_i = ki * vel_int
     a_vc = kv * e_v + a_i - kd * (v - v_prev) / dt_s
     # 3. Eq. 43 and the horizontal acceleration limit
@@ -205,8 +227,13 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float) -> 
     grow = e_int * vel_int >= 0  # per axis: the error would not unwind the integral
     limited = ca.logic_or(ca.logic_or(tilt_sat, acc_sat), thrust >= t_max)
     new_int = ca.if_else(ca.logic_and(limited, grow), vel_int, vel_int + e_int)
-    lim_int = ca.DM([gains.integral_limit_m_s2 / max(gains.vel_xy_i, 1e-9)] * 2
-                    + [gains.integral_limit_m_s2 / max(gains.vel_z_i, 1e-9)])  # fmt: skip
+    if "vel_xy_i" in tunable:
+        lim_xy = gains.integral_limit_m_s2 / ca.fmax(g["vel_xy_i"], 1e-9)
+        lim_int = ca.vertcat(lim_xy, lim_xy,
+                             gains.integral_limit_m_s2 / max(gains.vel_z_i, 1e-9))  # fmt: skip
+    else:
+        lim_int = ca.DM([gains.integral_limit_m_s2 / max(gains.vel_xy_i, 1e-9)] * 2
+                        + [gains.integral_limit_m_s2 / max(gains.vel_z_i, 1e-9)])  # fmt: skip
     new_int = ca.fmin(ca.fmax(new_int, -lim_int), lim_int)
     # 5. attitude set point (bodyzToAttitude) and attitude P
     z_b = -f_lim / ca.sqrt(ca.dot(f_lim, f_lim))
@@ -240,6 +267,8 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float) -> 
     state_next = ca.vertcat(new_int, v, new_rate_int, w)
     ins = [st, r, v, q, w, r_sp, v_ff, a_extra, u_ff, yaw_sp]
     names = ["state", "r", "v", "q", "omega", "r_sp", "v_ff", "a_extra", "u_ff", "yaw_sp"]
+    if tunable:
+        ins, names = ins + [g_sym], names + ["gains"]
     outs = [omega_cmd, state_next, a_sp, a_i, thrust, q_sp, w_sp,
             ca.vertcat(rotor_sat, tilt_sat)]  # fmt: skip
     return ca.Function("cascade", ins, outs, names, list(CASCADE_OUTPUT_NAMES))
@@ -251,20 +280,23 @@ _CASCADE_OUTPUTS = Layout.of(("omega_cmd", 8), ("a_sp", 3), ("a_vc_i", 3), ("thr
                              ("q_sp", 4), ("omega_sp", 3), ("saturated", 9))
 
 
-def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float) -> Component:
+def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float,
+                      tunable: tuple[str, ...] = ()) -> Component:  # fmt: skip
     """:func:`cascade_function` as a flight-software component: state
     :data:`CASCADE_STATE_NAMES` (one field ``state``), the same inputs and outputs by name
-    (``state_next`` is the component's next state). Its gains are constants of the build."""
-    fn = cascade_function(system, gains, dt_s)
+    (``state_next`` is the component's next state). Its gains are constants of the build,
+    except the ``tunable`` ones: the component's parameters, by name."""
+    fn = cascade_function(system, gains, dt_s, tunable)
 
-    def body(s, u, _p):
-        res = fn(s["state"], *(u[n] for n in _CASCADE_INPUTS.names))
+    def body(s, u, p):
+        extra = [ca.vertcat(*(p[n] for n in tunable))] if tunable else []
+        res = fn(s["state"], *(u[n] for n in _CASCADE_INPUTS.names), *extra)
         out = dict(zip(CASCADE_OUTPUT_NAMES, res, strict=True))
         return {"state": out.pop("state_next")}, out
 
     return Component.define("cascade", state=Layout.of(("state", len(CASCADE_STATE_NAMES))),
-                            inputs=_CASCADE_INPUTS, outputs=_CASCADE_OUTPUTS, params=Layout(),
-                            body=body)  # fmt: skip
+                            inputs=_CASCADE_INPUTS, outputs=_CASCADE_OUTPUTS,
+                            params=Layout.of(*((n, 1) for n in tunable)), body=body)  # fmt: skip
 
 
 @dataclass

@@ -10,12 +10,13 @@ estimator uses), and the simulation's start (trim, initial state, noise, wind).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from dataclasses import fields as dataclass_fields
 
 import numpy as np
 
 from slungload.control.cascade import CascadeGains
+from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
 from slungload.model.environment import wind_series
 from slungload.model.linear import LinearModel, equilibrium_force, linearize
@@ -43,7 +44,8 @@ class RunContext:
     m/s^2; noise : the run's sensor noise; winds : (n_ticks, 3) NED m/s;
     m_ff : payload mass fed forward, kg; u_ff : u_bar(m_ff) (6, NED N); linear : the
     on-board point-mass linearisation (None when the payload mass is not known on board:
-    then no swing estimator runs).
+    then no swing estimator runs); trajectory : PX4's set-point generator's settings when
+    the run uses it (then ``smoother`` is unused), else None.
     """
 
     scenario: Scenario
@@ -64,6 +66,7 @@ class RunContext:
     m_ff: float
     u_ff: np.ndarray
     linear: LinearModel | None
+    trajectory: Px4Trajectory | None = None
 
     @property
     def has_estimator(self) -> bool:
@@ -127,12 +130,14 @@ def onboard_linearization(vehicle_mass_kg: float, payload_mass_kg: float, cable_
 def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
                 gains: CascadeGains | None = None, seed=None, duration_s=None,
                 pc_law: str = "paper", smoother=None,
-                feedforward_payload_kg=None) -> RunContext:  # fmt: skip
+                feedforward_payload_kg=None, trajectory=None) -> RunContext:  # fmt: skip
     """Validate a run's options and build its :class:`RunContext`. ``trim_fn(r1, r2, yaw,
     wind, p)`` trims ``plant`` with plant parameters p = [m_l, L, K, C] (builds memoise it).
 
     ``feedforward_payload_kg``: the mass in u_bar (default the on-board mass
-    ``estimation.payload_mass_kg`` or, when that is unknown, the true mass)."""
+    ``estimation.payload_mass_kg`` or, when that is unknown, the true mass).
+    ``trajectory``: PX4's generator's settings (:class:`Px4Trajectory`) when the run uses
+    it, at the flight computer's tick."""
     pc = check_run_options(scenario, payload_control, pc_law, smoother)
     sysp = scenario.system
     est = scenario.estimation
@@ -168,4 +173,5 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
         lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)
     return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
                       pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,
-                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin)
+                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin,
+                      None if trajectory is None else replace(trajectory, dt_s=dt))

@@ -25,9 +25,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
+from slungload.control.cascade import CASCADE_STATE_NAMES, TUNABLE_GAINS, CascadeGains
 from slungload.control.formation import collision_avoidance_parameters
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+from slungload.control.px4_trajectory import px4_trajectory_parameters
 from slungload.control.setpoint import reference_parameters, smoother_parameters
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.core.plugin import Plugin
@@ -128,15 +129,25 @@ def _system_key(system) -> str:
 
 
 def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
-              payload_controller: Plugin, *, flags=DEFAULT_FLAGS) -> Build:  # fmt: skip
-    """The (memoised) build for ``scenario``'s system and sampling with these plug-ins."""
+              payload_controller: Plugin, *, flags=DEFAULT_FLAGS,
+              generator: str = "smoother") -> Build:  # fmt: skip
+    """The (memoised) build for ``scenario``'s system and sampling with these plug-ins and
+    set-point ``generator`` (``"smoother"`` or ``"px4"``). A build with PX4's generator
+    takes the cascade's :data:`~slungload.control.cascade.TUNABLE_GAINS` as run
+    parameters (``RunContext.gains``), so runs that differ only in them share it; the
+    smoother's build has every gain a constant (today's arithmetic, bit for bit)."""
     dt, delay = scenario.sensors.dt_s, scenario.sensors.delay_samples
-    key = (_system_key(scenario.system), gains.model_dump_json(), dt, delay, estimator,
+    tunable = TUNABLE_GAINS if generator == "px4" else ()
+    keyed = gains.model_copy(update=dict.fromkeys(tunable, 0.0)) if tunable else gains
+    key = (_system_key(scenario.system), keyed.model_dump_json(), dt, delay, estimator,
            payload_controller, tuple(flags))  # fmt: skip
+    if generator != "smoother":
+        key += (generator,)
     hit = _BUILDS.get(key)
     if hit is None:
-        fs = build_flight_software(build_plant(scenario.system), gains, dt, delay, estimator,
-                                   payload_controller)  # fmt: skip
+        fs = build_flight_software(build_plant(scenario.system), keyed if tunable else gains,
+                                   dt, delay, estimator, payload_controller, generator,
+                                   tunable)  # fmt: skip
         hit = _BUILDS[key] = Build(fs, tuple(flags))
     return hit
 
@@ -159,9 +170,11 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     }  # fmt: skip
     parts = {
         "ref": reference_parameters(sc.reference.segments),
-        "smoother": smoother_parameters(ctx.smoother),
+        "smoother": (smoother_parameters(ctx.smoother) if ctx.trajectory is None
+                     else px4_trajectory_parameters(ctx.trajectory)),
         "cac": collision_avoidance_parameters(form.gamma_bar, form.r_sph_m, form.k_a_m2_s2),
         "dist": disturbance_parameters(sc.disturbances), "recon": {"mass_kg": m},
+        "cascade": {n: getattr(ctx.gains, n) for n in fs.components["cascade"].params.names},
         "mass": mass_parameters(form.gamma_bar, sysp.cable.length_m, m, ctx.g_fc,
                                 ctx.dt_s / est.mass_lowpass_tau_s),
     }  # fmt: skip

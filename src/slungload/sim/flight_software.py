@@ -42,6 +42,8 @@ import casadi as ca
 from slungload.control.cascade import CascadeGains, cascade_component
 from slungload.control.formation import collision_avoidance_component
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+from slungload.control.px4_params import GENERATORS
+from slungload.control.px4_trajectory import px4_trajectory_component
 from slungload.control.setpoint import reference_component, smoother_component
 from slungload.core.component import Component
 from slungload.core.layout import Layout
@@ -61,7 +63,7 @@ from slungload.sim.sensors import (
     measurement_component,
 )
 
-__all__ = ["LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
+__all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
            "build_flight_software", "own_acceleration_ned"]
 
 LOG_FIELDS: tuple[tuple[str, int], ...] = (
@@ -239,6 +241,16 @@ def _estimate(est: Component | None):
     return body
 
 
+def _generator_inputs(gen: Component, b, p, agent: int, a_extra) -> dict:
+    """The set-point generator's inputs for ``agent``: the reference point and its velocity,
+    the extra acceleration and, for a generator with lag feedback, the agent's measured
+    position less its formation offset (NED m)."""
+    u = {"r_target": b["r_ref"], "v_target": b["v_ref"], "a_extra": a_extra}
+    if "r_vehicle" in gen.inputs.names:
+        u["r_vehicle"] = b[f"meas.r_{agent}"] - p[f"offset_{agent}"]
+    return u
+
+
 def _exchange(c: dict[str, Component]):
     def body(s, b, p, blocks):
         st, _ = blocks("dl_to_agent2")
@@ -247,8 +259,9 @@ def _exchange(c: dict[str, Component]):
                                                ca.SX(0, 1))  # fmt: skip
         sp = []
         for agent in (1, 2):  # the set points this tick without payload control
-            _, out = c["smoother"].apply(blocks(f"smoother_{agent}")[0], {
-                "r_target": b["r_ref"], "v_target": b["v_ref"], "a_extra": ca.SX.zeros(3)},
+            _, out = c["smoother"].apply(
+                blocks(f"smoother_{agent}")[0],
+                _generator_inputs(c["smoother"], b, p, agent, ca.SX.zeros(3)),
                 blocks("smoother")[1])  # fmt: skip
             sp.append(out)
         pc_in = {"t_s": b["t_s"], "x_hat_1": x_hat, "r1_1": b["meas.r_1"],
@@ -291,8 +304,8 @@ def _command(plant: Plant, c: dict[str, Component]):
         for agent in (1, 2):
             pc = b[f"pc_out.a_pc_{agent}"]
             st, par = blocks(f"smoother_{agent}")[0], blocks("smoother")[1]
-            st_next, sm = c["smoother"].apply(st, {"r_target": b["r_ref"], "v_target": b["v_ref"],
-                                                   "a_extra": ca.if_else(ff, pc, zero3)}, par)
+            st_next, sm = c["smoother"].apply(
+                st, _generator_inputs(c["smoother"], b, p, agent, ca.if_else(ff, pc, zero3)), par)
             upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
             a_extra = sm["a_ff"] + cac[agent] + ca.if_else(ff, zero3, pc) + dist[f"a_{agent}"]
             st_next, out = c["cascade"].apply(blocks(f"cascade_{agent}")[0], {
@@ -300,7 +313,7 @@ def _command(plant: Plant, c: dict[str, Component]):
                 "omega": meas[f"omega_{agent}"], "r_sp": sm["r_sp"] + p[f"offset_{agent}"],
                 "v_ff": sm["v_sp"], "a_extra": a_extra,
                 "u_ff": p["u_ff"][3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
-                ca.SX(0, 1))  # fmt: skip
+                blocks("cascade")[1])  # fmt: skip
             upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
             if agent == 1:
                 cascade_1 = out
@@ -399,10 +412,19 @@ def _bus_layout(plant: Plant) -> Layout:
 
 
 def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_ticks: int,
-                          estimator: Plugin, payload_controller: Plugin) -> FlightSoftware:
+                          estimator: Plugin, payload_controller: Plugin,
+                          generator: str = "smoother",
+                          tunable_gains: tuple[str, ...] = ()) -> FlightSoftware:  # fmt: skip
     """Compose the flight software (see the module docstring). ``estimator`` and
     ``payload_controller`` are registry entries; one without a CasADi form leaves its
-    stage empty, for the stepped engine's plain-Python plug-in."""
+    stage empty, for the stepped engine's plain-Python plug-in. ``generator``: each agent's
+    set-point generator, ``"smoother"`` (:mod:`slungload.control.setpoint`) or ``"px4"``
+    (:mod:`slungload.control.px4_trajectory`); its component sits under the prefix
+    ``smoother`` either way. ``tunable_gains``: cascade gains taken as run parameters
+    (prefix ``cascade``) instead of build constants
+    (:data:`~slungload.control.cascade.TUNABLE_GAINS`)."""
+    if generator not in GENERATORS:
+        raise ValueError(f"generator = {generator!r}: must be one of {', '.join(GENERATORS)}")
     est = estimator.component() if estimator.component else None
     pc = payload_controller.component() if payload_controller.component else None
     d = delay_ticks
@@ -411,9 +433,10 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
         "dl_to_agent1": delay_line_component("delay_to_agent1", 6, d),
         "dl_own1": delay_line_component("delay_own1", 11, d),
         "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
-        "eq38": swing_measurement_component(), "smoother": smoother_component(),
+        "eq38": swing_measurement_component(),
+        "smoother": smoother_component() if generator == "smoother" else px4_trajectory_component(),
         "cac": collision_avoidance_component(), "dist": disturbance_component(),
-        "cascade": cascade_component(plant.system, gains, dt_s),
+        "cascade": cascade_component(plant.system, gains, dt_s, tunable_gains),
         "recon": reconstruction_component(), "mass": mass_component(),
     }  # fmt: skip
     if est is not None:
@@ -429,7 +452,7 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
                     for f in comp.state.prefixed(prefix + ".").fields],
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
     P = _OWN_PARAMS + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac",
-                                                   "dist", "recon", "mass") if prefix in c
+                                                   "dist", "recon", "mass", "cascade") if prefix in c
                                   for f in c[prefix].params.prefixed(prefix + ".").fields])
     B = _bus_layout(plant)
     stages = (

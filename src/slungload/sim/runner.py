@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from slungload.control.cascade import CascadeGains
+from slungload.control.px4_params import flight_settings
+from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
 from slungload.core.plugin import Plugin, PluginKind
 from slungload.params import ParameterError
@@ -239,6 +241,9 @@ def run_scenario(
     duration_s: float | None = None,
     progress=None,
     stop_at_final: bool = False,
+    profile=None,
+    px4_params=None,
+    trajectory: Px4Trajectory | None = None,
 ) -> RunResult:
     """Run ``scenario`` (payload control as the scenario says unless ``payload_control``).
 
@@ -269,6 +274,15 @@ def run_scenario(
     payload mass (``estimation.payload_mass_kg`` not set: its estimate is the mean over
     the record's last seconds) or whose criterion never fires runs to its end. Default
     off: the record, and so the figures of ``run`` and ``reproduce``, go to the end.
+
+    ``profile``: the PX4 parameter profile (a packaged name such as ``"slungload"``,
+    ``"px4-default"``, ``"paper-calibrated"``, a path or a
+    :class:`~slungload.control.px4_params.Px4Profile`; default
+    :data:`~slungload.control.px4_params.DEFAULT_PROFILE`), overridden by the scenario's
+    ``px4`` table and ``setpoint_generator`` and then by ``px4_params`` (name -> value, e.g.
+    a QGroundControl file's). ``gains``, ``smoother`` or ``trajectory`` given explicitly win
+    over the profile (``trajectory``: PX4's generator with these settings; ``smoother``:
+    the smoother).
     """
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
@@ -278,11 +292,17 @@ def run_scenario(
                   else "compiled")  # fmt: skip
     if engine not in ENGINES:
         raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
-    gains = gains or CascadeGains()
-    build = get_build(scenario, gains, est_plugin, pc_plugin)
+    settings = flight_settings(profile, scenario.px4, scenario.setpoint_generator, px4_params)
+    gains = gains or settings.gains
+    generator = ("px4" if trajectory is not None else "smoother" if smoother is not None
+                 else settings.generator)  # fmt: skip
+    if generator == "px4":
+        trajectory = trajectory or settings.trajectory or Px4Trajectory()
+    build = get_build(scenario, gains, est_plugin, pc_plugin, generator=generator)
     ctx = prepare_run(scenario, build.software.plant, build.trim, payload_control, gains=gains,
                       seed=seed, duration_s=duration_s, pc_law=pc_law, smoother=smoother,
-                      feedforward_payload_kg=feedforward_payload_kg)  # fmt: skip
+                      feedforward_payload_kg=feedforward_payload_kg,
+                      trajectory=trajectory if generator == "px4" else None)  # fmt: skip
     if estimator is not None and not ctx.has_estimator:
         raise ParameterError(f"estimator {est_plugin.name!r} cannot run in scenario "
                              f"{scenario.name!r}: the on-board payload mass "
@@ -309,7 +329,9 @@ def run_scenario(
         series[name] = np.ascontiguousarray(col[:, 0] if sl.stop - sl.start == 1 else col)
     result = finish_run(scenario, ctx.pc, ctx.seed, ctx.m_ff, series, ctx.has_estimator)
     result.summary |= {"estimator": est_plugin.name, "payload_controller": pc_plugin.name,
-                       "engine": engine, "pc_law": pc_law,
+                       "engine": engine, "pc_law": pc_law, "profile": settings.profile,
+                       "setpoint_generator": generator,
+                       "px4_unsupported": sorted(settings.ignored),
                        "stopped_at_s": (float(series["t_s"][-1]) if len(log) < ctx.n_ticks
                                         else None)}  # fmt: skip
     result.plugins = {"estimator": est_obj, "payload_controller": pc_obj}

@@ -501,6 +501,12 @@ class Scenario(Record):
     mpc : the model-predictive payload controller's horizon, weights and bounds
         (:class:`slungload.control.payload_mpc.MPCSpec`), used with ``--payload-controller
         mpc``.
+    px4 : PX4 parameters (name -> value, :data:`slungload.control.px4_params.SUPPORTED`)
+        overriding the run's profile: the cascade's gains and limits and the trajectory
+        generator's constraints. Unknown names are errors; known but unmodelled ones
+        (:data:`~slungload.control.px4_params.UNSUPPORTED`) are reported and not applied.
+    setpoint_generator : ``"smoother"`` (slungload's critically damped smoother) or
+        ``"px4"`` (PX4's jerk-limited trajectory); None: the profile's.
     seed : seed of the run's random generator (sensor noise), >= 0.
     """
 
@@ -517,7 +523,16 @@ class Scenario(Record):
     disturbances: tuple[AccelerationDisturbance, ...] = ()
     stop: StopCriterion = StopCriterion()
     mpc: MPCSpec = MPCSpec()
+    px4: dict[str, Any] = {}
+    setpoint_generator: Literal["smoother", "px4"] | None = None
     seed: Annotated[int, Field(ge=0)] = 0
+
+    @model_validator(mode="after")
+    def _px4_names(self) -> Scenario:
+        from slungload.control.px4_params import check_parameters
+
+        check_parameters(self.px4, "px4")
+        return self
 
     @model_validator(mode="before")
     @classmethod
@@ -659,6 +674,8 @@ class Scenario(Record):
         d = self.model_dump(mode="json", exclude_none=True)
         for key in _DERIVED_SYSTEM_SECTIONS:
             d["system"].pop(key, None)
+        if not d.get("px4"):
+            d.pop("px4", None)
         return d
 
     def scenario_hash(self) -> str:
