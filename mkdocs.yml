@@ -14,6 +14,7 @@ nav:
       - Model: model.md
       - Plant: plant.md
       - Closed loop: closed-loop.md
+      - PX4 parameters and calibration: px4.md
       - Beyond the paper: beyond-the-paper.md
       - Campaigns: campaigns.md
       - Extending: extending.md

@@ -121,6 +121,12 @@ def build_parser() -> argparse.ArgumentParser:
                      "results directory as NAME, .gif or .mp4 (default animation.gif; 10 "
                      "frames/s in real time; needs --out; 'slungload animate' has the "
                      "options)")
+    run.add_argument("--profile", default=None, metavar="NAME",
+                     help="PX4 parameter profile: slungload (default), px4-default, "
+                     "paper-calibrated, or a profile TOML file (docs/px4.md)")
+    run.add_argument("--px4-params", default=None, metavar="FILE",
+                     help="a QGroundControl parameter file (tab-separated) overriding the "
+                     "profile and the scenario's [px4] table")
     run.add_argument("--json", action="store_true", help="print one JSON object")
 
     anim = sub.add_parser("animate", help="3D animation of a run (GIF or MP4)",
@@ -190,6 +196,39 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where a_PC enters (default: Eq. 43 as printed)")
     rep.add_argument("--overwrite", action="store_true",
                      help="replace earlier slungload results at --out (never other files)")
+    rep.add_argument("--profile", default=None, metavar="NAME",
+                     help="the PX4 parameter profile of the report's runs (default slungload)")
+    rep.add_argument("--profiles", nargs="*", default=None, metavar="NAME",
+                     help="profiles shown side by side at the end of the report (default: "
+                     "every packaged profile; none to leave the section out)")
+
+    cal = sub.add_parser("calibrate", help="fit unpublished parameters to the paper's Table 2",
+                         description="Fits PX4 parameters (trajectory generator and "
+                         "horizontal position/velocity gains, each in a stated range) to "
+                         "Table 2 (Case 2 without and with PC: t_m, I_zeta, E_prop) by "
+                         "differential evolution and a Nelder-Mead refinement on the "
+                         "campaign engine, then predicts Table 3 and Case 1 with no refit "
+                         "(docs/px4.md).")
+    cal.add_argument("--maxiter", type=LIMITS["--maxiter"], default=8,
+                     help="differential evolution's generations (default 8)")
+    cal.add_argument("--popsize", type=LIMITS["--popsize"], default=5,
+                     help="population per parameter (default 5)")
+    cal.add_argument("--refine", type=LIMITS["--refine"], default=40, metavar="N",
+                     help="Nelder-Mead evaluations after the global search (default 40)")
+    cal.add_argument("--sweep-points", type=LIMITS["--sweep-points"], default=5, metavar="N",
+                     help="points per parameter of the sweeps through the optimum (default 5)")
+    cal.add_argument("--seed", type=LIMITS["--seed"], default=0, help="search seed (default 0)")
+    cal.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="Dask scheduler address, or inline (default: a local cluster)")
+    cal.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
+                     help="local Dask workers (default one per core)")
+    cal.add_argument("--base-profile", default="slungload", metavar="NAME",
+                     help="the profile whose other parameters stay fixed (default slungload)")
+    cal.add_argument("--write-profile", default=None, metavar="FILE",
+                     help="write the fitted profile (TOML) to FILE (not overwritten)")
+    cal.add_argument("--no-predict", action="store_true",
+                     help="skip the predictions of Case 3 and Case 1")
+    cal.add_argument("--json", action="store_true", help="print one JSON object")
 
     model = sub.add_parser("model", help="the symbolic model")
     model_sub = model.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
@@ -369,6 +408,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         pcs = [scenario.payload_control.enabled]
     options = {"estimator": args.estimator, "engine": args.engine,
                "payload_controller": None if choice == "off" else choice}
+    options |= _px4_options(args, scenario)
     runs = run_and_save(scenario, pcs, seed=args.seed,
                         pc_law=args.pc_law, out=args.out, figures=figures,
                         progress=sys.stderr.isatty() and not args.json,
@@ -378,7 +418,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
-                **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine")},
+                **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine",
+                                                   "profile", "setpoint_generator",
+                                                   "px4_unsupported")},
                 **_solver_stats(r)} for k, r in table.items()}}
         print(json_text(out))
         return 0
@@ -413,6 +455,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.out:
         print(f"results in {args.out}")
     return 0
+
+
+def _px4_options(args: argparse.Namespace, scenario) -> dict:
+    """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
+    checked now (before anything runs or is written); PX4 names given but not modelled
+    are listed on stderr."""
+    from slungload.control.px4_params import flight_settings, read_parameter_file
+
+    extra = None if args.px4_params is None else read_parameter_file(args.px4_params)
+    settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
+    if settings.ignored:
+        _report("note: PX4 parameters not modelled, not applied: " + "; ".join(
+            f"{k} ({v})" for k, v in sorted(settings.ignored.items())))
+    return {"profile": args.profile, "px4_params": extra}
 
 
 def _animated_figures(args: argparse.Namespace):
@@ -549,9 +605,61 @@ def _campaign(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from slungload.studies.reproduce import reproduce
 
-    report = reproduce(args.out, run_options={"pc_law": args.pc_law},
-                       overwrite=args.overwrite)  # fmt: skip
+    from slungload.control.px4_params import list_profiles, load_profile
+
+    for name in [args.profile, *(args.profiles or [])]:
+        if name is not None:
+            load_profile(name)  # an unknown profile is an error before anything runs
+    opts = {"pc_law": args.pc_law} | ({"profile": args.profile} if args.profile else {})
+    profiles = list_profiles() if args.profiles is None else args.profiles
+    report = reproduce(args.out, run_options=opts, overwrite=args.overwrite,
+                       profiles=profiles)  # fmt: skip
     print(report)
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from slungload.control.px4_params import load_profile
+    from slungload.studies.calibrate import calibrate
+
+    load_profile(args.base_profile)
+    target = None
+    if args.write_profile is not None:
+        target = Path(args.write_profile)
+        if target.exists() or not target.parent.is_dir():
+            raise ParameterError(f"--write-profile = {args.write_profile!r}: must be a new "
+                                 "file in an existing directory")  # fmt: skip
+    say = None if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    cal = calibrate(maxiter=args.maxiter, popsize=args.popsize, refine_evals=args.refine,
+                    sweep_points=args.sweep_points, seed=args.seed, scheduler=args.scheduler,
+                    workers=args.workers, base_profile=args.base_profile,
+                    predict=not args.no_predict, progress=say)  # fmt: skip
+    if target is not None:
+        target.write_text(cal.profile_toml(), encoding="utf-8")
+    out = cal.to_json()
+    if args.json:
+        print(json_text(out))
+        return 0
+    print(f"fitted ({cal.evaluations} evaluations, {cal.runs} runs, {cal.wall_s:.0f} s): "
+          + ", ".join(f"{k} = {v:g}" for k, v in cal.fitted.items()))
+    print(f"RMS relative error on Table 2: {100 * cal.cost:.1f} %")
+    for title, key in (("fitted (Table 2)", "residuals_fitted"),
+                       ("predicted (Table 3)", "residuals_predicted")):
+        if out[key] and any(r["ours"] is not None for r in out[key]) or key == "residuals_fitted":
+            print(title)
+            for r in out[key]:
+                ours = "-" if r["ours"] is None else f"{r['ours']:.1f}"
+                err = "-" if r["rel_error_pct"] is None else f"{r['rel_error_pct']:+.1f} %"
+                print(f"  {r['figure']:<24} paper {r['paper']:>8.2f}  ours {ours:>8}  {err}")
+    print("PC reductions (ours vs paper, pp)")
+    for r in out["reductions"]:
+        if r["ours_pct"] is not None:
+            print(f"  {r['figure']:<30} {r['ours_pct']:+6.1f} vs {r['paper_pct']:+6.1f} "
+                  f"({r['difference_pp']:+.1f} pp)")
+    if target is not None:
+        print(f"profile written to {target}")
     return 0
 
 
@@ -651,6 +759,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
+                "calibrate": _cmd_calibrate,
                 "animate": _cmd_animate}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")

@@ -117,5 +117,9 @@ LIMITS: dict[str, Limit] = {
     "--workers": Limit(1, 1024, integer=True),
     "--fps": Limit(1, 60, "frames/s", integer=True),
     "--speed": Limit(0.01, 100.0, "simulated s per real s"),
+    "--maxiter": Limit(0, 1000, integer=True),
+    "--popsize": Limit(1, 100, integer=True),
+    "--refine": Limit(0, 10000, integer=True),
+    "--sweep-points": Limit(0, 100, integer=True),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

@@ -343,5 +343,6 @@ def warm_build(scenario: Scenario, gains: CascadeGains | None = None):
     plug-ins; returns the :class:`~slungload.core.codegen.CompiledFunction` record."""
     est, _ = resolve_plugin("estimator", scenario.estimation.estimator)
     pc, _ = resolve_plugin("payload_controller", scenario.payload_control.controller)
-    build = get_build(scenario, gains or CascadeGains(), est, pc)
+    settings = flight_settings(None, scenario.px4, scenario.setpoint_generator)
+    build = get_build(scenario, gains or settings.gains, est, pc, generator=settings.generator)
     return build.compile("tick" if build.software.tick is not None else "fsw_sense")

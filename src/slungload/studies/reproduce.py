@@ -628,6 +628,49 @@ def closed_loop_section(gains=None) -> str:
     return "\n".join(lines)
 
 
+def profiles_section(by_profile: Mapping[str, Mapping[str, Sequence]],
+                     primary: str) -> str:  # fmt: skip
+    """Markdown: Table 2 and 3's absolute figures, the PC reductions and Case 1's attitude
+    for each PX4 parameter profile side by side (``by_profile``: profile -> case -> runs;
+    ``primary``: the profile of the report above)."""
+    names = list(by_profile)
+    lines = ["## Profiles side by side", "",
+             f"The same cases under each PX4 parameter profile (`--profile`; the report above "
+             f"is `{primary}`'s). t_m at the window end; `-`: the maneuver did not complete "
+             "within the run.", "",
+             "| figure | paper | " + " | ".join(f"`{n}`" for n in names) + " |",
+             "|---|---|" + "---|" * len(names)]  # fmt: skip
+
+    def fmt(x, signed=False):
+        return "-" if x is None else (f"{x:+.1f}" if signed else f"{x:.4g}")
+
+    for case in ("case2", "case3"):
+        table = PAPER_TABLES[case]
+        for q in ("t_m", "I_zeta", "E_prop"):
+            label, unit = _QUANTITY[q]
+            entry = table[q]
+            vals = {}
+            for n in names:
+                runs = _by_pc(by_profile[n].get(case, []))
+                vals[n] = {pc: (_at_convention(r, "end")[q] if r is not None else None)
+                           for pc, r in ((False, runs.get(False)), (True, runs.get(True)))}
+            for pc, paper in ((False, entry.without_pc), (True, entry.with_pc)):
+                lines.append(f"| {case} {label} ({unit}), PC {'on' if pc else 'off'} | {paper} | "
+                             + " | ".join(fmt(vals[n][pc]) for n in names) + " |")
+            lines.append(f"| {case} change of {label} with PC (%) | {entry.change_pct} | "
+                         + " | ".join(fmt(_change(vals[n][False], vals[n][True]), True)
+                                      for n in names) + " |")  # fmt: skip
+    att = {}
+    for n in names:
+        runs = by_profile[n].get("case1")
+        att[n] = {r.quantity: r.ours for r in _case1_rows(runs)} if runs else {}
+    for r in _case1_rows(by_profile[primary]["case1"]) if by_profile.get(primary, {}).get(
+            "case1") else []:
+        lines.append(f"| case1 {r.quantity} ({r.unit}) | {r.paper} | "
+                     + " | ".join(fmt(att[n].get(r.quantity)) for n in names) + " |")
+    return "\n".join(lines + [""])
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -652,7 +695,8 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
               run_options: Mapping | None = None,
               explanations: Mapping[str, str] | None = None,
               figures: Callable | None = case_figures,
-              closed_loop: bool = True, overwrite: bool = False) -> Path:  # fmt: skip
+              closed_loop: bool = True, overwrite: bool = False,
+              profiles: Sequence[str] | None = None) -> Path:  # fmt: skip
     """Run the paper's cases, write their results and ``out_dir/report.md``; return its path.
 
     Parameters
@@ -670,6 +714,9 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
         :func:`~slungload.analysis.plots.case_figures`; None: no figures).
     closed_loop : append the linearised closed loop's swing modes behind the tuning
         (:func:`closed_loop_section`, about 20 s).
+    profiles : PX4 parameter profiles (:mod:`slungload.control.px4_params`) whose Case 1-3
+        figures are shown side by side at the end (:func:`profiles_section`); the
+        report's own runs stand for ``run_options["profile"]`` (default ``slungload``).
 
     Notes
     -----
@@ -702,6 +749,20 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
         text = report_markdown(results, linearization_dict(lin),
                                EXPLANATIONS if explanations is None else explanations, figs,
                                run_options=opts)  # fmt: skip
+        if profiles:
+            from slungload.control.px4_params import DEFAULT_PROFILE
+
+            primary = str(opts.get("profile") or DEFAULT_PROFILE)
+            by_profile: dict[str, dict[str, list]] = {}
+            for prof in dict.fromkeys([primary, *profiles]):
+                if prof == primary:
+                    by_profile[prof] = results
+                    continue
+                popts = opts | {"profile": prof}
+                by_profile[prof] = {name: [runner(sc, pc, **popts) for pc in (
+                    [False, True] if sc.estimation.payload_mass_kg is not None else [False])]
+                    for name, sc in scenarios.items()}  # fmt: skip
+            text += "\n" + profiles_section(by_profile, primary)
         if closed_loop:
             text += "\n" + closed_loop_section(opts.get("gains"))
         _write_atomic(out / "report.md", text)

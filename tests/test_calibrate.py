@@ -1,0 +1,72 @@
+"""`slungload calibrate`: a small calibration end to end, and its bookkeeping."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from slungload.cli import main
+from slungload.control.px4_params import SUPPORTED, flight_settings, load_profile
+from slungload.studies.calibrate import PARAMETERS, TARGETS, CalibParameter, _cost, calibrate
+
+
+def test_ranges_are_inside_px4s():
+    for p in PARAMETERS:
+        spec = SUPPORTED[p.name]
+        assert spec.lo <= p.low < p.high <= spec.hi, p.name
+
+
+def test_cost_is_the_rms_relative_error_and_missing_figures_cost_one():
+    exact = dict(TARGETS)
+    assert _cost(exact, TARGETS) == 0.0
+    off = {k: 1.1 * v for k, v in TARGETS.items()}
+    assert _cost(off, TARGETS) == pytest.approx(0.1)
+    one_missing = dict(exact) | {next(iter(TARGETS)): None}
+    assert _cost(one_missing, TARGETS) == pytest.approx(math.sqrt(1 / len(TARGETS)))
+
+
+def test_small_calibration_end_to_end(tmp_path):
+    params = (CalibParameter("MPC_ACC_HOR", 2.0, 4.0, "m/s^2", "test"),
+              CalibParameter("MPC_XY_P", 0.4, 1.0, "1/s", "test"))
+    cal = calibrate(maxiter=0, popsize=1, refine_evals=2, sweep_points=2, scheduler="inline",
+                    parameters=params, predict=False)
+    assert set(cal.fitted) == {"MPC_ACC_HOR", "MPC_XY_P"}
+    for p in params:
+        assert p.low <= cal.fitted[p.name] <= p.high
+    out = cal.to_json()
+    # the reported residuals are the fitted point's, and the cost is their RMS
+    errs = [r["rel_error_pct"] / 100 if r["ours"] is not None else 1.0
+            for r in out["residuals_fitted"]]
+    assert cal.cost == pytest.approx(float(np.sqrt(np.mean(np.square(errs)))))
+    assert cal.cost <= min(h["cost"] for h in cal.history) + 0.05  # rounding to 3 digits
+    assert out["evaluations"] == len(cal.history) >= 2 + 2 + 2 * 2
+    assert out["wall_s"] > 0 and out["runs"] == 2 * out["evaluations"]
+    assert set(out["sweeps"]) == {"MPC_ACC_HOR", "MPC_XY_P"}
+    assert all(len(v) == 2 for v in out["sweeps"].values())
+    # the profile it writes loads and carries the fitted values over the base profile
+    f = tmp_path / "fitted.toml"
+    f.write_text(cal.profile_toml())
+    s = flight_settings(load_profile(f))
+    assert s.generator == "px4"
+    assert s.trajectory.MPC_ACC_HOR == cal.fitted["MPC_ACC_HOR"]
+    assert s.gains.pos_xy_p == cal.fitted["MPC_XY_P"]
+    assert s.gains.vel_xy_i == 0.1  # the base profile's
+
+
+def test_cli_calibrate_json(capsys):
+    code = main(["calibrate", "--scheduler", "inline", "--maxiter", "0", "--popsize", "1",
+                 "--refine", "0", "--sweep-points", "0", "--no-predict", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["fitted"]) == {p.name for p in PARAMETERS}
+    assert len(out["residuals_fitted"]) == 6 and out["wall_s"] > 0
+    assert out["residuals_predicted"][0]["ours"] is None  # --no-predict
+
+
+@pytest.mark.parametrize("argv", [["calibrate", "--maxiter", "-1"],
+                                  ["calibrate", "--popsize", "0"],
+                                  ["calibrate", "--base-profile", "nope"]])
+def test_cli_calibrate_bad_input(argv, capsys):
+    assert main(argv) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
