@@ -103,3 +103,19 @@ def test_vertical_move_uses_the_climb_speed_and_upward_acceleration():
     down = simulate(Px4Trajectory(MPC_XY_TRAJ_P=1.0, MPC_JERK_AUTO=20.0), (0, 0, 500.0), 600)
     assert down["v"][:, 2].max() == pytest.approx(s.MPC_Z_V_AUTO_DN, abs=1e-9)
     assert down["a"][:, 2].max() == pytest.approx(s.MPC_ACC_DOWN_MAX, abs=20.0 * DT)
+
+
+def test_flight_software_with_px4_generator_agrees_between_engines_and_feeds_a_pc():
+    from slungload.sim.runner import run_scenario
+    from slungload.sim.scenario import load_scenario
+
+    sc = load_scenario("case2").updated({"setpoint_generator": "px4"})
+    a = run_scenario(sc, True, duration_s=4.0, engine="compiled")
+    b = run_scenario(sc, True, duration_s=4.0, engine="stepped")
+    assert a.summary["setpoint_generator"] == "px4"
+    for k in ("r1_ned_m", "zeta_rad", "a_pc_1_ned_m_s2"):
+        np.testing.assert_allclose(a.series[k], b.series[k], rtol=1e-9, atol=1e-9)
+    # the feedforward law: a_PC added after the profile, in the command stage
+    ff = run_scenario(sc, True, duration_s=4.0, pc_law="feedforward")
+    assert np.isfinite(ff.series["r1_ned_m"]).all()
+    assert not np.array_equal(ff.series["r1_ned_m"], a.series["r1_ned_m"])

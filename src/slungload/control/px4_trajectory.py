@@ -47,7 +47,7 @@ from slungload.core.component import Component
 from slungload.core.layout import Layout
 
 __all__ = ["Px4Trajectory", "px4_trajectory_component", "px4_trajectory_parameters",
-           "braking_speed_m_s", "velocity_step_time_s"]
+           "braking_speed_m_s", "velocity_step_time_s", "with_extra_acceleration", "simulate"]
 
 _EPS = 1e-9
 
@@ -188,6 +188,15 @@ def _integrate(x0, v0, a0, jd, durations, tau):
     return x, v, a
 
 
+def with_extra_acceleration(r, v, a, extra, dt):
+    """The trajectory's (r, v, a) after one tick of ``dt`` s with ``extra`` (NED m/s^2)
+    added after the profile: what the component does with its ``a_extra`` input. The
+    flight software steps the component once per agent and tick with no extra (the set
+    points without payload control) and applies the ``feedforward`` law's a_PC with this,
+    so the profile is computed once a tick."""
+    return r + 0.5 * extra * dt**2, v + extra * dt, a + extra
+
+
 def _body(s, u, p):
     x, v, a = s["r"], s["v"], s["a"]
     target, v_ref = u["r_target"], u["v_target"]
@@ -242,11 +251,8 @@ def _body(s, u, p):
         out_x.append(xk)
         out_v.append(vk)
         out_a.append(ak)
-    x_new, v_new, a_new = ca.vertcat(*out_x), ca.vertcat(*out_v), ca.vertcat(*out_a)
-    extra = u["a_extra"]  # added after the profile (feedforward payload-control law)
-    x_new = x_new + 0.5 * extra * dt**2
-    v_new = v_new + extra * dt
-    a_new = a_new + extra
+    x_new, v_new, a_new = with_extra_acceleration(
+        ca.vertcat(*out_x), ca.vertcat(*out_v), ca.vertcat(*out_a), u["a_extra"], dt)
     return ({"r": x_new, "v": v_new, "a": a_new},
             {"r_sp": x_new, "v_sp": v_new, "a_ff": a_new})  # fmt: skip
 

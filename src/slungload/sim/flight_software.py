@@ -43,7 +43,7 @@ from slungload.control.cascade import CascadeGains, cascade_component
 from slungload.control.formation import collision_avoidance_component
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.px4_params import GENERATORS
-from slungload.control.px4_trajectory import px4_trajectory_component
+from slungload.control.px4_trajectory import px4_trajectory_component, with_extra_acceleration
 from slungload.control.setpoint import reference_component, smoother_component
 from slungload.core.component import Component
 from slungload.core.layout import Layout
@@ -251,25 +251,34 @@ def _generator_inputs(gen: Component, b, p, agent: int, a_extra) -> dict:
     return u
 
 
+def _steps_once(gen: Component) -> bool:
+    """Whether the set-point generator is stepped once a tick, in the exchange stage, with
+    a_PC added after its profile in the command stage (PX4's generator), rather than
+    evaluated in both stages (the smoother, whose limits act on a_PC too)."""
+    return gen.name == "px4_trajectory"
+
+
 def _exchange(c: dict[str, Component]):
     def body(s, b, p, blocks):
         st, _ = blocks("dl_to_agent2")
         x_hat = b["est_out.x_hat"]
         st_next, rx2 = c["dl_to_agent2"].apply(st, {"value": ca.vertcat(x_hat, b["meas.r_1"])},
                                                ca.SX(0, 1))  # fmt: skip
-        sp = []
+        sp, upd = [], {}
+        gen = c["smoother"]
         for agent in (1, 2):  # the set points this tick without payload control
-            _, out = c["smoother"].apply(
-                blocks(f"smoother_{agent}")[0],
-                _generator_inputs(c["smoother"], b, p, agent, ca.SX.zeros(3)),
-                blocks("smoother")[1])  # fmt: skip
+            gen_next, out = gen.apply(blocks(f"smoother_{agent}")[0],
+                                      _generator_inputs(gen, b, p, agent, ca.SX.zeros(3)),
+                                      blocks("smoother")[1])  # fmt: skip
             sp.append(out)
+            if _steps_once(gen):  # its step is taken here; the command stage adds a_PC
+                upd |= _updates(f"smoother_{agent}", gen, gen_next)
         pc_in = {"t_s": b["t_s"], "x_hat_1": x_hat, "r1_1": b["meas.r_1"],
                  "r2_1": b["est_in.r2_ned_m"], "x_hat_2": rx2["value"][0:2],
                  "r2_2": b["meas.r_2"], "r1_2": rx2["value"][2:5],
                  "r_sp_1": sp[0]["r_sp"] + p["offset_1"], "r_sp_2": sp[1]["r_sp"] + p["offset_2"],
                  "v_sp": sp[0]["v_sp"], "r_ref": b["r_ref"], "v_ref": b["v_ref"]}
-        return _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
+        return upd | _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
             f"pc_in.{k}": v for k, v in pc_in.items()}
 
     return body
@@ -304,9 +313,18 @@ def _command(plant: Plant, c: dict[str, Component]):
         for agent in (1, 2):
             pc = b[f"pc_out.a_pc_{agent}"]
             st, par = blocks(f"smoother_{agent}")[0], blocks("smoother")[1]
-            st_next, sm = c["smoother"].apply(
-                st, _generator_inputs(c["smoother"], b, p, agent, ca.if_else(ff, pc, zero3)), par)
-            upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
+            extra = ca.if_else(ff, pc, zero3)
+            if _steps_once(c["smoother"]):  # stepped in the exchange stage: add a_PC only
+                g = {k: s[f"smoother_{agent}.{k}"] for k in ("r", "v", "a")}
+                r_g, v_g, a_g = with_extra_acceleration(g["r"], g["v"], g["a"], extra,
+                                                        p["smoother.dt"])  # fmt: skip
+                sm = {"r_sp": r_g, "v_sp": v_g, "a_ff": a_g}
+                upd |= {f"smoother_{agent}.r": r_g, f"smoother_{agent}.v": v_g,
+                        f"smoother_{agent}.a": a_g}  # fmt: skip
+            else:
+                st_next, sm = c["smoother"].apply(
+                    st, _generator_inputs(c["smoother"], b, p, agent, extra), par)
+                upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
             a_extra = sm["a_ff"] + cac[agent] + ca.if_else(ff, zero3, pc) + dist[f"a_{agent}"]
             st_next, out = c["cascade"].apply(blocks(f"cascade_{agent}")[0], {
                 "r": meas[f"r_{agent}"], "v": meas[f"v_{agent}"], "q": meas[f"q_{agent}"],
