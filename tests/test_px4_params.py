@@ -1,5 +1,7 @@
 """PX4 parameter names, profiles and QGroundControl parameter files."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -109,3 +111,38 @@ def test_slungload_profile_reproduces_the_default_run_bit_for_bit():
     for k in a.series:
         assert np.array_equal(a.series[k], b.series[k], equal_nan=True), k
         assert np.array_equal(a.series[k], c.series[k], equal_nan=True), k
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--profile", "nope"], "profile 'nope'"),
+    (["--px4-params", "BAD"], "MPC_NOPE"),
+    (["--px4-params", "MISSING"], "cannot read"),
+])  # fmt: skip
+def test_cli_bad_px4_inputs_one_line_exit_2_nothing_written(args, text, tmp_path, capsys):
+    from slungload.cli import main
+
+    bad = tmp_path / "bad.params"
+    bad.write_text("1\t1\tMPC_NOPE\t1.0\t9\n")
+    args = [str(bad) if a == "BAD" else str(tmp_path / "none.params") if a == "MISSING" else a
+            for a in args]
+    out = tmp_path / "out"
+    assert main(["run", "case2", "--duration", "6", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0]
+    assert not out.exists()
+    assert main(["reproduce", "--out", str(out), "--profile", "nope"]) == 2
+    assert not out.exists()
+
+
+def test_cli_run_lists_unsupported_names_and_reports_the_profile(tmp_path, capsys):
+    from slungload.cli import main
+
+    f = tmp_path / "v.params"
+    f.write_text("1\t1\tMC_ROLLRATE_P\t0.15\t9\n1\t1\tMPC_XY_CRUISE\t4\t9\n")
+    assert main(["run", "case2", "--duration", "6", "--pc", "off", "--profile", "px4-default",
+                 "--px4-params", str(f), "--json"]) == 0
+    cap = capsys.readouterr()
+    assert "MC_ROLLRATE_P" in cap.err
+    run = json.loads(cap.out)["runs"]["off"]
+    assert run["profile"] == "px4-default" and run["setpoint_generator"] == "px4"
+    assert run["px4_unsupported"] == ["MC_ROLLRATE_P"]
