@@ -146,3 +146,19 @@ def test_cli_run_lists_unsupported_names_and_reports_the_profile(tmp_path, capsy
     run = json.loads(cap.out)["runs"]["off"]
     assert run["profile"] == "px4-default" and run["setpoint_generator"] == "px4"
     assert run["px4_unsupported"] == ["MC_ROLLRATE_P"]
+
+
+def test_campaign_varies_px4_parameters(tmp_path):
+    from slungload.studies.campaign import run_campaign
+
+    spec = {"campaign": {"name": "px4-sweep", "scenario": "case2", "controllers": ["off"],
+                         "run": {"duration_s": 8.0},
+                         "grid": {"setpoint_generator": ["px4"],
+                                  "px4.MPC_XY_CRUISE": [3.0, 6.0]}}}
+    res = run_campaign(spec, scheduler="inline", out=tmp_path / "c", progress=False,
+                       plots=False)
+    table = res.table
+    assert list(table["status"]) == ["ok", "ok"]
+    # a faster cruise speed swings the payload more in the first 8 s
+    z = dict(zip(table["px4.MPC_XY_CRUISE"], table["zeta_max_deg"], strict=True))
+    assert z[6.0] > z[3.0]

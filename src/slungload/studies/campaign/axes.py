@@ -72,6 +72,8 @@ def _check_path(path: str, where: str) -> None:
                 raise field_error(where, path, f"unknown field {part!r} of {trail} (fields: "
                                   f"{', '.join(node.model_fields)})")  # fmt: skip
             node = node.model_fields[part].annotation
+        elif get_origin(node) is dict:  # a table of names (the scenario's [px4]): any key
+            node = get_args(node)[1] if get_args(node) else Any
         elif get_origin(node) in (tuple, list):
             args = get_args(node)
             if not part.isdigit():
