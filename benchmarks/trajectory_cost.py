@@ -10,8 +10,9 @@ Two measures, Case 2 with payload control, compile cache warm:
 * ``in_loop``: the whole compiled tick (plant, sensors, both flight computers) with PX4's
   generator against the same tick with the smoother (``slungload`` profile with the
   generator switched), microseconds per tick, the two compiled ticks called in
-  alternating rounds of closed-loop ticks from Case 2's start; their difference plus the smoother's own
-  calls (measured alone like the generator) is the generator's cost in place.
+  alternating rounds of closed-loop ticks from Case 2's start; their difference plus the
+  smoother's own calls (measured alone like the generator) is the generator's cost in
+  place.
 
 Target: the generator costs less than 10 % of the tick. ``--json`` prints one JSON object.
 """
@@ -142,7 +143,8 @@ def main() -> None:
         "smoother_calls_per_tick": SMOOTHER_CALLS_PER_TICK,
         "tick_px4_us": t_px4, "tick_smoother_us": t_smooth,
         "isolated_fraction_of_tick": CALLS_PER_TICK * gen_us / t_px4,
-        "in_loop_fraction_of_tick": (t_px4 - t_smooth + SMOOTHER_CALLS_PER_TICK * smooth_us) / t_px4,
+        "in_loop_fraction_of_tick":
+            (t_px4 - t_smooth + SMOOTHER_CALLS_PER_TICK * smooth_us) / t_px4,
         "target_fraction": 0.10, "ticks_per_round": args.ticks, "rounds": args.rounds,
     }  # fmt: skip
     if args.json:

@@ -603,9 +603,8 @@ def _campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from slungload.studies.reproduce import reproduce
-
     from slungload.control.px4_params import list_profiles, load_profile
+    from slungload.studies.reproduce import reproduce
 
     for name in [args.profile, *(args.profiles or [])]:
         if name is not None:

@@ -11,9 +11,9 @@ Written from the documented behaviour of PX4's motion-planning library
    MPC_Z_V_AUTO_DN, the vertical accelerations and the same gain (PX4 has no vertical
    counterpart of MPC_XY_TRAJ_P). The P gain towards the target is how PX4 1.10-1.11's
    line-following task (``FlightTaskAutoLineSmoothVel``) used MPC_XY_TRAJ_P; later
-   versions approach a lone waypoint on the braking speed alone and use the gain for turns. The target's own velocity (the reference's v_r) is
-   added as a feed-forward; each axis is then clamped to MPC_XY_VEL_MAX (horizontal) or
-   the vertical speed limits.
+   versions approach a lone waypoint on the braking speed alone and use the gain for
+   turns. The target's own velocity (the reference's v_r) is added as a feed-forward;
+   each axis is then clamped to MPC_XY_VEL_MAX (horizontal) or the vertical speed limits.
 2. **Time-optimal jerk-limited velocity profile per axis** from the trajectory's current
    acceleration and velocity to that velocity target: jerk +-MPC_JERK_AUTO for T1, constant
    acceleration (|a| <= MPC_ACC_HOR, vertically MPC_ACC_UP_MAX or MPC_ACC_DOWN_MAX) for T2,

@@ -469,8 +469,9 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     S = Layout.of(*[f for prefix, comp in state_parts if comp is not None
                     for f in comp.state.prefixed(prefix + ".").fields],
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
-    P = _OWN_PARAMS + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac",
-                                                   "dist", "recon", "mass", "cascade") if prefix in c
+    prefixes = ("ref", "eq38", "est", "pc", "smoother", "cac", "dist", "recon", "mass",
+                "cascade")
+    P = _OWN_PARAMS + Layout.of(*[f for prefix in prefixes if prefix in c
                                   for f in c[prefix].params.prefixed(prefix + ".").fields])
     B = _bus_layout(plant)
     stages = (
