@@ -42,6 +42,8 @@ import casadi as ca
 from slungload.control.cascade import CascadeGains, cascade_component
 from slungload.control.formation import collision_avoidance_component
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
+from slungload.control.px4_params import GENERATORS
+from slungload.control.px4_trajectory import px4_trajectory_component, with_extra_acceleration
 from slungload.control.setpoint import reference_component, smoother_component
 from slungload.core.component import Component
 from slungload.core.layout import Layout
@@ -61,7 +63,7 @@ from slungload.sim.sensors import (
     measurement_component,
 )
 
-__all__ = ["LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
+__all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
            "build_flight_software", "own_acceleration_ned"]
 
 LOG_FIELDS: tuple[tuple[str, int], ...] = (
@@ -239,24 +241,44 @@ def _estimate(est: Component | None):
     return body
 
 
+def _generator_inputs(gen: Component, b, p, agent: int, a_extra) -> dict:
+    """The set-point generator's inputs for ``agent``: the reference point and its velocity,
+    the extra acceleration and, for a generator with lag feedback, the agent's measured
+    position less its formation offset (NED m)."""
+    u = {"r_target": b["r_ref"], "v_target": b["v_ref"], "a_extra": a_extra}
+    if "r_vehicle" in gen.inputs.names:
+        u["r_vehicle"] = b[f"meas.r_{agent}"] - p[f"offset_{agent}"]
+    return u
+
+
+def _steps_once(gen: Component) -> bool:
+    """Whether the set-point generator is stepped once a tick, in the exchange stage, with
+    a_PC added after its profile in the command stage (PX4's generator), rather than
+    evaluated in both stages (the smoother, whose limits act on a_PC too)."""
+    return gen.name == "px4_trajectory"
+
+
 def _exchange(c: dict[str, Component]):
     def body(s, b, p, blocks):
         st, _ = blocks("dl_to_agent2")
         x_hat = b["est_out.x_hat"]
         st_next, rx2 = c["dl_to_agent2"].apply(st, {"value": ca.vertcat(x_hat, b["meas.r_1"])},
                                                ca.SX(0, 1))  # fmt: skip
-        sp = []
+        sp, upd = [], {}
+        gen = c["smoother"]
         for agent in (1, 2):  # the set points this tick without payload control
-            _, out = c["smoother"].apply(blocks(f"smoother_{agent}")[0], {
-                "r_target": b["r_ref"], "v_target": b["v_ref"], "a_extra": ca.SX.zeros(3)},
-                blocks("smoother")[1])  # fmt: skip
+            gen_next, out = gen.apply(blocks(f"smoother_{agent}")[0],
+                                      _generator_inputs(gen, b, p, agent, ca.SX.zeros(3)),
+                                      blocks("smoother")[1])  # fmt: skip
             sp.append(out)
+            if _steps_once(gen):  # its step is taken here; the command stage adds a_PC
+                upd |= _updates(f"smoother_{agent}", gen, gen_next)
         pc_in = {"t_s": b["t_s"], "x_hat_1": x_hat, "r1_1": b["meas.r_1"],
                  "r2_1": b["est_in.r2_ned_m"], "x_hat_2": rx2["value"][0:2],
                  "r2_2": b["meas.r_2"], "r1_2": rx2["value"][2:5],
                  "r_sp_1": sp[0]["r_sp"] + p["offset_1"], "r_sp_2": sp[1]["r_sp"] + p["offset_2"],
                  "v_sp": sp[0]["v_sp"], "r_ref": b["r_ref"], "v_ref": b["v_ref"]}
-        return _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
+        return upd | _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
             f"pc_in.{k}": v for k, v in pc_in.items()}
 
     return body
@@ -291,16 +313,25 @@ def _command(plant: Plant, c: dict[str, Component]):
         for agent in (1, 2):
             pc = b[f"pc_out.a_pc_{agent}"]
             st, par = blocks(f"smoother_{agent}")[0], blocks("smoother")[1]
-            st_next, sm = c["smoother"].apply(st, {"r_target": b["r_ref"], "v_target": b["v_ref"],
-                                                   "a_extra": ca.if_else(ff, pc, zero3)}, par)
-            upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
+            extra = ca.if_else(ff, pc, zero3)
+            if _steps_once(c["smoother"]):  # stepped in the exchange stage: add a_PC only
+                g = {k: s[f"smoother_{agent}.{k}"] for k in ("r", "v", "a")}
+                r_g, v_g, a_g = with_extra_acceleration(g["r"], g["v"], g["a"], extra,
+                                                        p["smoother.dt"])  # fmt: skip
+                sm = {"r_sp": r_g, "v_sp": v_g, "a_ff": a_g}
+                upd |= {f"smoother_{agent}.r": r_g, f"smoother_{agent}.v": v_g,
+                        f"smoother_{agent}.a": a_g}  # fmt: skip
+            else:
+                st_next, sm = c["smoother"].apply(
+                    st, _generator_inputs(c["smoother"], b, p, agent, extra), par)
+                upd |= _updates(f"smoother_{agent}", c["smoother"], st_next)
             a_extra = sm["a_ff"] + cac[agent] + ca.if_else(ff, zero3, pc) + dist[f"a_{agent}"]
             st_next, out = c["cascade"].apply(blocks(f"cascade_{agent}")[0], {
                 "r": meas[f"r_{agent}"], "v": meas[f"v_{agent}"], "q": meas[f"q_{agent}"],
                 "omega": meas[f"omega_{agent}"], "r_sp": sm["r_sp"] + p[f"offset_{agent}"],
                 "v_ff": sm["v_sp"], "a_extra": a_extra,
                 "u_ff": p["u_ff"][3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
-                ca.SX(0, 1))  # fmt: skip
+                blocks("cascade")[1])  # fmt: skip
             upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
             if agent == 1:
                 cascade_1 = out
@@ -399,10 +430,19 @@ def _bus_layout(plant: Plant) -> Layout:
 
 
 def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_ticks: int,
-                          estimator: Plugin, payload_controller: Plugin) -> FlightSoftware:
+                          estimator: Plugin, payload_controller: Plugin,
+                          generator: str = "smoother",
+                          tunable_gains: tuple[str, ...] = ()) -> FlightSoftware:  # fmt: skip
     """Compose the flight software (see the module docstring). ``estimator`` and
     ``payload_controller`` are registry entries; one without a CasADi form leaves its
-    stage empty, for the stepped engine's plain-Python plug-in."""
+    stage empty, for the stepped engine's plain-Python plug-in. ``generator``: each agent's
+    set-point generator, ``"smoother"`` (:mod:`slungload.control.setpoint`) or ``"px4"``
+    (:mod:`slungload.control.px4_trajectory`); its component sits under the prefix
+    ``smoother`` either way. ``tunable_gains``: cascade gains taken as run parameters
+    (prefix ``cascade``) instead of build constants
+    (:data:`~slungload.control.cascade.TUNABLE_GAINS`)."""
+    if generator not in GENERATORS:
+        raise ValueError(f"generator = {generator!r}: must be one of {', '.join(GENERATORS)}")
     est = estimator.component() if estimator.component else None
     pc = payload_controller.component() if payload_controller.component else None
     d = delay_ticks
@@ -411,9 +451,10 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
         "dl_to_agent1": delay_line_component("delay_to_agent1", 6, d),
         "dl_own1": delay_line_component("delay_own1", 11, d),
         "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
-        "eq38": swing_measurement_component(), "smoother": smoother_component(),
+        "eq38": swing_measurement_component(),
+        "smoother": smoother_component() if generator == "smoother" else px4_trajectory_component(),
         "cac": collision_avoidance_component(), "dist": disturbance_component(),
-        "cascade": cascade_component(plant.system, gains, dt_s),
+        "cascade": cascade_component(plant.system, gains, dt_s, tunable_gains),
         "recon": reconstruction_component(), "mass": mass_component(),
     }  # fmt: skip
     if est is not None:
@@ -428,8 +469,9 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     S = Layout.of(*[f for prefix, comp in state_parts if comp is not None
                     for f in comp.state.prefixed(prefix + ".").fields],
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
-    P = _OWN_PARAMS + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac",
-                                                   "dist", "recon", "mass") if prefix in c
+    prefixes = ("ref", "eq38", "est", "pc", "smoother", "cac", "dist", "recon", "mass",
+                "cascade")
+    P = _OWN_PARAMS + Layout.of(*[f for prefix in prefixes if prefix in c
                                   for f in c[prefix].params.prefixed(prefix + ".").fields])
     B = _bus_layout(plant)
     stages = (
