@@ -642,12 +642,13 @@ def _local_gravity(scenario) -> float:
 
 def linear_model_for(scenario) -> LinearModel:
     """The flight computer's point-mass linearisation for ``scenario`` (the filter's
-    payload mass, local gravity, the scenario's tick), as the runner builds it."""
+    payload mass and cable length, local gravity, the scenario's tick), as the runner
+    builds it."""
     est = scenario.estimation
     sysp = scenario.system
     m_l = est.payload_mass_kg if est.payload_mass_kg is not None else sysp.payload.mass_kg
     params = PointMassParams(vehicle_mass_kg=sysp.vehicle.mass_kg, payload_mass_kg=m_l,
-                             cable_length_m=sysp.cable.length_m,
+                             cable_length_m=scenario.onboard_cable_length_m,
                              g_m_s2=_local_gravity(scenario))  # fmt: skip
     gamma_bar = tuple(scenario.formation.gamma_bar_m)
     r1 = np.asarray(scenario.reference.position(0.0)) + scenario.formation.offset_m(1)

@@ -7,6 +7,9 @@ is a :class:`Plugin`. ``component`` builds the CasADi
 ``parameters`` and ``initial_state`` fill its parameter and state vectors from the run's
 context; ``python`` makes a plain-Python object (``reset(context)``, ``step(inputs)``)
 for the stepped engine, where a part has no CasADi form or the user wants one.
+``reference_shaping`` (payload controllers only; None for most) gives the parameters of
+the shaped reference the run flies instead of r_r(t) (an input shaper's impulses,
+:func:`slungload.control.input_shaper.shaping_parameters`), while payload control is on.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ class Plugin:
     parameters: Callable[[object], dict] = _nothing
     initial_state: Callable[[object], dict] = _nothing
     python: Callable[[object], object] | None = None
+    reference_shaping: Callable[[object], dict] | None = None
 
     @property
     def compiled(self) -> bool:

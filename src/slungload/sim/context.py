@@ -43,7 +43,8 @@ class RunContext:
     m/s^2; noise : the run's sensor noise; winds : (n_ticks, 3) NED m/s;
     m_ff : payload mass fed forward, kg; u_ff : u_bar(m_ff) (6, NED N); linear : the
     on-board point-mass linearisation (None when the payload mass is not known on board:
-    then no swing estimator runs).
+    then no swing estimator runs); cable_length_m : the cable length the on-board models
+    use (``estimation.cable_length_m``, default the true one), m.
     """
 
     scenario: Scenario
@@ -64,6 +65,7 @@ class RunContext:
     m_ff: float
     u_ff: np.ndarray
     linear: LinearModel | None
+    cable_length_m: float
 
     @property
     def has_estimator(self) -> bool:
@@ -160,7 +162,7 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     m_ff = feedforward_payload_kg
     if m_ff is None:
         m_ff = m_filter if m_filter is not None else sysp.payload.mass_kg
-    length = sysp.cable.length_m
+    length = scenario.onboard_cable_length_m  # the on-board models' (nominal) length
     u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar)
     lin = None
@@ -168,4 +170,5 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
         lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)
     return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
                       pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,
-                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin)
+                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin,
+                      length)

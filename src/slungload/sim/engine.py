@@ -27,6 +27,7 @@ import numpy as np
 
 from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
 from slungload.control.formation import collision_avoidance_parameters
+from slungload.control.input_shaper import MAX_IMPULSES, shaping_parameters
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.setpoint import reference_parameters, smoother_parameters
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
@@ -162,7 +163,7 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         "smoother": smoother_parameters(ctx.smoother),
         "cac": collision_avoidance_parameters(form.gamma_bar, form.r_sph_m, form.k_a_m2_s2),
         "dist": disturbance_parameters(sc.disturbances), "recon": {"mass_kg": m},
-        "mass": mass_parameters(form.gamma_bar, sysp.cable.length_m, m, ctx.g_fc,
+        "mass": mass_parameters(form.gamma_bar, ctx.cable_length_m, m, ctx.g_fc,
                                 ctx.dt_s / est.mass_lowpass_tau_s),
     }  # fmt: skip
     if ctx.has_estimator:
@@ -171,6 +172,9 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
             parts["est"] = fs.estimator.parameters(ctx)
     if "pc" in fs.components:
         parts["pc"] = fs.payload_controller.parameters(ctx)
+    shaping = fs.payload_controller.reference_shaping
+    parts["ref"] |= (shaping(ctx) if ctx.pc and shaping is not None
+                     else shaping_parameters(ctx.smoother))  # fmt: skip
     for prefix, d in parts.items():
         values |= {f"{prefix}.{k}": v for k, v in d.items()}
     # an estimator that does not run gets harmless numbers (its stage is switched off)
@@ -196,6 +200,8 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), x0[vehicle_slices(i)["v"]],
                                                        np.zeros(len(CASCADE_STATE_NAMES) - 6)])
     values["mass.mass_lp_kg"] = math.nan
+    for k in range(MAX_IMPULSES):  # the shaped reference's generator copies
+        values[f"ref.r_{k}"], values[f"ref.v_{k}"] = r_mid0, v_mid0
     values["u_hat_1"], values["u_hat_2"] = ctx.u_ff[0:3], ctx.u_ff[3:6]
     if "est" in fs.components and ctx.has_estimator:
         values |= {f"est.{k}": v for k, v in fs.estimator.initial_state(ctx).items()}

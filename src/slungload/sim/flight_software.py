@@ -5,7 +5,8 @@ of the flight software's state S, a signal bus B and the parameters P (all named
 :class:`~slungload.core.layout.Layout` s):
 
 1. ``sense``: the plant's outputs, both agents' measurements (Sec. 4.3 noise), the
-   reference r_r(t), what the agents exchange over the t_d delay lines (Fig. 3: agent 2's
+   reference r_r(t) (shaped by the payload controller's impulses where it has any:
+   :mod:`slungload.control.input_shaper`; otherwise as it is), what the agents exchange over the t_d delay lines (Fig. 3: agent 2's
    position and reconstructed force to agent 1; agent 1's own data delayed to match) and
    Eq. 38's zeta_m: the estimator's inputs (:mod:`slungload.estimation.interface`);
 2. ``estimate``: the swing estimator (plug-in point);
@@ -42,7 +43,8 @@ import casadi as ca
 from slungload.control.cascade import CascadeGains, cascade_component
 from slungload.control.formation import collision_avoidance_component
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
-from slungload.control.setpoint import reference_component, smoother_component
+from slungload.control.input_shaper import shaped_reference_component
+from slungload.control.setpoint import smoother_component
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
@@ -196,8 +198,9 @@ def _sense(plant: Plant, c: dict[str, Component]):
         meas_in = {k: y[k] for k in c["meas"].inputs.names if k in y} | {
             k: b[f"noise.{k}"] for k in NOISE_LAYOUT.names}
         _, m = c["meas"].apply(ca.SX(0, 1), meas_in, ca.SX(0, 1))
-        _, ref = c["ref"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("ref")[1])
-        upd = {}
+        st, par = blocks("ref")
+        st_next, ref = c["ref"].apply(st, {"t_s": b["t_s"]}, par)
+        upd = _updates("ref", c["ref"], st_next)
         st, _ = blocks("dl_to_agent1")
         st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": ca.vertcat(m["r_2"], s["u_hat_2"])},
                                                ca.SX(0, 1))  # fmt: skip
@@ -407,7 +410,7 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     pc = payload_controller.component() if payload_controller.component else None
     d = delay_ticks
     c: dict[str, Component] = {
-        "meas": measurement_component(), "ref": reference_component(),
+        "meas": measurement_component(), "ref": shaped_reference_component(),
         "dl_to_agent1": delay_line_component("delay_to_agent1", 6, d),
         "dl_own1": delay_line_component("delay_own1", 11, d),
         "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
@@ -424,7 +427,7 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
                    ("est", est), ("dl_to_agent2", c["dl_to_agent2"]), ("pc", pc),
                    ("smoother_1", c["smoother"]), ("smoother_2", c["smoother"]),
                    ("cascade_1", c["cascade"]), ("cascade_2", c["cascade"]),
-                   ("mass", c["mass"])]  # fmt: skip
+                   ("mass", c["mass"]), ("ref", c["ref"])]  # fmt: skip
     S = Layout.of(*[f for prefix, comp in state_parts if comp is not None
                     for f in comp.state.prefixed(prefix + ".").fields],
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip

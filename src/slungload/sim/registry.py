@@ -7,7 +7,9 @@ parts by these names. Built in:
 - estimators: ``fgdf`` (the paper's filter), ``kf`` (Kalman filter with process noise),
   ``ideal`` (the true swing t_d late; simulation only);
 - payload controllers: ``pd`` (Eq. 47), ``mpc`` (:mod:`slungload.control.payload_mpc`,
-  plain Python: stepped engine), ``damper`` (a toy: Eq. 47's rate term reversed).
+  plain Python: stepped engine), ``damper`` (a toy: Eq. 47's rate term reversed),
+  ``shaper`` (:mod:`slungload.control.input_shaper`: a ZV / ZVD input shaper on the
+  reference, no feedback).
 
 Add your own with :func:`register` (a :class:`~slungload.core.plugin.Plugin` with a CasADi
 component is compiled into the tick like the built-in ones; one with only a ``python``
@@ -16,6 +18,7 @@ factory runs in the stepped engine).
 
 from __future__ import annotations
 
+from slungload.control.input_shaper import SHAPER_PLUGIN
 from slungload.control.payload_damper import DAMPER_PLUGIN
 from slungload.control.payload_mpc import MPC_PLUGIN
 from slungload.control.payload_pd import PD_PLUGIN
@@ -56,7 +59,8 @@ def lookup(kind: PluginKind, name: str) -> Plugin:
                              f"{', '.join(names(kind))}") from None
 
 
-for _p in (FGDF_PLUGIN, KALMAN_PLUGIN, IDEAL_PLUGIN, PD_PLUGIN, MPC_PLUGIN, DAMPER_PLUGIN):
+for _p in (FGDF_PLUGIN, KALMAN_PLUGIN, IDEAL_PLUGIN, PD_PLUGIN, MPC_PLUGIN, DAMPER_PLUGIN,
+           SHAPER_PLUGIN):
     register(_p)
 
 ESTIMATORS = names("estimator")

@@ -303,12 +303,22 @@ class PayloadControlSpec(Record):
         :mod:`slungload.sim.registry`: ``"pd"`` (Eq. 47), ``"mpc"`` (the model-predictive
         controller of the ``[mpc]`` section), ``"damper"`` or one you registered; the
         command line's ``--payload-controller`` overrides it.
+    shaper : the ``shaper`` controller's input shaper on the reference, ``"zv"`` (two
+        impulses over half a swing period) or ``"zvd"`` (three over one period: robust to
+        a wrong swing frequency); :mod:`slungload.control.input_shaper`.
+    shaper_frequency_rad_s : natural frequency of the swing mode it cancels, rad/s (None:
+        the closed loop's, from its linearisation at the on-board model; the command line,
+        comparisons and campaigns fill it in: :mod:`slungload.analysis.input_shaping`).
+    shaper_damping_ratio : damping ratio of that mode, 0 <= zeta < 1 (None: as above).
     """
 
     enabled: bool = False
     k_p_m_rad_s2: NonNegative = 9.0
     k_d_m_rad_s: NonNegative = 2.0
     controller: str = "pd"
+    shaper: Literal["zv", "zvd"] = "zvd"
+    shaper_frequency_rad_s: Positive | None = None
+    shaper_damping_ratio: Annotated[float, Field(ge=0.0, lt=1.0)] | None = None
 
     @model_validator(mode="after")
     def _registered(self) -> PayloadControlSpec:
@@ -349,6 +359,10 @@ class EstimationSpec(Record):
     kf_q_rad2_s4 : the ``kf`` estimator's process noise, white angular acceleration of
         this spectral density, rad^2/s^4 (1e-5: the best of a sweep on Case 2).
     kf_r_rad2 : the ``kf`` estimator's measurement variance, rad^2 (None: ``r_star_rad2``).
+    cable_length_m : the cable length L the on-board models use (the filter's model and
+        Eq. 38, u_bar, Theorem 1, the MPC's prediction and the shaper's tuning), m; None:
+        the true ``system.cable.length_m``. Set it to fly with a wrong nominal length
+        (robustness studies: the plant keeps the true one).
     """
 
     beta: Annotated[float, Field(gt=0.0, le=1.0)] = 0.998
@@ -361,6 +375,7 @@ class EstimationSpec(Record):
     estimator: str = "fgdf"
     kf_q_rad2_s4: Positive = DEFAULT_Q_RAD2_S4
     kf_r_rad2: Positive | None = None
+    cable_length_m: Positive | None = None
 
     @model_validator(mode="after")
     def _registered(self) -> EstimationSpec:
@@ -628,6 +643,17 @@ class Scenario(Record):
                         f"must not exceed duration_s = {self.duration_s:g} s",
                     )
                 )
+        nominal = est.cable_length_m
+        span = float(np.linalg.norm(self.formation.gamma_bar))
+        if nominal is not None and not span < 2.0 * nominal:
+            issues.append(
+                _issue(
+                    "estimation.cable_length_m",
+                    nominal,
+                    f"the on-board cable length must exceed |gamma_bar| / 2 = {span / 2:g} m "
+                    "(formation.gamma_bar_m)",
+                )
+            )
         problem = self.run_length_problem(self.duration_s)
         if problem is not None:
             issues.append(_issue("duration_s", self.duration_s, problem))
@@ -688,6 +714,13 @@ class Scenario(Record):
         return Scenario(**d)
 
     # --- conveniences for the runner ----------------------------------------------------
+
+    @property
+    def onboard_cable_length_m(self) -> float:
+        """The cable length the on-board models use, m: ``estimation.cable_length_m``, or
+        the true ``system.cable.length_m`` when that is not set."""
+        nominal = self.estimation.cable_length_m
+        return self.system.cable.length_m if nominal is None else float(nominal)
 
     def setpoint_ned_m(self, agent: int, t: Any) -> np.ndarray:
         """r_sp,i(t) = r_r(t) + d_bar_i, NED, m; shape t.shape + (3,)."""
