@@ -367,6 +367,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         pcs = [True]
     else:
         pcs = [scenario.payload_control.enabled]
+    if True in pcs and (choice or scenario.payload_control.controller) == "shaper":
+        from slungload.analysis.input_shaping import tune_shaper
+
+        scenario = tune_shaper(scenario)  # the shaper's swing mode, where the file has none
     options = {"estimator": args.estimator, "engine": args.engine,
                "payload_controller": None if choice == "off" else choice}
     runs = run_and_save(scenario, pcs, seed=args.seed,

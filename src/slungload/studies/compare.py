@@ -8,8 +8,13 @@ plots per scenario (seed 0): swing angle, formation error and agent 1's shaft po
 
 Controllers: ``"off"`` (no payload control) and every payload controller of the registry
 (:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
-(:class:`slungload.control.payload_mpc.PayloadMPC`, plain Python: slower), ``"damper"``
-and any you registered. All use the paper's law of where a_PC enters (Eq. 43).
+(:class:`slungload.control.payload_mpc.PayloadMPC`, plain Python: slower), ``"shaper"``
+(a ZV / ZVD input shaper on the reference, :mod:`slungload.control.input_shaper`, tuned
+from the linearised closed loop at the on-board model where the scenario does not give
+its mode: :func:`slungload.analysis.input_shaping.tune_shaper`), ``"damper"`` and any you
+registered. All use the paper's law of where a_PC enters (Eq. 43). Each row also holds
+``max_zeta_deg``, the largest |zeta| over the samples the indicators judge (up to t_m
+when the maneuver completed), deg.
 """
 
 from __future__ import annotations
@@ -23,11 +28,23 @@ from slungload.jsonout import json_text
 from slungload.params import ParameterError
 from slungload.sim.registry import names
 
-__all__ = ["CONTROLLERS", "controller_names", "Comparison", "compare", "run_with_controller"]
+__all__ = ["CONTROLLERS", "controller_names", "Comparison", "compare", "max_zeta_deg",
+           "run_with_controller"]
 
 CONTROLLERS = ("off", "pd", "mpc")
 """The default comparison: no payload control, the paper's PD and the MPC."""
 INDICATOR_KEYS = ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ", "completed")
+TABLE_KEYS = ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "max_zeta_deg", "E_prop_kJ")
+
+
+def max_zeta_deg(result) -> float:
+    """max |zeta| (deg) of a RunResult over the samples its indicators judge (up to t_m
+    when the maneuver completed, the whole record otherwise)."""
+    t = result.series["t_s"]
+    until = result.summary.get("indicators_until_s")
+    n = t.size if until is None else int(np.searchsorted(t, until, side="right"))
+    zeta = np.asarray(result.series["zeta_rad"][:n], float)
+    return float(np.degrees(np.nanmax(np.abs(zeta)))) if zeta.size else float("nan")
 
 
 def controller_names() -> tuple[str, ...]:
@@ -46,6 +63,10 @@ def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
                             estimator=estimator), None
+    if controller == "shaper":
+        from slungload.analysis.input_shaping import tune_shaper
+
+        scenario = tune_shaper(scenario)
     result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
                           payload_controller=controller, estimator=estimator)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
@@ -65,11 +86,11 @@ class Comparison:
 
     def markdown(self) -> str:
         head = ("| scenario | controller | runs | completed | t_m (s) | I_zeta (deg s) | "
-                "zeta_av (deg) | E_prop (kJ) |")  # fmt: skip
-        lines = [head, "|---|---|---|---|---|---|---|---|"]
+                "zeta_av (deg) | max zeta (deg) | E_prop (kJ) |")  # fmt: skip
+        lines = [head, "|---|---|---|---|---|---|---|---|---|"]
         for r in self.table:
             cells = []
-            for key in ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ"):
+            for key in TABLE_KEYS:
                 mean, sd = r[key]["mean"], r[key]["std"]
                 cells.append("-" if mean is None else f"{mean:.4g} +- {sd:.2g}")
             lines.append(f"| {r['scenario']} | {r['controller']} | {r['runs']} | "
@@ -83,13 +104,14 @@ class Comparison:
 
 def _aggregate(rows: list[dict]) -> list[dict]:
     table = []
+    order = {c: i for i, c in enumerate(dict.fromkeys(r["controller"] for r in rows))}
     keys = sorted({(r["scenario"], r["controller"]) for r in rows},
-                  key=lambda k: (k[0], CONTROLLERS.index(k[1])))  # fmt: skip
+                  key=lambda k: (k[0], order[k[1]]))  # fmt: skip
     for scenario, controller in keys:
         sel = [r for r in rows if r["scenario"] == scenario and r["controller"] == controller]
         entry = {"scenario": scenario, "controller": controller, "runs": len(sel),
                  "completed": sum(bool(r["completed"]) for r in sel)}  # fmt: skip
-        for key in ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ"):
+        for key in TABLE_KEYS:
             vals = np.array([r[key] for r in sel if r[key] is not None], float)
             entry[key] = ({"mean": float(vals.mean()), "std": float(vals.std(ddof=0)),
                            "min": float(vals.min()), "max": float(vals.max())}
@@ -149,7 +171,8 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                                                     estimator=estimator)  # fmt: skip
                 ind = result.indicators.to_dict()
                 rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
-                             **{k: ind[k] for k in INDICATOR_KEYS}})  # fmt: skip
+                             **{k: ind[k] for k in INDICATOR_KEYS},
+                             "max_zeta_deg": max_zeta_deg(result)})  # fmt: skip
                 if stats is not None:
                     solve_ms += list(np.asarray(stats.solve_s) * 1e3)
                 if seed == 0:

@@ -12,7 +12,7 @@ __all__ = ["ID_COLUMNS", "INDICATOR_COLUMNS", "METRICS", "RESERVED", "RESULT_COL
 
 METRICS = ("t_m_s", "t_m_window_start_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ",
            "zeta_rms_error_deg", "R_measured_rad2", "peak_tension_n", "zeta_max_deg",
-           "mass_estimate_kg", "mass_error_kg", "mass_error_pct")  # fmt: skip
+           "tilt_max_deg", "mass_estimate_kg", "mass_error_kg", "mass_error_pct")  # fmt: skip
 """The numeric result columns summarised and plotted."""
 
 INDICATOR_COLUMNS = ("t_m_s", "t_m_window_start_s", "t_m_window_end_s", "I_zeta_deg_s",
@@ -23,7 +23,8 @@ INDICATOR_COLUMNS = ("t_m_s", "t_m_window_start_s", "t_m_window_end_s", "I_zeta_
 ID_COLUMNS = ("run_id", "index", "point", "replicate", "controller", "seed", "status", "error")
 """What identifies a run and how it ended (``status``: ok, failed or lost)."""
 
-RESULT_COLUMNS = (*INDICATOR_COLUMNS, "completed", "zeta_max_deg", "mass_estimate_kg",
+RESULT_COLUMNS = (*INDICATOR_COLUMNS, "completed", "zeta_max_deg", "tilt_max_deg",
+                  "mass_estimate_kg",
                   "mass_error_kg", "mass_error_pct", "payload_mass_kg",
                   "feedforward_payload_kg", "wind_speed_m_s", "wall_s")  # fmt: skip
 """The result columns, after the parameter columns."""

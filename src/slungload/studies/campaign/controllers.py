@@ -2,8 +2,10 @@
 
 A campaign's ``controllers`` are names: the campaign's own (:data:`CONTROLLERS`: ``off``,
 ``feedforward``, ``scenario`` and any a user registers with :func:`register_controller`)
-or a payload controller of :mod:`slungload.sim.registry` (``pd``, ``mpc``, ``damper``,
-...), which :func:`controller` turns into a :class:`Controller` by its name.
+or a payload controller of :mod:`slungload.sim.registry` (``pd``, ``mpc``, ``shaper``,
+``damper``, ...), which :func:`controller` turns into a :class:`Controller` by its name
+(a ``shaper`` run whose scenario gives no swing mode is tuned on the worker:
+:func:`slungload.analysis.input_shaping.tune_shaper`).
 """
 
 from __future__ import annotations

@@ -78,6 +78,23 @@ def _float(value: Any) -> float:
     return math.nan if value is None else float(value)
 
 
+def _runs_shaper(scenario: Scenario, kwargs: dict[str, Any]) -> bool:
+    """Whether these run_scenario keywords run the ``shaper`` payload controller."""
+    on = kwargs.get("payload_control")
+    on = scenario.payload_control.enabled if on is None else on
+    return bool(on) and (kwargs.get("payload_controller")
+                         or scenario.payload_control.controller) == "shaper"  # fmt: skip
+
+
+def _tilt_max_deg(series: dict, n: int) -> float:
+    """The largest tilt of either vehicle (angle of its body z axis from the vertical,
+    from the true ZYX attitude) over the first ``n`` samples, deg."""
+    tilts = [np.arccos(np.clip(np.cos(series[k][:n, 0]) * np.cos(series[k][:n, 1]), -1, 1))
+             for k in ("eta_1_rad", "eta_2_rad")]  # fmt: skip
+    both = np.concatenate(tilts)
+    return float(np.degrees(np.nanmax(both))) if both.size else math.nan
+
+
 def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
     """Run one planned run (on a worker); returns its table row. Never raises for the
     run's own errors: those are the row's ``status = "failed"`` and ``error``. The run
@@ -96,6 +113,10 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         _remember_system(scenario)
         kwargs = task.controller.run_kwargs(scenario) | dict(task.run_options)
         kwargs.setdefault("stop_at_final", True)  # the same row, sooner
+        if _runs_shaper(scenario, kwargs):  # its swing mode from the on-board model
+            from slungload.analysis.input_shaping import tune_shaper
+
+            scenario = tune_shaper(scenario, kwargs.get("gains"))
         result = run_scenario(scenario, seed=task.seed, **kwargs)
         ind = result.indicators.to_dict()
         for k in INDICATOR_COLUMNS:
@@ -107,6 +128,7 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         n = t.size if until is None else int(np.searchsorted(t, until, side="right"))
         zeta = np.asarray(result.series["zeta_rad"][:n], float)
         row["zeta_max_deg"] = float(np.degrees(np.nanmax(np.abs(zeta)))) if zeta.size else math.nan
+        row["tilt_max_deg"] = _tilt_max_deg(result.series, n)
         true_mass = scenario.system.payload.mass_kg
         m = result.mass_estimate_kg
         row["mass_estimate_kg"] = _float(m)

@@ -40,6 +40,7 @@ LABELS = {
     "R_measured_rad2": "R measured [rad^2]",
     "peak_tension_n": "peak tension [N]",
     "zeta_max_deg": "max |zeta| [deg]",
+    "tilt_max_deg": "max vehicle tilt [deg]",
     "mass_estimate_kg": "mass estimate [kg]",
     "mass_error_kg": "mass estimate error [kg]",
     "mass_error_pct": "mass estimate error [%]",

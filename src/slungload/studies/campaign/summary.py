@@ -43,7 +43,7 @@ def _group_stats(rows) -> dict:
 
 
 _COMPARED = ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ", "peak_tension_n",
-             "zeta_max_deg", "zeta_rms_error_deg")  # fmt: skip
+             "zeta_max_deg", "tilt_max_deg", "zeta_rms_error_deg")  # fmt: skip
 
 
 def summarize(table, spec: CampaignSpec) -> tuple[dict, Any]:
