@@ -183,3 +183,46 @@ def test_onboard_cable_length_is_the_nominal_one():
 
     assert onboard_system(sc).cable.length_m == 15.0
     assert onboard_system(sc).payload.mass_kg == 99.76
+
+
+def test_compare_runs_the_shaper_and_reports_max_zeta():
+    from slungload.studies.compare import compare
+
+    c = compare(["case2"], ("off", "shaper"), duration_s=40.0)
+    rows = {r["controller"]: r for r in c.rows}
+    assert set(rows) == {"off", "shaper"}
+    for r in rows.values():
+        assert r["max_zeta_deg"] > 0.0
+    assert rows["shaper"]["max_zeta_deg"] < 0.5 * rows["off"]["max_zeta_deg"]
+    assert rows["shaper"]["completed"] and not rows["off"]["completed"]  # off: t_m ~ 80 s
+    table = {t["controller"]: t for t in c.table}
+    assert table["shaper"]["max_zeta_deg"]["mean"] == rows["shaper"]["max_zeta_deg"]
+    assert "max zeta (deg)" in c.markdown()
+
+
+def test_campaign_tunes_the_shaper_on_the_worker(tmp_path):
+    """The controller axis' ``shaper`` runs with its mode tuned from the nominal model;
+    the table has the tilt column."""
+    from slungload.studies.campaign import run_campaign
+
+    spec = {"campaign": {"name": "t", "scenario": "case2", "seeds": [0],
+                         "controllers": ["shaper"], "run": {"duration_s": 30.0},
+                         "grid": {"estimation.cable_length_m": [15.0],
+                                  "system.cable.length_m": [13.0, 17.0]}}}  # fmt: skip
+    r = run_campaign(spec, scheduler="inline", out=tmp_path, progress=False, plots=False)
+    t = r.table
+    assert r.runs == 2 and (t["status"] == "ok").all() and t["completed"].all()
+    assert (t["zeta_max_deg"] < 2.5).all()
+    assert ((t["tilt_max_deg"] > 5.0) & (t["tilt_max_deg"] < 30.0)).all()
+
+
+def test_shaper_runs_the_same_in_both_engines():
+    from slungload.analysis.input_shaping import tune_shaper
+    from slungload.sim.runner import run_scenario
+
+    sc = tune_shaper(load_scenario("case3"))
+    a = run_scenario(sc, True, payload_controller="shaper", engine="compiled", duration_s=25.0)
+    b = run_scenario(sc, True, payload_controller="shaper", engine="stepped", duration_s=25.0)
+    for key in ("zeta_rad", "r_ref_ned_m", "r1_ned_m", "e_rs"):
+        x, y = a.series[key], b.series[key]
+        assert np.max(np.abs(x - y)) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))), key
