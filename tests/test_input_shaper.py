@@ -159,11 +159,10 @@ def test_shaper_run_damps_case2_and_needs_its_mode():
 
 def test_onboard_cable_length_is_the_nominal_one():
     from slungload.model.plant import plant_parameters
-    from slungload.sim.context import onboard_linearization
+    from slungload.sim.context import onboard_linearization, prepare_run
     from slungload.sim.engine import flight_parameters, get_build
     from slungload.sim.registry import lookup
     from slungload.sim.runner import CascadeGains
-    from slungload.sim.context import prepare_run
 
     sc = load_scenario("case2").updated({"system.cable.length_m": 18.0,
                                          "estimation.cable_length_m": 15.0})

@@ -5,10 +5,11 @@ of the flight software's state S, a signal bus B and the parameters P (all named
 :class:`~slungload.core.layout.Layout` s):
 
 1. ``sense``: the plant's outputs, both agents' measurements (Sec. 4.3 noise), the
-   reference r_r(t) (shaped by the payload controller's impulses where it has any:
-   :mod:`slungload.control.input_shaper`; otherwise as it is), what the agents exchange over the t_d delay lines (Fig. 3: agent 2's
-   position and reconstructed force to agent 1; agent 1's own data delayed to match) and
-   Eq. 38's zeta_m: the estimator's inputs (:mod:`slungload.estimation.interface`);
+   reference r_r(t) (shaped where the payload controller shapes it:
+   :mod:`slungload.control.input_shaper`), what the agents exchange over the t_d delay
+   lines (Fig. 3: agent 2's position and reconstructed force to agent 1; agent 1's own
+   data delayed to match) and Eq. 38's zeta_m: the estimator's inputs
+   (:mod:`slungload.estimation.interface`);
 2. ``estimate``: the swing estimator (plug-in point);
 3. ``exchange``: the estimate and agent 1's position to agent 2 (t_d late), and the set
    points without payload control: the payload controller's inputs
@@ -42,8 +43,8 @@ import casadi as ca
 
 from slungload.control.cascade import CascadeGains, cascade_component
 from slungload.control.formation import collision_avoidance_component
-from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.input_shaper import shaped_reference_component
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.setpoint import smoother_component
 from slungload.core.component import Component
 from slungload.core.layout import Layout
