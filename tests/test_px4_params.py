@@ -85,10 +85,19 @@ def test_qgc_parameter_file(tmp_path):
     bad.write_text("1\t1\tMPC_XY_P\tabc\t9\n")
     with pytest.raises(ParameterError, match="not a number"):
         read_parameter_file(bad)
-    unknown = tmp_path / "unknown.params"
-    unknown.write_text("1\t1\tEKF2_AID_MASK\t1\t6\n")
-    with pytest.raises(ParameterError, match="EKF2_AID_MASK"):
-        flight_settings("slungload", extra=read_parameter_file(unknown))
+    # a vehicle's full dump: groups the flight software does not model are listed, not
+    # errors; in the modelled groups (MPC_*, MC_*) a name it does not know is a typo
+    dump = tmp_path / "dump.params"
+    dump.write_text("1\t1\tEKF2_AID_MASK\t1\t6\n1\t1\tBAT1_N_CELLS\t12\t6\n"
+                    "1\t1\tMPC_XY_P\t0.8\t9\n")
+    s = flight_settings("slungload", extra=read_parameter_file(dump))
+    assert set(s.ignored) == {"EKF2_AID_MASK", "BAT1_N_CELLS"} and s.gains.pos_xy_p == 0.8
+    with pytest.raises(ParameterError, match="EKF2_AID_MASK"):  # not in a scenario's table
+        flight_settings("slungload", {"EKF2_AID_MASK": 1.0})
+    typo = tmp_path / "typo.params"
+    typo.write_text("1\t1\tMPC_XY_PP\t1\t9\n")
+    with pytest.raises(ParameterError, match="MPC_XY_PP"):
+        flight_settings("slungload", extra=read_parameter_file(typo))
 
 
 def test_scenario_px4_table_is_checked_and_round_trips():

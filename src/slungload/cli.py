@@ -461,6 +461,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _name_list(names: list[str], shown: int = 8) -> str:
+    more = len(names) - shown
+    return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
+
+
 def _px4_options(args: argparse.Namespace, scenario) -> dict:
     """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
     checked now (before anything runs or is written); PX4 names given but not modelled
@@ -469,9 +474,12 @@ def _px4_options(args: argparse.Namespace, scenario) -> dict:
 
     extra = None if args.px4_params is None else read_parameter_file(args.px4_params)
     settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
-    if settings.ignored:
+    by_reason: dict[str, list[str]] = {}
+    for name, reason in sorted(settings.ignored.items()):
+        by_reason.setdefault(reason, []).append(name)
+    if by_reason:
         _report("note: PX4 parameters not modelled, not applied: " + "; ".join(
-            f"{k} ({v})" for k, v in sorted(settings.ignored.items())))
+            f"{_name_list(names)} ({reason})" for reason, names in by_reason.items()))
     return {"profile": args.profile, "px4_params": extra}
 
 

@@ -38,7 +38,7 @@ from slungload.params import ParameterError
 
 __all__ = ["SUPPORTED", "UNSUPPORTED", "GENERATORS", "DEFAULT_PROFILE", "Px4Profile",
            "FlightSettings", "list_profiles", "load_profile", "read_parameter_file",
-           "check_parameters", "flight_settings"]
+           "check_parameters", "flight_settings", "MODELLED_GROUPS"]
 
 GENERATORS = ("smoother", "px4")
 DEFAULT_PROFILE = "slungload"
@@ -134,6 +134,12 @@ UNSUPPORTED: dict[str, str] = {
 }
 """PX4 names known but not modelled, with the reason: reported, not applied."""
 
+MODELLED_GROUPS = ("MPC", "MC")
+"""PX4 parameter groups (the name's text before its first ``_``) the flight software
+models: in a parameter file, names of any other group (``BAT_*``, ``SENS_*``, ...; a
+vehicle's full dump holds hundreds) are listed as not modelled; names of these groups
+that are neither supported nor known are errors (a typo must not pass silently)."""
+
 
 @dataclass(frozen=True)
 class Px4Profile:
@@ -160,15 +166,22 @@ class FlightSettings:
     ignored: dict[str, str] = field(default_factory=dict)
 
 
-def check_parameters(params: Mapping[str, object], source: str) -> tuple[dict[str, float],
-                                                                         dict[str, str]]:
+def check_parameters(params: Mapping[str, object], source: str, *,
+                     other_groups_ignored: bool = False) -> tuple[dict[str, float],
+                                                                  dict[str, str]]:  # fmt: skip
     """Split ``params`` into (supported values, unsupported name -> reason); raise
     :class:`ParameterError` for an unknown name, a non-number or a value out of range,
-    naming ``source`` and the parameter."""
+    naming ``source`` and the parameter. With ``other_groups_ignored`` (a parameter file),
+    names outside :data:`MODELLED_GROUPS` are unsupported, not unknown."""
     values, ignored, issues = {}, {}, []
     for name, raw in params.items():
         if name in UNSUPPORTED:
             ignored[name] = UNSUPPORTED[name]
+            continue
+        group = name.split("_", 1)[0]
+        if other_groups_ignored and name not in SUPPORTED and group not in MODELLED_GROUPS:
+            ignored[name] = (f"parameter groups other than {', '.join(MODELLED_GROUPS)} are not "
+                             "modelled")
             continue
         spec = SUPPORTED.get(name)
         if spec is None:
@@ -267,7 +280,8 @@ def flight_settings(profile: str | Path | Px4Profile | None = None,
                     extra_source: str = "--px4-params") -> FlightSettings:  # fmt: skip
     """The settings of a run: ``profile`` (default :data:`DEFAULT_PROFILE`), overridden by
     the scenario's ``[px4]`` table and ``setpoint_generator``, then by ``extra`` (a
-    parameter file's values). Unknown names and values out of range raise
+    parameter file's values; names of groups not modelled are listed in ``ignored``).
+    Unknown names and values out of range raise
     :class:`ParameterError`; MC_ROLLRATE_MAX and MC_PITCHRATE_MAX must agree."""
     prof = profile if isinstance(profile, Px4Profile) else load_profile(profile or
                                                                          DEFAULT_PROFILE)
@@ -276,7 +290,8 @@ def flight_settings(profile: str | Path | Px4Profile | None = None,
     for source, params in ((f"profile {prof.name!r}.px4", prof.params),
                            ("scenario.px4", scenario_px4 or {}),
                            (extra_source, extra or {})):  # fmt: skip
-        values, skipped = check_parameters(params, source)
+        values, skipped = check_parameters(params, source,
+                                           other_groups_ignored=source == extra_source)
         merged |= values
         ignored |= skipped
     roll, pitch = merged.get("MC_ROLLRATE_MAX"), merged.get("MC_PITCHRATE_MAX")
