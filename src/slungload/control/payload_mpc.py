@@ -82,7 +82,6 @@ from pydantic import Field
 
 from slungload.control.cascade import CascadeGains
 from slungload.control.payload_pd import PD_PLUGIN, payload_pd
-from slungload.core.plugin import Plugin
 from slungload.model.environment import wgs84_gravity_m_s2
 from slungload.model.linear import LinearModel, discretize, linearize
 from slungload.params import (
@@ -104,7 +103,6 @@ __all__ = [
     "linear_model_for",
     "make_mpc",
     "make_payload_controller",
-    "MPC_PLUGIN",
     "PAYLOAD_CONTROLLERS",
 ]
 
@@ -123,8 +121,29 @@ class MPCSpec(Record):
 
     Attributes
     ----------
-    horizon_steps : N, ticks of 10 ms (default 15: 0.15 s; the terminal Riccati cost
-        carries the rest of the infinite horizon).
+    mode : ``"regulate"`` (default: damp the swing about the flight software's set
+        points), ``"transport"`` (plan the reference point's transfer: the set points
+        themselves, with the ``feedforward`` PC law) — both the long-horizon
+        :class:`~slungload.control.swing_mpc.SwingMPC` — or ``"lq"`` (this module's
+        short-horizon :class:`PayloadMPC`, ``paper`` law).
+    zeta_max_deg : swing limit |zeta| <= zeta_max of the long-horizon MPC, deg (soft,
+        exact L1 penalty ``zeta_slack_weight`` per rad and point).
+    horizon_s : its horizon, s (default 10 s, beyond one closed-loop swing period).
+    n_blocks : its input blocks (move blocking) over the horizon.
+    solve_every_ticks : it solves every this many ticks (the first block's length), which
+        must exceed the link delay.
+    point_every_s : spacing of its cost and swing-constraint points, s.
+    hard_every_s : spacing of its tilt and set-point speed constraints, s.
+    zeta_slack_weight : the swing limit's penalty per deg of excess and point (cost units:
+        a state at its Bryson scale costs 1 per tick).
+    transport_accel_m_s2 : in transport, the acceleration of the target path that closes
+        the set point's offset from the reference (the QP's target; the set points' own
+        acceleration is bounded by ``a_max_m_s2``), m/s^2.
+    swing_max_iter : OSQP iteration budget per solve of the long-horizon MPC: at the limit
+        its iterate is used (counted as inexact); its ADMM step starts at 0.1 and adapts
+        (the lq mode's ``rho``, ``adaptive_rho``, ``max_iter`` are its own).
+    horizon_steps : N of ``"lq"``, ticks of 10 ms (default 15: 0.15 s; the terminal
+        Riccati cost carries the rest of the infinite horizon).
     model : ``"cascade"`` (point mass + outer loops + thrust lag, default) or
         ``"pointmass"`` (u = u_bar + m a_PC, no cascade), see the module doc.
     zeta_scale_deg, zeta_dot_scale_deg_s : swing angle and rate scales.
@@ -150,6 +169,16 @@ class MPCSpec(Record):
         on Case 2 it needs 20 iterations a tick at the median, and no refactorisation).
     """
 
+    mode: Literal["regulate", "transport", "lq"] = "regulate"
+    zeta_max_deg: Annotated[float, Field(gt=0.0, le=45.0)] = 3.0
+    horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
+    n_blocks: Annotated[int, Field(ge=2, le=40)] = 8
+    solve_every_ticks: Annotated[int, Field(ge=1, le=100)] = 10
+    point_every_s: Annotated[float, Field(ge=0.05, le=2.0)] = 0.5
+    hard_every_s: Annotated[float, Field(ge=0.05, le=5.0)] = 1.0
+    zeta_slack_weight: Positive = 1.0e5
+    swing_max_iter: Annotated[int, Field(ge=1)] = 100
+    transport_accel_m_s2: Positive = 0.5
     horizon_steps: Annotated[int, Field(ge=1, le=500)] = 15
     model: Literal["cascade", "pointmass"] = "cascade"
     zeta_scale_deg: Positive = 1.0
@@ -689,11 +718,3 @@ def make_payload_controller(name: str, scenario, **kwargs):
         return make_mpc(scenario, **kwargs)
     raise ParameterError(f"payload controller = {name!r}: must be one of "
                          f"{', '.join(PAYLOAD_CONTROLLERS)}")
-
-
-def _mpc_for_run(context) -> PayloadMPC:
-    return make_mpc(context.scenario, gains=context.gains)
-
-
-MPC_PLUGIN = Plugin("mpc", "payload_controller", "linear MPC on OSQP (plain Python)",
-                    python=_mpc_for_run)

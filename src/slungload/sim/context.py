@@ -10,6 +10,7 @@ estimator uses), and the simulation's start (trim, initial state, noise, wind).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 
@@ -43,7 +44,9 @@ class RunContext:
     m/s^2; noise : the run's sensor noise; winds : (n_ticks, 3) NED m/s;
     m_ff : payload mass fed forward, kg; u_ff : u_bar(m_ff) (6, NED N); linear : the
     on-board point-mass linearisation (None when the payload mass is not known on board:
-    then no swing estimator runs).
+    then no swing estimator runs); closed_loop_model : provider of the linearised
+    closed-loop tick for model-predictive plug-ins, ``fn(scenario, gains, pc_law)`` (the
+    runner sets :func:`slungload.sim.mpc_prediction.prediction_for`), or None.
     """
 
     scenario: Scenario
@@ -64,6 +67,7 @@ class RunContext:
     m_ff: float
     u_ff: np.ndarray
     linear: LinearModel | None
+    closed_loop_model: Callable | None = None
 
     @property
     def has_estimator(self) -> bool:

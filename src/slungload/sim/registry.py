@@ -17,8 +17,8 @@ factory runs in the stepped engine).
 from __future__ import annotations
 
 from slungload.control.payload_damper import DAMPER_PLUGIN
-from slungload.control.payload_mpc import MPC_PLUGIN
 from slungload.control.payload_pd import PD_PLUGIN
+from slungload.control.swing_mpc import MPC_PLUGIN
 from slungload.core.plugin import Plugin, PluginKind
 from slungload.estimation.fgdf import FGDF_PLUGIN
 from slungload.estimation.ideal import IDEAL_PLUGIN

@@ -39,6 +39,7 @@ from slungload.sim.indicators import (
     measurement_noise_variance,
     rms_error_deg,
 )
+from slungload.sim.mpc_prediction import prediction_for
 from slungload.sim.scenario import Scenario
 
 __all__ = ["RunResult", "run_scenario", "finish_run", "final_indicators_watch",
@@ -297,7 +298,7 @@ def run_scenario(
     if est_obj is None and est_plugin.component is None and ctx.has_estimator:
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
-        pc_obj = pc_plugin.python(ctx)
+        pc_obj = pc_plugin.python(replace(ctx, closed_loop_model=prediction_for))
     watch = None
     if stop_at_final and scenario.estimation.payload_mass_kg is not None:
         watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))

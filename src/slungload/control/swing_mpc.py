@@ -1,0 +1,646 @@
+"""A payload MPC whose horizon covers the swing: condensed, move-blocked QP on OSQP.
+
+What it plans. Every ``solve_every_ticks`` ticks (default 10: 10 Hz) the MPC plans the
+two agents' horizontal payload-control accelerations u = [a_1x, a_1y, a_2x, a_2y] (NED
+m/s^2) over ``horizon_s`` (default 10 s, beyond one closed-loop swing period of about
+8.5 s), piecewise constant over ``n_blocks`` blocks (move blocking: the first block is
+the solve period, the others grow linearly to fill the horizon). The prediction model
+(:class:`PredictionModel`, built by :mod:`slungload.sim.mpc_prediction` from the
+Jacobian of the flight software's own tick) is the whole linearised closed loop, so the
+MPC knows what the cascades, delays and set-point generators do with what it sends.
+
+Two modes (``MPCSpec.mode``):
+
+- ``"transport"``: the MPC plans the reference point's transfer itself. It needs the
+  ``feedforward`` PC law (a_PC enters each agent's set-point generator): u is the set
+  point's acceleration, and each tick the agent sends the a_PC that makes its generator's
+  set point land exactly on the planned one (a_PC = (r_plan - r_sp) / dt^2, r_sp being
+  where the generator would go this tick without payload control), which cancels the
+  generator's own pull towards the reference. The target is the scenario's reference
+  trajectory r_r(t) over the horizon (known in advance); the set-point speed is bounded
+  by the generator's speed limit.
+- ``"regulate"``: the set points are the flight software's; the MPC damps the swing
+  about them (either law). The target is the set-point generator's path extrapolated at
+  its present velocity.
+
+QP (condensed: the states are eliminated, variables are the 4 n_blocks block values and
+one slack per swing point). Cost, on points every ``point_every_s`` over the horizon
+(Bryson scales, per tick): zeta, zeta_dot; each vehicle's horizontal offset from the
+target plus its formation offset; the formation error (r1 - r2) - gamma_bar; the vehicles'
+and set points' velocity error; the set points' offset (transport); the inputs. The swing
+constraint |zeta| <= zeta_max is soft with an exact L1 penalty (``zeta_slack_weight`` per
+rad and point, far above the cost's gradient, so the slack is zero whenever the
+constraint can be met); the vehicles' tilt (the thrust axis's horizontal components,
+|.| <= sin(tilt_max)) and the input box |u| <= a_max are hard, and in transport the set
+points' speed per axis is held below the generator's limit. OSQP is set up once; each
+solve updates q, l and u only and warm-starts from the last solution.
+
+State. The deviation of the whole loop state from the model's fixed point is estimated by
+a steady-state Kalman filter run at the solve rate on the model's N-tick map, measuring
+agent 1's position, agent 2's as received (t_d late), the swing estimate and both
+generators' states (known exactly: the MPC reads r_sp and knows what it added). The
+horizontal position is carried in absolute coordinates (the windless linearisation does
+not depend on it).
+
+Agent 2's share travels on the t_d link: agent 2 applies at tick k the block planned at
+the last solve at or before k - d, and each plan holds agent 2's first d ticks at what was
+already sent. A failed solve (OSQP status other than ``solved``) keeps the previous plan's
+next block, counted and logged (logger ``slungload.control.swing_mpc``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse as sp
+
+from slungload.control.payload_mpc import MPCSpec, MPCStats, make_mpc
+from slungload.core.plugin import Plugin
+from slungload.params import ParameterError
+
+__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "MPC_PLUGIN"]
+
+LOGGER = logging.getLogger(__name__)
+_SOLVED = "solved"
+_STRUCTURES: dict = {}
+"""(id(model), spec, speed limit, noise) -> the model, the QP's and observer's matrices:
+runs of one model share them (building them takes about a second)."""
+_USABLE = (_SOLVED, "solved inaccurate", "maximum iterations reached")
+"""OSQP statuses whose iterate is used: a fixed iteration budget per solve (the box is
+clipped; the swing and tilt rows may then hold only to the iterate's accuracy)."""
+
+
+@dataclass(frozen=True)
+class PredictionModel:
+    """The linearised closed-loop tick x+ = A x + B u (deviations from the fixed point).
+
+    Attributes
+    ----------
+    A, B : (n, n), (n, 4); u = [a_pc_1x, a_pc_1y, a_pc_2x, a_pc_2y], NED m/s^2
+    rows : output name -> (k, n) rows: ``zeta`` ([zeta rad, zeta_dot rad/s]), ``r1``,
+        ``r2`` (NED m), ``v1``, ``v2`` (NED m/s), ``tilt1``, ``tilt2`` (the thrust axis's
+        north and east components), ``sp1_r``, ``sp2_r``, ``sp1_v``, ``sp2_v`` (each
+        agent's set-point generator state, NED m, m/s, without the formation offset)
+    values : the same outputs at the fixed point
+    dt_s : tick, s; delay_ticks : the link delay t_d / dt
+    law : ``"paper"`` or ``"feedforward"``
+    origin_ned_m : the hover point of the linearisation (NED m; horizontal 0)
+    offsets_ned_m : agent -> d_bar_i (NED m)
+    gamma_bar_m : r1 - r2 desired (NED m)
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    rows: dict
+    values: dict
+    dt_s: float
+    delay_ticks: int
+    law: str
+    origin_ned_m: np.ndarray
+    offsets_ned_m: dict
+    gamma_bar_m: np.ndarray
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+
+def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Distance d(tau) >= 0 and its rate of the fastest closing of a gap d0 (m) starting at
+    rate0 <= 0 (m/s) with |d''| <= acc (m/s^2), |d'| <= v_max (m/s), at rest at 0."""
+    v0 = min(-rate0, v_max)  # closing speed, >= 0
+    # peak speed: accelerate from v0 to vp, decelerate to 0 within d0
+    vp = min(v_max, math.sqrt(max(acc * d0 + 0.5 * v0 * v0, 0.0)))
+    if v0 * v0 / (2 * acc) >= d0:  # already braking: decelerate at once
+        vp, t1 = v0, 0.0
+    else:
+        t1 = (vp - v0) / acc
+    d1 = (v0 + vp) / 2 * t1
+    t3 = vp / acc
+    d3 = vp * t3 / 2
+    t2 = max(d0 - d1 - d3, 0.0) / vp if vp > 0 else 0.0
+    dist = np.empty_like(tau, dtype=float)
+    speed = np.empty_like(tau, dtype=float)
+    ph1 = tau < t1
+    ph2 = (tau >= t1) & (tau < t1 + t2)
+    ph3 = (tau >= t1 + t2) & (tau < t1 + t2 + t3)
+    done = tau >= t1 + t2 + t3
+    t = tau[ph1]
+    speed[ph1] = v0 + acc * t
+    dist[ph1] = v0 * t + 0.5 * acc * t * t
+    t = tau[ph2] - t1
+    speed[ph2] = vp
+    dist[ph2] = d1 + vp * t
+    t = tau[ph3] - t1 - t2
+    speed[ph3] = vp - acc * t
+    dist[ph3] = d1 + vp * t2 + vp * t - 0.5 * acc * t * t
+    speed[done] = 0.0
+    dist[done] = d0
+    return np.maximum(d0 - dist, 0.0), -speed
+
+
+def block_lengths(horizon_ticks: int, n_blocks: int, first: int) -> list[int]:
+    """Move-blocking lengths in ticks: ``first``, then n_blocks - 1 blocks growing
+    linearly (1, 2, 3, ... parts) to fill ``horizon_ticks``."""
+    rest = horizon_ticks - first
+    if n_blocks < 2 or rest < n_blocks - 1:
+        raise ParameterError(f"horizon of {horizon_ticks} ticks cannot hold {n_blocks} blocks "
+                             f"after a first one of {first}")  # fmt: skip
+    w = np.arange(1, n_blocks, dtype=float)
+    cuts = np.round(np.cumsum(w) / w.sum() * rest).astype(int)
+    lengths = np.diff(np.concatenate([[0], cuts]))
+    lengths = np.maximum(lengths, 1)
+    lengths[-1] += rest - lengths.sum()
+    return [int(first)] + [int(v) for v in lengths]
+
+
+class SwingMPC:
+    """The long-horizon payload MPC (module docstring), a plain-Python payload controller
+    (:class:`~slungload.control.interface.PayloadController`).
+
+    Parameters
+    ----------
+    model : :class:`PredictionModel`
+    spec : :class:`~slungload.control.payload_mpc.MPCSpec` (``mode`` ``"transport"`` or
+        ``"regulate"``)
+    scenario : the run's scenario (reference trajectory, initial set point, sensor noise)
+    smoother : the set-point generator's settings (speed limit in transport), or None
+    """
+
+    def __init__(self, model: PredictionModel, spec: MPCSpec, *, scenario,
+                 smoother=None) -> None:  # fmt: skip
+        if spec.mode not in ("transport", "regulate"):
+            raise ParameterError(f"mpc.mode = {spec.mode!r}: SwingMPC runs 'transport' or "
+                                 "'regulate'")  # fmt: skip
+        if spec.mode == "transport" and model.law != "feedforward":
+            raise ParameterError("mpc.mode = 'transport' plans the set points through the "
+                                 "set-point generators: run it with pc_law 'feedforward' "
+                                 f"(the run has {model.law!r})")  # fmt: skip
+        self.model, self.spec, self.scenario = model, spec, scenario
+        self.dt_s, self.delay_ticks = model.dt_s, model.delay_ticks
+        self._ff = model.law == "feedforward"
+        self.every = int(spec.solve_every_ticks)
+        self.horizon_ticks = int(round(spec.horizon_s / self.dt_s))
+        if self.every <= self.delay_ticks:
+            raise ParameterError(f"mpc.solve_every_ticks = {self.every}: must exceed the link "
+                                 f"delay of {self.delay_ticks} ticks")  # fmt: skip
+        self.blocks = block_lengths(self.horizon_ticks, spec.n_blocks, self.every)
+        self.starts = np.concatenate([[0], np.cumsum(self.blocks)[:-1]]).astype(int)
+        step = max(1, int(round(spec.point_every_s / self.dt_s)))
+        self.points = np.arange(step, self.horizon_ticks + 1, step)
+        speed = math.inf
+        if spec.mode == "transport" and smoother is not None:
+            speed = float(smoother.speed_xy_max_m_s)
+        self.speed_limit_m_s = speed * (1.0 - 1e-6)  # at the limit, never into its clip
+        self._offsets = {i: np.asarray(model.offsets_ned_m[i], float) for i in (1, 2)}
+        sens = scenario.sensors
+        self._sigma_pos = max(sens.sigma_pos_xy_m if sens.enabled else 1e-3, 1e-3)
+        key = (id(model), spec.model_dump_json(), self.speed_limit_m_s, self._sigma_pos)
+        hit = _STRUCTURES.get(key)
+        if hit is not None and hit[0] is model:
+            self.__dict__.update(hit[1])
+        else:
+            before = set(self.__dict__)
+            self._responses()
+            self._build_qp()
+            self._observer()
+            if len(_STRUCTURES) >= 8:
+                _STRUCTURES.clear()
+            _STRUCTURES[key] = (model, {k: v for k, v in self.__dict__.items()
+                                        if k not in before})  # fmt: skip
+        self.reset()
+
+    # ---- construction
+    def _outputs(self, names) -> np.ndarray:
+        return np.vstack([self.model.rows[n] for n in names])
+
+    def _responses(self) -> None:
+        """Step responses of every output to each input channel, and the free responses
+        C A^t at the points."""
+        a, b = self.model.A, self.model.B
+        names = ["zeta", "r1", "r2", "v1", "v2", "tilt1", "tilt2", "sp1_r", "sp2_r", "sp1_v",
+                 "sp2_v"]  # fmt: skip
+        self._names = names
+        c = self._outputs(names)
+        sizes = [self.model.rows[n].shape[0] for n in names]
+        self._out_slices = {}
+        o = 0
+        for n, k in zip(names, sizes, strict=True):
+            self._out_slices[n] = slice(o, o + k)
+            o += k
+        self._c = c
+        self._values = np.concatenate([self.model.values[n] for n in names])
+        h = self.horizon_ticks + self.delay_ticks + 1
+        z = np.zeros((a.shape[0], b.shape[1]))
+        steps = np.zeros((h + 1, c.shape[0], b.shape[1]))  # S(tau): step held from tick 0
+        for t in range(1, h + 1):
+            z = a @ z + b
+            steps[t] = c @ z
+        self._steps = steps
+        free = []
+        ap = np.eye(a.shape[0])
+        last = 0
+        for t in self.points:
+            ap = np.linalg.matrix_power(a, int(t - last)) @ ap
+            last = t
+            free.append(c @ ap)
+        self._free = np.ascontiguousarray(np.concatenate(free))  # (n_points m, n)
+
+    def _s(self, tau) -> np.ndarray:
+        tau = np.clip(np.asarray(tau, int), 0, self._steps.shape[0] - 1)
+        return self._steps[tau]
+
+    def _gamma(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n_points, m, 4 nb) response to the blocks and (n_points, m, 2) to agent 2's
+        fixed input over ticks [0, d)."""
+        nb, d = len(self.blocks), self.delay_ticks
+        gam = np.zeros((len(self.points), self._c.shape[0], 4 * nb))
+        for j, (s0, ln) in enumerate(zip(self.starts, self.blocks, strict=True)):
+            for p, t in enumerate(self.points):
+                g = self._s(t - s0) - self._s(t - s0 - ln)
+                gam[p, :, 4 * j : 4 * j + 2] = g[:, 0:2]
+                g2 = self._s(t - s0 - d) - self._s(t - s0 - d - ln)
+                gam[p, :, 4 * j + 2 : 4 * j + 4] = g2[:, 2:4]
+        fixed = np.stack([(self._s(t) - self._s(t - d))[:, 2:4] for t in self.points])
+        return gam, fixed
+
+    def _cost_map(self) -> np.ndarray:
+        """E (k, m): the weighted error rows per point, applied to the outputs; their
+        weights' roots and what each row's target is (``self._row_target``)."""
+        sp_ = self.spec
+        m = self._c.shape[0]
+        sl = self._out_slices
+        rows, roots, targets = [], [], []
+
+        def add(weight, pairs, target):
+            r = np.zeros(m)
+            for name, comp, sign in pairs:
+                r[sl[name].start + comp] += sign
+            rows.append(r)
+            roots.append(math.sqrt(weight))
+            targets.append(target)
+
+        add(1.0 / math.radians(sp_.zeta_scale_deg) ** 2, [("zeta", 0, 1.0)], ("zero",))
+        add(1.0 / math.radians(sp_.zeta_dot_scale_deg_s) ** 2, [("zeta", 1, 1.0)], ("zero",))
+        w_t = 1.0 / sp_.tracking_scale_m**2
+        w_f = 1.0 / sp_.formation_scale_m**2
+        w_v = 1.0 / sp_.velocity_scale_m_s**2
+        for ax in (0, 1):
+            for i in (1, 2):
+                add(w_t, [(f"r{i}", ax, 1.0)], ("pos", self._offsets[i][ax], ax))
+                add(w_v, [(f"v{i}", ax, 1.0)], ("vel", 0.0, ax))
+                if sp_.mode == "transport":
+                    add(w_t, [(f"sp{i}_r", ax, 1.0)], ("pos", 0.0, ax))
+            add(w_f, [("r1", ax, 1.0), ("r2", ax, -1.0)],
+                ("const", float(self.model.gamma_bar_m[ax]), ax))
+        self._row_root = np.asarray(roots)
+        self._row_target = targets
+        kind = np.array([{"zero": 0, "pos": 1, "vel": 2, "const": 3}[t[0]] for t in targets])
+        self._row_kind = kind
+        self._row_add = np.array([t[1] if len(t) > 1 else 0.0 for t in targets])
+        self._row_axis = np.array([t[2] if len(t) > 2 else 0 for t in targets])
+        return self._row_root[:, None] * np.vstack(rows)
+
+    def _build_qp(self) -> None:
+        sp_ = self.spec
+        gam, fixed = self._gamma()
+        self._gam, self._fixed = gam, fixed
+        nb, npnt = len(self.blocks), len(self.points)
+        nu = 4 * nb
+        e = self._cost_map()
+        self._e = e
+        dt_w = sp_.point_every_s / self.dt_s  # ticks a point stands for
+        self._w_point = np.full(npnt, dt_w)
+        he = np.concatenate([math.sqrt(w) * e @ g for w, g in zip(self._w_point, gam,
+                                                                   strict=True)])
+        self._he = he
+        r_u = np.repeat(np.asarray(self.blocks, float), 4) / sp_.accel_scale_m_s2**2
+        p_u = he.T @ he + np.diag(r_u)
+        n_s = npnt
+        nz = nu + n_s
+        self._nu, self._ns = nu, n_s
+        p_full = np.zeros((nz, nz))
+        p_full[:nu, :nu] = p_u
+        p_full[nu:, nu:] = 10.0 * np.eye(n_s)  # slack in deg: 10 per deg^2 beside the L1 term
+        sl = self._out_slices
+        zeta_g = gam[:, sl["zeta"].start, :]  # (npnt, nu)
+        rows = [np.hstack([np.eye(nu), np.zeros((nu, n_s))])]
+        deg = math.radians(1.0)  # the slacks are in deg
+        rows.append(np.hstack([zeta_g, -deg * np.eye(n_s)]))  # zeta - s <= zmax
+        rows.append(np.hstack([zeta_g, deg * np.eye(n_s)]))  # zeta + s >= -zmax
+        rows.append(np.hstack([np.zeros((n_s, nu)), np.eye(n_s)]))  # s >= 0
+        every = max(1, int(round(sp_.hard_every_s / sp_.point_every_s)))
+        tilt_pts = np.arange(every - 1, npnt, every)  # the hard rows' points
+        self._tilt_pts = tilt_pts
+        tilt_g = np.concatenate([gam[tilt_pts, sl[f"tilt{i}"], :] for i in (1, 2)], axis=1)
+        rows.append(np.hstack([tilt_g.reshape(-1, nu), np.zeros((tilt_g.size // nu, n_s))]))
+        if math.isfinite(self.speed_limit_m_s):
+            v_g = np.concatenate([gam[tilt_pts][:, sl[f"sp{i}_v"].start + np.arange(2), :]
+                                  for i in (1, 2)], axis=1)  # fmt: skip
+            rows.append(np.hstack([v_g.reshape(-1, nu), np.zeros((v_g.size // nu, n_s))]))
+        a_con = np.vstack(rows)
+        self.qp_P = sp.triu(sp.csc_matrix(p_full), format="csc")
+        self.qp_A = sp.csc_matrix(a_con)
+        self._n_rows = a_con.shape[0]
+        self._dense_P, self._dense_A = p_full, a_con
+
+    def _setup_solver(self) -> None:
+        sp_ = self.spec
+        nz, npnt = self._nu + self._ns, len(self.points)
+        self.solver = osqp.OSQP()
+        settings = dict(verbose=False, warm_starting=True, polishing=sp_.polishing,
+                        max_iter=sp_.swing_max_iter, eps_abs=sp_.eps_abs, eps_rel=sp_.eps_rel,
+                        check_termination=5, rho=0.1, adaptive_rho=True)
+        if sp_.time_limit_s > 0:
+            settings["time_limit"] = sp_.time_limit_s
+        q0 = np.zeros(nz)
+        lo, hi = self._bounds(np.zeros((npnt, self._c.shape[0])))
+        self.solver.setup(self.qp_P, q0, self.qp_A, lo, hi, **settings)
+
+    def _bounds(self, y_free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """l, u of the constraint rows given the outputs' free response (absolute)."""
+        sp_ = self.spec
+        sl = self._out_slices
+        nu, n_s = self._nu, self._ns
+        amax, zmax = sp_.a_max_m_s2, math.radians(sp_.zeta_max_deg)
+        z = y_free[:, sl["zeta"].start]
+        inf = np.full(n_s, np.inf)
+        lo = [np.full(nu, -amax), -inf, -zmax - z, np.zeros(n_s)]
+        hi = [np.full(nu, amax), zmax - z, inf, inf]
+        smax = math.sin(math.radians(sp_.tilt_max_deg))
+        tilt = np.concatenate([y_free[self._tilt_pts, sl[f"tilt{i}"]] for i in (1, 2)],
+                              axis=1).ravel()  # fmt: skip
+        lo.append(-smax - tilt)
+        hi.append(smax - tilt)
+        if math.isfinite(self.speed_limit_m_s):
+            v = np.concatenate([y_free[self._tilt_pts][:, sl[f"sp{i}_v"].start + np.arange(2)]
+                                for i in (1, 2)], axis=1).ravel()  # fmt: skip
+            lo.append(-self.speed_limit_m_s - v)
+            hi.append(self.speed_limit_m_s - v)
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def _observer(self) -> None:
+        """Steady-state Kalman gain on the solve-rate map x(k + N) = A^N x(k) + ..."""
+        mdl = self.model
+        n, N, d, dt = mdl.n_states, self.every, self.delay_ticks, self.dt_s
+        a, b = mdl.A, mdl.B
+        self._a_n = np.linalg.matrix_power(a, N)
+        # input contributions over one solve period: agent 1 (N ticks), agent 2 [0,d), [d,N)
+        pw = [np.eye(n)]
+        for _ in range(N):
+            pw.append(a @ pw[-1])
+        def part(lo_, hi_, cols):  # noqa: E306
+            return sum(pw[N - 1 - i] @ b[:, cols] for i in range(lo_, hi_))
+        self._m1 = part(0, N, [0, 1])
+        self._m2a = part(0, d, [2, 3]) if d else np.zeros((n, 2))
+        self._m2b = part(d, N, [2, 3])
+        rw = mdl.rows
+        c = np.vstack([rw["r1"], rw["r2"] - d * dt * rw["v2"],
+                       rw["zeta"][0:1] - d * dt * rw["zeta"][1:2], rw["zeta"][1:2],
+                       rw["sp1_r"], rw["sp1_v"], rw["sp2_r"], rw["sp2_v"]])  # fmt: skip
+        sig = self._sigma_pos
+        rn = np.diag([sig**2] * 6 + [math.radians(0.05) ** 2, math.radians(0.2) ** 2]
+                     + [1e-8] * 12)  # fmt: skip
+        vel_rows = np.vstack([rw["v1"], rw["v2"]])
+        # process noise: vehicle accelerations (through their velocity states) and a floor
+        qn = N * (self.spec.sigma_accel_m_s2 * dt) ** 2 * (vel_rows.T @ vel_rows)
+        qn += 1e-10 * np.eye(n)
+        p = scipy.linalg.solve_discrete_are(self._a_n.T, c.T, qn, rn)
+        self._obs_c = c
+        self._obs_gain = p @ c.T @ np.linalg.inv(c @ p @ c.T + rn)
+        self._c_values = np.concatenate([
+            mdl.values["r1"], mdl.values["r2"] - d * dt * mdl.values["v2"],
+            mdl.values["zeta"][0:1] - d * dt * mdl.values["zeta"][1:2], mdl.values["zeta"][1:2],
+            mdl.values["sp1_r"], mdl.values["sp1_v"], mdl.values["sp2_r"], mdl.values["sp2_v"]])
+
+    # ---- run
+    def reset(self, context=None) -> None:
+        """Back to before tick 0. ``context``: the run's RunContext (checked: tick, delay,
+        PC law) or None."""
+        if context is not None:
+            if abs(context.dt_s - self.dt_s) > 1e-12 or context.delay_ticks != self.delay_ticks:
+                raise ParameterError("SwingMPC: built for another tick or link delay than the "
+                                     "run's")  # fmt: skip
+            if context.pc_law != self.model.law:
+                raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
+                                     f"run has {context.pc_law!r}")  # fmt: skip
+        self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        n = self.model.n_states
+        ini = self.scenario.initial
+        r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
+        v_mid0 = 0.5 * (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float))
+        self._x = None  # the observer starts at the first solve from the measurements
+        self._n_state = n
+        self._sp_r = {i: r_mid0 + self._offsets[i] for i in (1, 2)}  # after the last tick
+        self._sp_v = {i: v_mid0.copy() for i in (1, 2)}
+        self._u1 = np.zeros(2)  # agent 1's block in force (model input)
+        self._u2_sent: dict[int, np.ndarray] = {}  # solve tick -> agent 2's block
+        self._plan = np.zeros(4 * len(self.blocks))
+        self._last_solve = None
+        self._k = -1
+        self.stats = MPCStats()
+        self.last_status = ""
+        self.last_solution = None
+        self.inexact_ticks: list[int] = []
+
+    @property
+    def fallback_count(self) -> int:
+        return len(self.stats.fallback_ticks)
+
+    def _u2_at(self, k: int) -> np.ndarray:
+        """Agent 2's model input at tick k: the block sent by the last solve <= k - d."""
+        if k < self.delay_ticks:
+            return np.zeros(2)
+        k0 = (k - self.delay_ticks) // self.every * self.every
+        return self._u2_sent.get(k0, np.zeros(2))
+
+    def _target(self, k: int, inputs) -> tuple[np.ndarray, np.ndarray]:
+        """(n_points, 2) target midpoint positions and velocities, NED m, m/s."""
+        if self.spec.mode == "transport":
+            return self._transport_target(k)
+        r0 = np.asarray(inputs["r_sp_1"], float)[0:2] - self._offsets[1][0:2]
+        v0 = np.asarray(inputs["v_sp"], float)[0:2]
+        tau = self.points * self.dt_s
+        return r0 + tau[:, None] * v0, np.tile(v0, (len(tau), 1))
+
+    def _transport_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The reference path r_r(t) plus the set point's present offset from it, closed
+        along its direction at the fastest rate the limits allow (``transport_accel_m_s2``,
+        the set-point speed limit less the reference's speed): a feasible target, so the
+        QP trades time against swing instead of saturating everywhere."""
+        ref = self.scenario.reference
+        t_now = k * self.dt_s
+        t = t_now + self.points * self.dt_s
+        r_path, v_path = ref.position(t)[:, 0:2], ref.velocity(t)[:, 0:2]
+        e0 = self._sp_r[1][0:2] - self._offsets[1][0:2] - ref.position(t_now)[0:2]
+        ev = self._sp_v[1][0:2] - ref.velocity(t_now)[0:2]
+        d0 = float(np.hypot(*e0))
+        if d0 < 1e-6:
+            return r_path, v_path
+        n = e0 / d0
+        acc = self.spec.transport_accel_m_s2
+        v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
+        v_max = max(min(self.speed_limit_m_s, 1e3) - v_ref, 0.5)
+        d, rt = _closing(d0, min(float(ev @ n), 0.0), acc, v_max, self.points * self.dt_s)
+        return r_path + d[:, None] * n, v_path + rt[:, None] * n
+
+    def _measure(self, inputs) -> np.ndarray:
+        return np.concatenate([
+            np.asarray(inputs["r1_1"], float), np.asarray(inputs["r2_1"], float),
+            np.asarray(inputs["x_hat_1"], float),
+            self._sp_r[1] - self._offsets[1], self._sp_v[1],
+            self._sp_r[2] - self._offsets[2], self._sp_v[2]])  # fmt: skip
+
+    def _update_observer(self, k: int, inputs) -> np.ndarray:
+        z = self._measure(inputs) - self._c_values
+        if self._x is None:  # first solve: least squares on the measurements
+            self._x = np.linalg.lstsq(self._obs_c, z, rcond=None)[0]
+            self._x = self._x + self._obs_gain @ (z - self._obs_c @ self._x)
+            return self._x
+        N, d = self.every, self.delay_ticks
+        k0 = k - N
+        u2a = self._u2_at(k0)  # ticks [k0, k0 + d) of the last period
+        u2b = self._u2_at(k0 + d)
+        x_pred = self._a_n @ self._x + self._m1 @ self._u1 + self._m2a @ u2a + self._m2b @ u2b
+        self._x = x_pred + self._obs_gain @ (z - self._obs_c @ x_pred)
+        return self._x
+
+    def free_response(self, x0: np.ndarray, u2_fixed: np.ndarray) -> np.ndarray:
+        """(n_points, m) outputs at the points with all blocks zero (absolute values)."""
+        y = (self._free @ x0).reshape(len(self.points), -1)
+        return y + self._fixed @ u2_fixed + self._values
+
+    def solve(self, x0: np.ndarray, u2_fixed: np.ndarray, target_r: np.ndarray,
+              target_v: np.ndarray):  # fmt: skip
+        """Solve the QP from the model state ``x0`` with agent 2's first d ticks at
+        ``u2_fixed`` (2,) and the target path (n_points, 2). Returns (plan (nb, 4) or None,
+        status, OSQP result)."""
+        y = self.free_response(x0, u2_fixed)
+        err = self._err0(y, target_r, target_v)
+        q = np.zeros(self._nu + self._ns)
+        q[:self._nu] = self._he.T @ err
+        q[self._nu:] = self.spec.zeta_slack_weight
+        lo, hi = self._bounds(y)
+        self.solver.update(q=q, l=lo, u=hi)
+        if self.last_solution is not None:
+            self.solver.warm_start(x=self._shifted(self.last_solution))
+        res = self.solver.solve(raise_error=False)
+        status = str(res.info.status)
+        plan = None
+        if status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
+            plan = np.array(res.x[:self._nu]).reshape(-1, 4)
+            self.last_solution = np.array(res.x)
+        else:
+            self.last_solution = None
+        return plan, status, res
+
+    def _shifted(self, z: np.ndarray) -> np.ndarray:
+        """The last solution moved on by one solve period: each block takes the old block
+        that covered its middle; slacks zero."""
+        old = z[:self._nu].reshape(-1, 4)
+        mid = self.starts + 0.5 * np.asarray(self.blocks) + self.every
+        idx = np.clip(np.searchsorted(self.starts, mid, side="right") - 1, 0, len(self.blocks) - 1)
+        return np.concatenate([old[idx].ravel(), np.zeros(self._ns)])
+
+    def _err0(self, y, target_r, target_v) -> np.ndarray:
+        """The weighted error rows at the free response, stacked over the points."""
+        kind, ax = self._row_kind, self._row_axis
+        ref = np.zeros((len(self.points), kind.size))
+        ref[:, kind == 1] = target_r[:, ax[kind == 1]] + self._row_add[kind == 1]
+        ref[:, kind == 2] = target_v[:, ax[kind == 2]]
+        ref[:, kind == 3] = self._row_add[kind == 3]
+        err = y @ self._e.T - ref * self._row_root
+        return (np.sqrt(self._w_point)[:, None] * err).ravel()
+
+    def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
+        t0 = time.perf_counter()
+        t_s = float(np.asarray(inputs["t_s"], float).reshape(-1)[0])
+        k = round(t_s / self.dt_s)
+        if k != self._k + 1:
+            raise ParameterError(f"SwingMPC: t_s = {t_s!r} s is tick {k}, after tick "
+                                 f"{self._k}: it steps every tick in order from tick 0 "
+                                 "(reset() to start again)")  # fmt: skip
+        self._k = k
+        if k % self.every == 0:
+            self._solve_tick(k, t_s, inputs)
+        u1, u2 = self._u1, self._u2_at(k)
+        a1 = self._apply(1, u1, np.asarray(inputs["r_sp_1"], float))
+        a2 = self._apply(2, u2, np.asarray(inputs["r_sp_2"], float))
+        self.stats.u_applied.append(np.concatenate([a1[0:2], a2[0:2]]))
+        self.stats.call_s.append(time.perf_counter() - t0)
+        return {"a_pc_1": a1, "a_pc_2": a2}
+
+    def _apply(self, i: int, u: np.ndarray, r_sp_in: np.ndarray) -> np.ndarray:
+        """Agent i's a_PC (3,) for the model input u (2,), and its set point after this
+        tick. Transport: the a_PC that puts the set point on the planned one."""
+        dt = self.dt_s
+        r_old, v_old = self._sp_r[i], self._sp_v[i]
+        if self.spec.mode == "transport":
+            vx, vy = v_old[0] + u[0] * dt, v_old[1] + u[1] * dt
+            speed = math.hypot(vx, vy)
+            if speed > self.speed_limit_m_s:  # never into the generator's own speed clip
+                vx, vy = vx * self.speed_limit_m_s / speed, vy * self.speed_limit_m_s / speed
+            a = np.array([(r_old[0] + vx * dt - r_sp_in[0]) / dt**2,
+                          (r_old[1] + vy * dt - r_sp_in[1]) / dt**2, 0.0])  # fmt: skip
+        else:
+            a = np.array([u[0], u[1], 0.0])
+        r_new = r_sp_in + a * (dt * dt) if self._ff else r_sp_in
+        self._sp_v[i] = (r_new - r_old) / dt
+        self._sp_r[i] = r_new
+        return a
+
+    def _solve_tick(self, k: int, t_s: float, inputs) -> None:
+        x0 = self._update_observer(k, inputs)
+        u2_fixed = self._u2_at(k)
+        target_r, target_v = self._target(k, inputs)
+        plan, status, res = self.solve(x0, u2_fixed, target_r, target_v)
+        self.last_status = status
+        if status != _SOLVED and plan is not None:
+            self.inexact_ticks.append(k)
+        if plan is None:
+            self.stats.fallback_ticks.append(k)
+            LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
+                           "the previous plan's next block (fallback %d)", status, k, t_s,
+                           res.info.iter, self.fallback_count)  # fmt: skip
+            prev = self._plan.reshape(-1, 4)
+            plan = np.vstack([prev[1:], prev[-1:]])
+            slack = math.nan
+        else:
+            slack = float(np.max(res.x[self._nu:])) if self._ns else 0.0
+        self._plan = plan.ravel()
+        amax = self.spec.a_max_m_s2
+        self._u1 = np.clip(plan[0, 0:2], -amax, amax)
+        self._u2_sent[k] = np.clip(plan[0, 2:4], -amax, amax)
+        self._u2_sent.pop(k - 3 * self.every, None)
+        self.stats.bound_violation.append(float(max(np.max(np.abs(plan)) - amax, 0.0)))
+        self.stats.solve_s.append(float(res.info.solve_time))
+        self.stats.iterations.append(int(res.info.iter))
+        self.stats.status.append(status)
+        self.stats.slack_m_s2.append(slack)
+
+
+def _mpc_for_run(context):
+    """The run's MPC: ``mpc.mode`` ``"lq"`` the short-horizon
+    :class:`~slungload.control.payload_mpc.PayloadMPC`, else a :class:`SwingMPC` on the
+    context's linearised closed-loop tick (``context.closed_loop_model``)."""
+    spec = context.scenario.mpc
+    if spec.mode == "lq":
+        return make_mpc(context.scenario, gains=context.gains)
+    if context.closed_loop_model is None:
+        raise ParameterError(f"mpc.mode = {spec.mode!r} needs the linearised closed loop: "
+                             "run it through slungload.sim.runner.run_scenario")  # fmt: skip
+    model = context.closed_loop_model(context.scenario, context.gains, context.pc_law)
+    return SwingMPC(model, spec, scenario=context.scenario, smoother=context.smoother)
+
+
+MPC_PLUGIN = Plugin("mpc", "payload_controller",
+                    "model-predictive payload control on OSQP (plain Python; mpc.mode "
+                    "regulate, transport or lq)", python=_mpc_for_run)  # fmt: skip
