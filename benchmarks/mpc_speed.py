@@ -1,28 +1,36 @@
-"""OSQP solve time per tick of the payload MPC over a Case 2 closed-loop run.
+"""Solve time and closed-loop speed of the payload MPC over a Case 2 run.
 
-Runs Case 2 with the registry's ``"mpc"`` payload controller
-(``run_scenario(scenario, True, payload_controller="mpc")``: the stepped engine, the
-scenario's :class:`~slungload.control.payload_mpc.MPCSpec`), recording OSQP's own
-``solve_time`` (the ADMM iterations, without the Python around them) of every tick, and
-reports its median, p99 and max in ms. This machine's scheduler adds occasional
-multi-millisecond pauses to any single measurement, so the QP sequence of the run (the
-same states, the same warm starts) is then replayed ``--repeats`` times and the per-tick
-minimum over the live run and the replays is reported too (``solve_ms``; the live run
-alone is ``solve_ms_live``). Also: iterations, fallbacks, the whole
-:meth:`~slungload.control.payload_mpc.PayloadMPC.step` (both agents: observer, QP update
-and solve; ``call_ms_live``) and the run's indicators. Targets: median below 1 ms, max
-below 5 ms. ``--json`` prints one JSON object.
+Runs Case 2 with the registry's ``"mpc"`` payload controller in ``--mode`` (default
+``transport``: the long-horizon :class:`~slungload.control.swing_mpc.SwingMPC` on the
+``feedforward`` PC law; ``regulate`` on the paper law; ``lq``: the short-horizon
+:class:`~slungload.control.payload_mpc.PayloadMPC`), recording OSQP's own ``solve_time``
+(the ADMM iterations, without the Python around them) of every solve. This machine's
+scheduler adds occasional multi-millisecond pauses to any single measurement, so the QP
+sequence of the run (the same states, targets and warm starts) is replayed ``--repeats``
+times on a fresh controller and the per-QP minimum over the live run and the replays is
+reported (``solve_ms``; the live run alone is ``solve_ms_live``).
+
+Closed loop: a first run builds and caches what a process builds once (the flight
+software's stage functions, the linearised tick, the QP's matrices: ``setup_s``); the
+timed run then gives ``closed_loop_real_time_factor`` = simulated / wall time of
+``run_scenario`` (construction of the run's controller included). A run of the same
+scenario with Eq. 47 compiled into the tick gives ``pd_real_time_factor`` for scale.
+Targets (transport): solve median < 0.2 ms, max < 2 ms, closed loop >= 100x real time.
+``--json`` prints one JSON object.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import time
 from contextlib import contextmanager
 
 import numpy as np
 
 from slungload.control.payload_mpc import PayloadMPC, make_mpc
+from slungload.control.swing_mpc import SwingMPC
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -33,67 +41,93 @@ def _stats(ms: np.ndarray) -> dict:
 
 
 @contextmanager
-def recording_solves(record: list):
-    """Record ``(mpc, x0, fixed_u2)`` of every :meth:`PayloadMPC.solve` meanwhile (the run's
-    object is made inside ``run_scenario``, so the method is wrapped on the class)."""
-    solve = PayloadMPC.solve
+def recording(cls, record: list):
+    """Record ``(object, args)`` of every ``cls.solve`` meanwhile (the run's object is made
+    inside ``run_scenario``, so the method is wrapped on the class)."""
+    solve = cls.solve
 
-    def recording(self, x0, fixed_u2=None):
-        record.append((self, np.array(x0, float), [np.array(f) for f in (fixed_u2 or [])]))
-        return solve(self, x0, fixed_u2)
+    def wrapped(self, *args):
+        record.append((self, [np.array(a, float) if not isinstance(a, list) else
+                              [np.array(v) for v in a] for a in args]))  # fmt: skip
+        return solve(self, *args)
 
-    PayloadMPC.solve = recording
+    cls.solve = wrapped
     try:
         yield record
     finally:
-        PayloadMPC.solve = solve
+        cls.solve = solve
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--mode", choices=("transport", "regulate", "lq"), default="transport")
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
-    ap.add_argument("--repeats", type=int, default=2, help="replays of the QP sequence")
+    ap.add_argument("--repeats", type=int, default=3, help="replays of the QP sequence")
     args = ap.parse_args()
-    scenario = load_scenario("case2")
-    with recording_solves([]) as record:
-        result = run_scenario(scenario, True, payload_controller="mpc",
+    logging.getLogger("slungload.control").setLevel(logging.ERROR)
+    scenario = load_scenario("case2").updated({"mpc.mode": args.mode})
+    law = "feedforward" if args.mode == "transport" else "paper"
+    cls = PayloadMPC if args.mode == "lq" else SwingMPC
+    t0 = time.perf_counter()
+    run_scenario(scenario, True, payload_controller="mpc", pc_law=law, duration_s=1.0)
+    setup = time.perf_counter() - t0
+    with recording(cls, []) as record:
+        t0 = time.perf_counter()
+        result = run_scenario(scenario, True, payload_controller="mpc", pc_law=law,
                               duration_s=args.duration)  # fmt: skip
+        wall = time.perf_counter() - t0
+    simulated = result.series["t_s"].size * scenario.sensors.dt_s
     mpc = result.plugins["payload_controller"]
     live = np.asarray(mpc.stats.solve_s) * 1e3
-    # the run's ticks: its last solves (the pre-flight ones of reset come first)
-    record = [(x0, fixed) for obj, x0, fixed in record if obj is mpc][-live.size:]
+    record = [a for obj, a in record if obj is mpc][-live.size:]  # lq: pre-flight solves first
     if len(record) != live.size:
-        raise RuntimeError(f"{len(record)} solves recorded for {live.size} ticks")
+        raise RuntimeError(f"{len(record)} solves recorded for {live.size} solves run")
     best = live.copy()
     for _ in range(args.repeats):
-        replay = make_mpc(scenario, gains=mpc.gains)
-        replay.reset()  # primed like the run's object (made, then reset by the engine)
+        if args.mode == "lq":
+            replay = make_mpc(scenario, gains=mpc.gains)
+        else:
+            replay = type(mpc).__new__(type(mpc))
+            replay.__dict__.update(mpc.__dict__)
+        replay.reset()  # a fresh solver, as the run's
         times = np.empty(len(record))
-        for i, (x0, fixed) in enumerate(record):
-            _, _, res = replay.solve(x0, fixed)
-            times[i] = res.info.solve_time * 1e3
+        for i, a in enumerate(record):
+            times[i] = replay.solve(*a)[2].info.solve_time * 1e3
         best = np.minimum(best, times)
+    t0 = time.perf_counter()
+    pd = run_scenario(scenario, True, payload_controller="pd", duration_s=args.duration)
+    pd_wall = time.perf_counter() - t0
     summary = mpc.stats.summary()
     ind = result.indicators
-    out = {"solve_ms": _stats(best), "solve_ms_live": _stats(live),
-           "call_ms_live": summary["call_ms"], "ticks": int(live.size),
+    zeta = np.degrees(np.abs(result.series["zeta_rad"]))
+    out = {"mode": args.mode, "solve_ms": _stats(best), "solve_ms_live": _stats(live),
+           "call_ms_live": summary["call_ms"], "solves": int(live.size),
+           "ticks": int(result.series["t_s"].size),
            "iterations_median": summary["iterations_median"],
            "iterations_max": int(max(mpc.stats.iterations)),
+           "inexact_solves": len(getattr(mpc, "inexact_ticks", [])),
            "fallbacks": summary["fallbacks"], "repeats": args.repeats,
-           "horizon_steps": mpc.spec.horizon_steps, "n_states": mpc.model.n_states,
+           "setup_s": setup, "closed_loop_wall_s": wall,
+           "closed_loop_real_time_factor": simulated / wall,
+           "pd_real_time_factor": pd.series["t_s"].size * scenario.sensors.dt_s / pd_wall,
            "t_m_s": ind.t_m_s, "I_zeta_deg_s": ind.I_zeta_deg_s,
-           "targets_ms": {"median": 1.0, "max": 5.0}}  # fmt: skip
+           "max_zeta_deg": float(zeta.max()),
+           "targets": {"solve_median_ms": 0.2, "solve_max_ms": 2.0,
+                       "closed_loop_real_time_factor": 100.0}}  # fmt: skip
     if args.json:
         print(json.dumps(out))
         return
     s, lv = out["solve_ms"], out["solve_ms_live"]
-    print(f"payload MPC, Case 2, {out['ticks']} ticks, N = {out['horizon_steps']}, "
-          f"{out['n_states']} states: OSQP solve per tick (min of live + {args.repeats} "
-          f"replays) median {s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms "
-          f"(live run: {lv['median']:.3f} / {lv['p99']:.3f} / {lv['max']:.3f} ms); "
-          f"iterations median {out['iterations_median']:.0f}, max {out['iterations_max']}; "
-          f"fallbacks {out['fallbacks']}; targets median < 1 ms, max < 5 ms")
+    print(f"payload MPC ({args.mode}), Case 2, {out['solves']} solves over {out['ticks']} "
+          f"ticks: OSQP solve (min of live + {args.repeats} replays) median "
+          f"{s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms (live "
+          f"{lv['median']:.3f} / {lv['p99']:.3f} / {lv['max']:.3f} ms); iterations median "
+          f"{out['iterations_median']:.0f}, max {out['iterations_max']}; inexact "
+          f"{out['inexact_solves']}, fallbacks {out['fallbacks']}; closed loop "
+          f"{out['closed_loop_real_time_factor']:.0f}x real time (PD compiled "
+          f"{out['pd_real_time_factor']:.0f}x); t_m {ind.t_m_s} s, max |zeta| "
+          f"{out['max_zeta_deg']:.2f} deg; targets median < 0.2 ms, max < 2 ms, >= 100x")
 
 
 if __name__ == "__main__":

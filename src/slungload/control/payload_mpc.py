@@ -169,11 +169,11 @@ class MPCSpec(Record):
         on Case 2 it needs 20 iterations a tick at the median, and no refactorisation).
     """
 
-    mode: Literal["regulate", "transport", "lq"] = "regulate"
-    zeta_max_deg: Annotated[float, Field(gt=0.0, le=45.0)] = 3.0
+    mode: Literal["lq", "transport", "regulate"] = "lq"
+    zeta_max_deg: Annotated[float, Field(gt=0.0, le=45.0)] = 2.5
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
     n_blocks: Annotated[int, Field(ge=2, le=40)] = 8
-    solve_every_ticks: Annotated[int, Field(ge=1, le=100)] = 10
+    solve_every_ticks: Annotated[int, Field(ge=1, le=100)] = 20
     point_every_s: Annotated[float, Field(ge=0.05, le=2.0)] = 0.5
     hard_every_s: Annotated[float, Field(ge=0.05, le=5.0)] = 1.0
     zeta_slack_weight: Positive = 1.0e5

@@ -1,6 +1,6 @@
 """A payload MPC whose horizon covers the swing: condensed, move-blocked QP on OSQP.
 
-What it plans. Every ``solve_every_ticks`` ticks (default 10: 10 Hz) the MPC plans the
+What it plans. Every ``solve_every_ticks`` ticks (default 20: 5 Hz) the MPC plans the
 two agents' horizontal payload-control accelerations u = [a_1x, a_1y, a_2x, a_2y] (NED
 m/s^2) over ``horizon_s`` (default 10 s, beyond one closed-loop swing period of about
 8.5 s), piecewise constant over ``n_blocks`` blocks (move blocking: the first block is
@@ -126,24 +126,21 @@ def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
     t3 = vp / acc
     d3 = vp * t3 / 2
     t2 = max(d0 - d1 - d3, 0.0) / vp if vp > 0 else 0.0
-    dist = np.empty_like(tau, dtype=float)
-    speed = np.empty_like(tau, dtype=float)
-    ph1 = tau < t1
-    ph2 = (tau >= t1) & (tau < t1 + t2)
-    ph3 = (tau >= t1 + t2) & (tau < t1 + t2 + t3)
-    done = tau >= t1 + t2 + t3
-    t = tau[ph1]
-    speed[ph1] = v0 + acc * t
-    dist[ph1] = v0 * t + 0.5 * acc * t * t
-    t = tau[ph2] - t1
-    speed[ph2] = vp
-    dist[ph2] = d1 + vp * t
-    t = tau[ph3] - t1 - t2
-    speed[ph3] = vp - acc * t
-    dist[ph3] = d1 + vp * t2 + vp * t - 0.5 * acc * t * t
-    speed[done] = 0.0
-    dist[done] = d0
-    return np.maximum(d0 - dist, 0.0), -speed
+    t_b, t_c = t1 + t2, t1 + t2 + t3
+    dist, speed = [], []
+    for t in tau:  # a few dozen points: plain floats beat small-array numpy here
+        if t < t1:
+            sp_, dd = v0 + acc * t, v0 * t + 0.5 * acc * t * t
+        elif t < t_b:
+            sp_, dd = vp, d1 + vp * (t - t1)
+        elif t < t_c:
+            tc = t - t_b
+            sp_, dd = vp - acc * tc, d1 + vp * t2 + vp * tc - 0.5 * acc * tc * tc
+        else:
+            sp_, dd = 0.0, d0
+        dist.append(max(d0 - dd, 0.0))
+        speed.append(-sp_)
+    return np.array(dist), np.array(speed)
 
 
 def block_lengths(horizon_ticks: int, n_blocks: int, first: int) -> list[int]:
@@ -186,6 +183,7 @@ class SwingMPC:
         self.model, self.spec, self.scenario = model, spec, scenario
         self.dt_s, self.delay_ticks = model.dt_s, model.delay_ticks
         self._ff = model.law == "feedforward"
+        self._transport = spec.mode == "transport"
         self.every = int(spec.solve_every_ticks)
         self.horizon_ticks = int(round(spec.horizon_s / self.dt_s))
         if self.every <= self.delay_ticks:
@@ -195,6 +193,7 @@ class SwingMPC:
         self.starts = np.concatenate([[0], np.cumsum(self.blocks)[:-1]]).astype(int)
         step = max(1, int(round(spec.point_every_s / self.dt_s)))
         self.points = np.arange(step, self.horizon_ticks + 1, step)
+        self._tau_list = [float(v) for v in self.points * self.dt_s]
         speed = math.inf
         if spec.mode == "transport" and smoother is not None:
             speed = float(smoother.speed_xy_max_m_s)
@@ -211,6 +210,7 @@ class SwingMPC:
             self._responses()
             self._build_qp()
             self._observer()
+            self._affine_maps()
             if len(_STRUCTURES) >= 8:
                 _STRUCTURES.clear()
             _STRUCTURES[key] = (model, {k: v for k, v in self.__dict__.items()
@@ -364,6 +364,69 @@ class SwingMPC:
         lo, hi = self._bounds(np.zeros((npnt, self._c.shape[0])))
         self.solver.setup(self.qp_P, q0, self.qp_A, lo, hi, **settings)
 
+    def _affine_maps(self) -> None:
+        """The QP's q (inputs part) and bounds as affine maps of (x0, agent 2's fixed input,
+        the target path), so a solve costs a few small products (the slow forms,
+        :meth:`free_response`, :meth:`_err0`, :meth:`_bounds`, are their reference)."""
+        npnt, m = len(self.points), self._c.shape[0]
+        k = self._e.shape[0]
+        free = self._free  # (npnt m, n)
+        fixed = self._fixed.reshape(npnt * m, 2)
+        vals = np.tile(self._values, npnt)
+        sw = np.sqrt(self._w_point)
+        e_big = np.kron(np.diag(sw), self._e)  # (npnt k, npnt m)
+        he_t = self._he.T
+        self._qx = he_t @ (e_big @ free)
+        self._qu2 = he_t @ (e_big @ fixed)
+        a_ref = np.zeros((npnt * k, 4 * npnt))
+        c_ref = np.zeros(npnt * k)
+        for p in range(npnt):
+            for j in range(k):
+                row, kind, ax = p * k + j, self._row_kind[j], self._row_axis[j]
+                if kind == 1:
+                    a_ref[row, 2 * p + ax] = 1.0
+                if kind == 2:
+                    a_ref[row, 2 * npnt + 2 * p + ax] = 1.0
+                if kind in (1, 3):
+                    c_ref[row] = self._row_add[j]
+        d = np.kron(sw, self._row_root)
+        self._qt = -he_t @ (d[:, None] * a_ref)
+        self._q0 = he_t @ (e_big @ vals) - he_t @ (d * c_ref)
+        sl = self._out_slices
+        idx = [p * m + sl["zeta"].start for p in range(npnt)]
+        for p in self._tilt_pts:
+            idx += [p * m + sl[f"tilt{i}"].start + c for i in (1, 2) for c in (0, 1)]
+        if math.isfinite(self.speed_limit_m_s):
+            for p in self._tilt_pts:
+                idx += [p * m + sl[f"sp{i}_v"].start + c for i in (1, 2) for c in (0, 1)]
+        idx = np.asarray(idx)
+        self._fb, self._fxb, self._vb = free[idx], fixed[idx], vals[idx]
+        lo, hi = self._bounds(np.zeros((npnt, m)))
+        self._lo_c, self._hi_c = lo, hi  # bounds at a zero free response
+        nu, ns = self._nu, self._ns
+        # rows that move with the free response: zeta (twice), then tilt and speed
+        self._rows_dyn = np.concatenate([np.arange(nu, nu + 2 * ns),
+                                         np.arange(nu + 3 * ns, self._n_rows)])
+        self._sel_dyn = np.concatenate([np.arange(ns), np.arange(ns),
+                                        np.arange(ns, idx.size)])  # fmt: skip
+        mid = self.starts + 0.5 * np.asarray(self.blocks) + self.every
+        self._shift_idx = np.clip(np.searchsorted(self.starts, mid, side="right") - 1, 0,
+                                  len(self.blocks) - 1)  # fmt: skip
+
+    def qp_vectors(self, x0, u2_fixed, target_r, target_v):
+        """(q, l, u) of the QP (the fast affine form of :meth:`free_response`,
+        :meth:`_err0`, :meth:`_bounds`)."""
+        q = np.empty(self._nu + self._ns)
+        t = np.concatenate([target_r.ravel(), target_v.ravel()])
+        q[:self._nu] = self._qx @ x0 + self._qu2 @ u2_fixed + self._qt @ t + self._q0
+        q[self._nu:] = self.spec.zeta_slack_weight
+        y = self._fb @ x0 + self._fxb @ u2_fixed + self._vb
+        shift = y[self._sel_dyn]
+        lo, hi = self._lo_c.copy(), self._hi_c.copy()
+        lo[self._rows_dyn] -= shift
+        hi[self._rows_dyn] -= shift
+        return q, lo, hi
+
     def _bounds(self, y_free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """l, u of the constraint rows given the outputs' free response (absolute)."""
         sp_ = self.spec
@@ -432,14 +495,17 @@ class SwingMPC:
                 raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
                                      f"run has {context.pc_law!r}")  # fmt: skip
         self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        self._ref_r = self._ref_v = None
+        if context is not None and self.spec.mode == "transport":
+            self._reference_path(context.n_ticks)
         n = self.model.n_states
         ini = self.scenario.initial
         r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
         v_mid0 = 0.5 * (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float))
         self._x = None  # the observer starts at the first solve from the measurements
         self._n_state = n
-        self._sp_r = {i: r_mid0 + self._offsets[i] for i in (1, 2)}  # after the last tick
-        self._sp_v = {i: v_mid0.copy() for i in (1, 2)}
+        self._sp_r = {i: tuple(r_mid0 + self._offsets[i]) for i in (1, 2)}  # after last tick
+        self._sp_v = {i: tuple(v_mid0) for i in (1, 2)}
         self._u1 = np.zeros(2)  # agent 1's block in force (model input)
         self._u2_sent: dict[int, np.ndarray] = {}  # solve tick -> agent 2's block
         self._plan = np.zeros(4 * len(self.blocks))
@@ -470,17 +536,22 @@ class SwingMPC:
         tau = self.points * self.dt_s
         return r0 + tau[:, None] * v0, np.tile(v0, (len(tau), 1))
 
+    def _reference_path(self, n_ticks: int) -> None:
+        """r_r, v_r (horizontal, NED m, m/s) at ticks 0 .. n_ticks (+ a horizon)."""
+        t = np.arange(n_ticks + self.horizon_ticks + 1) * self.dt_s
+        ref = self.scenario.reference
+        self._ref_r, self._ref_v = ref.position(t)[:, 0:2], ref.velocity(t)[:, 0:2]
+
     def _transport_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The reference path r_r(t) plus the set point's present offset from it, closed
         along its direction at the fastest rate the limits allow (``transport_accel_m_s2``,
         the set-point speed limit less the reference's speed): a feasible target, so the
         QP trades time against swing instead of saturating everywhere."""
-        ref = self.scenario.reference
-        t_now = k * self.dt_s
-        t = t_now + self.points * self.dt_s
-        r_path, v_path = ref.position(t)[:, 0:2], ref.velocity(t)[:, 0:2]
-        e0 = self._sp_r[1][0:2] - self._offsets[1][0:2] - ref.position(t_now)[0:2]
-        ev = self._sp_v[1][0:2] - ref.velocity(t_now)[0:2]
+        if self._ref_r is None or k + self.points[-1] >= len(self._ref_r):
+            self._reference_path(k + self.points[-1] + 1)
+        r_path, v_path = self._ref_r[k + self.points], self._ref_v[k + self.points]
+        e0 = np.asarray(self._sp_r[1][0:2]) - self._offsets[1][0:2] - self._ref_r[k]
+        ev = np.asarray(self._sp_v[1][0:2]) - self._ref_v[k]
         d0 = float(np.hypot(*e0))
         if d0 < 1e-6:
             return r_path, v_path
@@ -488,15 +559,15 @@ class SwingMPC:
         acc = self.spec.transport_accel_m_s2
         v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
         v_max = max(min(self.speed_limit_m_s, 1e3) - v_ref, 0.5)
-        d, rt = _closing(d0, min(float(ev @ n), 0.0), acc, v_max, self.points * self.dt_s)
+        d, rt = _closing(d0, min(float(ev @ n), 0.0), acc, v_max, self._tau_list)
         return r_path + d[:, None] * n, v_path + rt[:, None] * n
 
     def _measure(self, inputs) -> np.ndarray:
         return np.concatenate([
             np.asarray(inputs["r1_1"], float), np.asarray(inputs["r2_1"], float),
             np.asarray(inputs["x_hat_1"], float),
-            self._sp_r[1] - self._offsets[1], self._sp_v[1],
-            self._sp_r[2] - self._offsets[2], self._sp_v[2]])  # fmt: skip
+            np.asarray(self._sp_r[1]) - self._offsets[1], self._sp_v[1],
+            np.asarray(self._sp_r[2]) - self._offsets[2], self._sp_v[2]])  # fmt: skip
 
     def _update_observer(self, k: int, inputs) -> np.ndarray:
         z = self._measure(inputs) - self._c_values
@@ -522,12 +593,7 @@ class SwingMPC:
         """Solve the QP from the model state ``x0`` with agent 2's first d ticks at
         ``u2_fixed`` (2,) and the target path (n_points, 2). Returns (plan (nb, 4) or None,
         status, OSQP result)."""
-        y = self.free_response(x0, u2_fixed)
-        err = self._err0(y, target_r, target_v)
-        q = np.zeros(self._nu + self._ns)
-        q[:self._nu] = self._he.T @ err
-        q[self._nu:] = self.spec.zeta_slack_weight
-        lo, hi = self._bounds(y)
+        q, lo, hi = self.qp_vectors(x0, u2_fixed, target_r, target_v)
         self.solver.update(q=q, l=lo, u=hi)
         if self.last_solution is not None:
             self.solver.warm_start(x=self._shifted(self.last_solution))
@@ -544,10 +610,9 @@ class SwingMPC:
     def _shifted(self, z: np.ndarray) -> np.ndarray:
         """The last solution moved on by one solve period: each block takes the old block
         that covered its middle; slacks zero."""
-        old = z[:self._nu].reshape(-1, 4)
-        mid = self.starts + 0.5 * np.asarray(self.blocks) + self.every
-        idx = np.clip(np.searchsorted(self.starts, mid, side="right") - 1, 0, len(self.blocks) - 1)
-        return np.concatenate([old[idx].ravel(), np.zeros(self._ns)])
+        out = np.zeros(self._nu + self._ns)
+        out[:self._nu] = z[:self._nu].reshape(-1, 4)[self._shift_idx].ravel()
+        return out
 
     def _err0(self, y, target_r, target_v) -> np.ndarray:
         """The weighted error rows at the free response, stacked over the points."""
@@ -562,7 +627,7 @@ class SwingMPC:
     def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
         t0 = time.perf_counter()
-        t_s = float(np.asarray(inputs["t_s"], float).reshape(-1)[0])
+        t_s = float(np.ravel(inputs["t_s"])[0])
         k = round(t_s / self.dt_s)
         if k != self._k + 1:
             raise ParameterError(f"SwingMPC: t_s = {t_s!r} s is tick {k}, after tick "
@@ -572,9 +637,9 @@ class SwingMPC:
         if k % self.every == 0:
             self._solve_tick(k, t_s, inputs)
         u1, u2 = self._u1, self._u2_at(k)
-        a1 = self._apply(1, u1, np.asarray(inputs["r_sp_1"], float))
-        a2 = self._apply(2, u2, np.asarray(inputs["r_sp_2"], float))
-        self.stats.u_applied.append(np.concatenate([a1[0:2], a2[0:2]]))
+        a1 = self._apply(1, u1, inputs["r_sp_1"])
+        a2 = self._apply(2, u2, inputs["r_sp_2"])
+        self.stats.u_applied.append((a1[0], a1[1], a2[0], a2[1]))
         self.stats.call_s.append(time.perf_counter() - t0)
         return {"a_pc_1": a1, "a_pc_2": a2}
 
@@ -583,19 +648,20 @@ class SwingMPC:
         tick. Transport: the a_PC that puts the set point on the planned one."""
         dt = self.dt_s
         r_old, v_old = self._sp_r[i], self._sp_v[i]
-        if self.spec.mode == "transport":
-            vx, vy = v_old[0] + u[0] * dt, v_old[1] + u[1] * dt
+        rx, ry, rz = (float(v) for v in r_sp_in)
+        if self._transport:
+            vx, vy = v_old[0] + float(u[0]) * dt, v_old[1] + float(u[1]) * dt
             speed = math.hypot(vx, vy)
             if speed > self.speed_limit_m_s:  # never into the generator's own speed clip
                 vx, vy = vx * self.speed_limit_m_s / speed, vy * self.speed_limit_m_s / speed
-            a = np.array([(r_old[0] + vx * dt - r_sp_in[0]) / dt**2,
-                          (r_old[1] + vy * dt - r_sp_in[1]) / dt**2, 0.0])  # fmt: skip
+            ax, ay = (r_old[0] + vx * dt - rx) / (dt * dt), (r_old[1] + vy * dt - ry) / (dt * dt)
         else:
-            a = np.array([u[0], u[1], 0.0])
-        r_new = r_sp_in + a * (dt * dt) if self._ff else r_sp_in
-        self._sp_v[i] = (r_new - r_old) / dt
-        self._sp_r[i] = r_new
-        return a
+            ax, ay = float(u[0]), float(u[1])
+        if self._ff:
+            rx, ry = rx + ax * dt * dt, ry + ay * dt * dt
+        self._sp_v[i] = ((rx - r_old[0]) / dt, (ry - r_old[1]) / dt, (rz - r_old[2]) / dt)
+        self._sp_r[i] = (rx, ry, rz)
+        return np.array([ax, ay, 0.0])
 
     def _solve_tick(self, k: int, t_s: float, inputs) -> None:
         x0 = self._update_observer(k, inputs)

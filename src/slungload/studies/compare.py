@@ -8,8 +8,9 @@ plots per scenario (seed 0): swing angle, formation error and agent 1's shaft po
 
 Controllers: ``"off"`` (no payload control) and every payload controller of the registry
 (:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
-(:class:`slungload.control.payload_mpc.PayloadMPC`, plain Python: slower), ``"damper"``
-and any you registered. All use the paper's law of where a_PC enters (Eq. 43).
+(:mod:`slungload.control.swing_mpc`, plain Python, in its ``transport`` mode: it plans
+the set points through the ``feedforward`` law), ``"damper"`` and any you registered.
+The others use the paper's law of where a_PC enters (Eq. 43).
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ def controller_names() -> tuple[str, ...]:
 
 
 def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
-                        estimator=None):  # fmt: skip
-    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``."""
+                        estimator=None, mpc_mode: str | None = "transport"):  # fmt: skip
+    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``.
+    ``mpc_mode``: the ``"mpc"`` controller's ``mpc.mode`` (default ``"transport"``, flown
+    with the ``feedforward`` PC law it needs; None: the scenario's own)."""
     from slungload.sim.runner import run_scenario
 
     if controller not in controller_names():
@@ -46,7 +49,12 @@ def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
                             estimator=estimator), None
-    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
+    pc_law = "paper"
+    if controller == "mpc":
+        if mpc_mode is not None:
+            scenario = scenario.updated({"mpc.mode": mpc_mode})
+        pc_law = "feedforward" if scenario.mpc.mode == "transport" else "paper"
+    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s, pc_law=pc_law,
                           payload_controller=controller, estimator=estimator)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
 
