@@ -109,6 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
                      "generator (default paper)")
+    run.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"), default=None,
+                     help="the mpc payload controller's mode (default: the scenario's "
+                     "mpc.mode; transport needs --pc-law feedforward)")
+    run.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
+                     metavar="DEG", help="the long-horizon MPC's swing limit (default: the "
+                     "scenario's mpc.zeta_max_deg)")
     run.add_argument("--seed", type=LIMITS["--seed"], default=None,
                      help="noise seed (default: scenario's)")
     run.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
@@ -169,6 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a registered swing estimator (default: the scenario's)")
     cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1,
                       help="seeds 0..N-1 (default 1)")
+    cmp_.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"),
+                      default="transport", help="the mpc controller's mode (default "
+                      "transport, flown with the feedforward PC law)")
+    cmp_.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
+                      metavar="DEG", help="the MPC's swing limit (default: the scenario's "
+                      "mpc.zeta_max_deg)")
     cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S")
     cmp_.add_argument("--out", metavar="DIR", help="write comparison.json/.md and plots")
     cmp_.add_argument("--overwrite", action="store_true",
@@ -346,6 +358,16 @@ RUN_KEYS = ("t_m_s", "t_m_window_start_s", "I_zeta_deg_s", "zeta_av_deg", "E_pro
             "zeta_rms_error_deg", "R_measured_rad2", "peak_tension_n", "completed")
 
 
+def _with_mpc(scenario, args: argparse.Namespace):
+    """``scenario`` with ``--mpc-mode`` (run only) and ``--mpc-zeta-max`` applied."""
+    update = {}
+    if getattr(args, "mpc_zeta_max", None) is not None:
+        update["mpc.zeta_max_deg"] = args.mpc_zeta_max
+    if args.command == "run" and args.mpc_mode is not None:
+        update["mpc.mode"] = args.mpc_mode
+    return scenario.updated(update) if update else scenario
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from slungload.analysis.plots import case_figures
     from slungload.output_dir import check_dir
@@ -357,7 +379,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     figures = case_figures
     if args.animate is not None:
         figures = _animated_figures(args)
-    scenario = _with_duration(load_scenario(args.scenario), args.duration)
+    scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
         pcs = [False]
@@ -513,7 +535,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_dir(args.out, "compare", overwrite=args.overwrite)
-    scenarios = [_with_duration(load_scenario(s), args.duration) for s in args.scenarios]
+    scenarios = [_with_mpc(_with_duration(load_scenario(s), args.duration), args)
+                 for s in args.scenarios]  # fmt: skip
     if args.controllers is None:
         filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
         controllers = CONTROLLERS if filtered else ("off",)
@@ -532,7 +555,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      f"{sc.name!r} has no filter model (estimation."
                                      "payload_mass_kg is not set), so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
-                     overwrite=args.overwrite, estimator=args.estimator)  # fmt: skip
+                     overwrite=args.overwrite, estimator=args.estimator,
+                     mpc_mode=args.mpc_mode)  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))
         return 0

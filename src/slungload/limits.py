@@ -117,5 +117,6 @@ LIMITS: dict[str, Limit] = {
     "--workers": Limit(1, 1024, integer=True),
     "--fps": Limit(1, 60, "frames/s", integer=True),
     "--speed": Limit(0.01, 100.0, "simulated s per real s"),
+    "--mpc-zeta-max": Limit(0.0, 45.0, "deg", lo_open=True),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

@@ -130,10 +130,12 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
-            duration_s=None, overwrite: bool = False, estimator=None) -> Comparison:  # fmt: skip
+            duration_s=None, overwrite: bool = False, estimator=None,
+            mpc_mode: str | None = "transport") -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
-    atomically; ``overwrite`` replaces earlier slungload results there."""
+    atomically; ``overwrite`` replaces earlier slungload results there. ``mpc_mode``: the
+    ``"mpc"`` controller's mode (:func:`run_with_controller`)."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -154,7 +156,8 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                 continue  # no filter model (Case 1): no payload control
             for seed in range(seeds):
                 result, stats = run_with_controller(sc, controller, seed, duration_s,
-                                                    estimator=estimator)  # fmt: skip
+                                                    estimator=estimator,
+                                                    mpc_mode=mpc_mode)  # fmt: skip
                 ind = result.indicators.to_dict()
                 rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
                              **{k: ind[k] for k in INDICATOR_KEYS}})  # fmt: skip

@@ -1,0 +1,223 @@
+"""The long-horizon payload MPC (control/swing_mpc.py, sim/mpc_prediction.py): its QP
+against an independent dense solution, the swing limit on the prediction, the prediction
+model against the closed-loop analysis, determinism and the checks of its settings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from slungload.analysis.closed_loop import build_closed_loop, closed_loop_modes, law_parameters
+from slungload.control.cascade import CascadeGains
+from slungload.control.payload_mpc import MPCSpec
+from slungload.control.setpoint import SetpointSmoother
+from slungload.control.swing_mpc import SwingMPC, _closing, block_lengths
+from slungload.params import ParameterError
+from slungload.sim.mpc_prediction import prediction_for
+from slungload.sim.runner import run_scenario
+from slungload.sim.scenario import load_scenario
+
+EXACT = {"swing_max_iter": 50000, "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": True}
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return load_scenario("case2").updated({"mpc.mode": "transport"})
+
+
+@pytest.fixture(scope="module")
+def model(case2):
+    return prediction_for(case2, CascadeGains(), "feedforward")
+
+
+def transport(case2, model, **spec) -> SwingMPC:
+    return SwingMPC(model, case2.mpc.model_copy(update=spec), scenario=case2,
+                    smoother=SetpointSmoother())  # fmt: skip
+
+
+def random_problem(mpc: SwingMPC, rng):
+    """A state near the hover (positions metres off, small swing), agent 2's fixed input
+    and a transport target from the set point's offset."""
+    n = mpc.model.n_states
+    x0 = 1e-2 * rng.standard_normal(n)
+    u2 = rng.uniform(-0.5, 0.5, 2)
+    mpc._sp_r = {i: tuple(np.r_[rng.uniform(-5, 5, 2), -20.0] + mpc._offsets[i]) for i in (1, 2)}
+    mpc._sp_v = {i: (0.0, 0.0, 0.0) for i in (1, 2)}
+    tr, tv = mpc._target(0, None)
+    return x0, u2, tr, tv
+
+
+def test_block_lengths_fill_the_horizon():
+    b = block_lengths(1000, 8, 20)
+    assert b[0] == 20 and sum(b) == 1000 and len(b) == 8
+    assert all(x < y for x, y in zip(b[1:-1], b[2:], strict=False))
+    with pytest.raises(ParameterError):
+        block_lengths(10, 8, 5)
+
+
+def test_closing_profile_is_the_trapezoid():
+    """20 m at 0.5 m/s^2 and 2 m/s: 4 s up, 6 s cruise, 4 s down (14 s)."""
+    tau = [0.0, 2.0, 4.0, 7.0, 10.0, 12.0, 14.0, 20.0]
+    d, rate = _closing(20.0, 0.0, 0.5, 2.0, tau)
+    np.testing.assert_allclose(d, [20.0, 19.0, 16.0, 10.0, 4.0, 1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rate, [0.0, -1.0, -2.0, -2.0, -2.0, -1.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_qp_vectors_equal_their_slow_forms(case2, model):
+    """The precomputed affine maps give the q, l, u the free response gives."""
+    mpc = transport(case2, model)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        x0, u2, tr, tv = random_problem(mpc, rng)
+        q, lo, hi = mpc.qp_vectors(x0, u2, tr, tv)
+        y = mpc.free_response(x0, u2)
+        np.testing.assert_allclose(q[:mpc._nu], mpc._he.T @ mpc._err0(y, tr, tv),
+                                   rtol=1e-9, atol=1e-6 * np.abs(q[:mpc._nu]).max())
+        lo2, hi2 = mpc._bounds(y)
+        np.testing.assert_allclose(lo, lo2, atol=1e-12)
+        np.testing.assert_allclose(hi, hi2, atol=1e-12)
+
+
+def test_condensed_prediction_matches_the_tick_by_tick_model(case2, model):
+    """The condensed free and forced responses equal iterating x+ = A x + B u tick by tick
+    with the blocks' inputs (agent 2's shifted by the link delay)."""
+    mpc = transport(case2, model)
+    rng = np.random.default_rng(2)
+    x0, u2, _, _ = random_problem(mpc, rng)
+    plan = rng.uniform(-1, 1, (len(mpc.blocks), 4))
+    y_cond = mpc.free_response(x0, u2) + (mpc._gam @ plan.ravel())
+    ticks = simulate(mpc, x0, u2, plan)
+    np.testing.assert_allclose(y_cond, ticks[mpc.points], rtol=1e-7, atol=1e-9)
+
+
+def simulate(mpc: SwingMPC, x0, u2_fixed, plan) -> np.ndarray:
+    """Outputs (absolute) at every tick 0..H of the model under the blocks ``plan``."""
+    a, b, c = mpc.model.A, mpc.model.B, mpc._c
+    d = mpc.delay_ticks
+    ends = np.cumsum(mpc.blocks)
+    x = x0.copy()
+    out = [c @ x + mpc._values]
+    for k in range(mpc.horizon_ticks):
+        j1 = int(np.searchsorted(ends, k, side="right"))
+        u = np.zeros(4)
+        u[0:2] = plan[j1, 0:2]
+        if k < d:
+            u[2:4] = u2_fixed
+        else:
+            j2 = int(np.searchsorted(ends, k - d, side="right"))
+            u[2:4] = plan[j2, 2:4]
+        x = a @ x + b @ u
+        out.append(c @ x + mpc._values)
+    return np.array(out)
+
+
+def dense_reference(p_mat, q, a_mat, lo, hi):
+    """scipy's SLSQP on min z'Pz/2 + q'z, lo <= A z <= hi (objective scaled to order one)."""
+    scale = np.abs(q).max()
+    fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+    cons = [{"type": "ineq", "fun": lambda z: (a_mat @ z)[fin_lo] - lo[fin_lo],
+             "jac": lambda z: a_mat[fin_lo]},
+            {"type": "ineq", "fun": lambda z: hi[fin_hi] - (a_mat @ z)[fin_hi],
+             "jac": lambda z: -a_mat[fin_hi]}]  # fmt: skip
+    ref = scipy.optimize.minimize(lambda z: (0.5 * z @ p_mat @ z + q @ z) / scale,
+                                  np.zeros(q.size), jac=lambda z: (p_mat @ z + q) / scale,
+                                  constraints=cons, method="SLSQP",
+                                  options={"maxiter": 5000, "ftol": 1e-15})  # fmt: skip
+    ref.fun *= scale
+    return ref
+
+
+def test_qp_matches_a_dense_reference_at_random_states(case2, model):
+    """OSQP's (polished) solution equals scipy's SLSQP on the same dense QP."""
+    mpc = transport(case2, model, **EXACT)
+    rng = np.random.default_rng(3)
+    p_mat, a_mat = mpc._dense_P, mpc._dense_A
+    for _ in range(3):
+        x0, u2, tr, tv = random_problem(mpc, rng)
+        q, lo, hi = mpc.qp_vectors(x0, u2, tr, tv)
+        mpc.last_solution = None
+        plan, status, res = mpc.solve(x0, u2, tr, tv)
+        assert status == "solved"
+        ref = dense_reference(p_mat, q, a_mat, lo, hi)
+        assert ref.status in (0, 8), ref.message  # 8: at the line search's precision
+        f_osqp = 0.5 * res.x @ p_mat @ res.x + q @ res.x
+        assert abs(f_osqp - ref.fun) <= 1e-6 * max(1.0, abs(ref.fun))
+        np.testing.assert_allclose(res.x[:mpc._nu], ref.x[:mpc._nu], atol=1e-3)
+
+
+def test_swing_limit_holds_on_the_prediction(case2, model):
+    """A 20 m transfer target with zeta_max = 1 deg: the plan's predicted swing stays
+    within 1 deg at the constraint points (slacks zero: the limit can be met) and within
+    a hair of it between them; without the limit the same plan swings beyond it."""
+    rng = np.random.default_rng(4)
+    peaks = {}
+    for zmax in (1.0, 45.0):
+        mpc = transport(case2, model, zeta_max_deg=zmax, **EXACT)
+        x0 = np.zeros(model.n_states)
+        mpc._sp_r = {i: tuple(np.r_[0.0, 0.0, -20.0] + mpc._offsets[i]) for i in (1, 2)}
+        tr, tv = mpc._target(0, None)
+        plan, status, res = mpc.solve(x0, np.zeros(2), tr, tv)
+        assert status == "solved"
+        zeta = np.degrees(np.abs(simulate(mpc, x0, np.zeros(2), plan)[:, 0]))
+        peaks[zmax] = (float(zeta[mpc.points].max()), float(zeta.max()),
+                       float(res.x[mpc._nu:].max()))  # fmt: skip
+    at_points, anywhere, slack = peaks[1.0]
+    assert at_points <= 1.0 + 1e-4 and slack <= 1e-6
+    assert anywhere <= 1.05
+    assert peaks[45.0][1] > 1.5  # the limit, not the weights, holds it
+    del rng
+
+
+def test_prediction_model_has_the_analysis_swing_mode(case2, model):
+    """The MPC's A (paper law, its own a_PC zero) contains the closed loop's swing pole of
+    the analysis (PC off: the same loop), to the generator's part, which it does not
+    drive."""
+    pm = prediction_for(case2, CascadeGains(), "paper")
+    m = case2.estimation.payload_mass_kg  # the on-board mass the MPC predicts with
+    system = case2.system.model_copy(update={"payload": case2.system.payload.model_copy(
+        update={"mass_kg": m})})  # fmt: skip
+    loop = build_closed_loop(case2.formation.gamma_bar, delay_ticks=4, system=system,
+                             feedforward_payload_kg=m)  # fmt: skip
+    modes = closed_loop_modes(loop, law_parameters("off"))
+    z_swing = modes.z[modes.swing_index]
+    z = np.linalg.eigvals(pm.A)
+    assert np.min(np.abs(z - z_swing)) < 1e-6
+    assert abs(modes.swing.period_s - 8.52) < 0.05
+
+
+def test_transport_needs_the_feedforward_law(case2):
+    pm = prediction_for(case2, CascadeGains(), "paper")
+    with pytest.raises(ParameterError, match="feedforward"):
+        SwingMPC(pm, case2.mpc, scenario=case2)
+    with pytest.raises(ParameterError, match="delay"):
+        SwingMPC(pm, case2.mpc.model_copy(update={"mode": "regulate", "solve_every_ticks": 4}),
+                 scenario=case2)
+    for bad in ({"zeta_max_deg": 0.0}, {"zeta_max_deg": 50.0}, {"horizon_s": 0.5},
+                {"mode": "fast"}):
+        with pytest.raises(ValueError):
+            MPCSpec(**bad)
+    with pytest.raises(ParameterError, match="pc_law"):
+        run_scenario(load_scenario("case2").updated({"mpc.mode": "transport"}), True,
+                     payload_controller="mpc", duration_s=0.1)
+
+
+def test_runs_are_deterministic_and_keep_the_bounds(case2):
+    """Two runs of the same scenario are bit-identical; the plan's box holds to OSQP's
+    tolerance before the clip."""
+    a = run_scenario(case2, True, payload_controller="mpc", pc_law="feedforward",
+                     duration_s=4.0)  # fmt: skip
+    b = run_scenario(case2, True, payload_controller="mpc", pc_law="feedforward",
+                     duration_s=4.0)  # fmt: skip
+    for key in ("zeta_rad", "r1_ned_m", "a_pc_1_ned_m_s2"):
+        np.testing.assert_array_equal(a.series[key], b.series[key])
+    mpc = a.plugins["payload_controller"]
+    assert isinstance(mpc, SwingMPC) and mpc.fallback_count == 0
+    assert len(mpc.stats.solve_s) == 4.0 / 0.01 / mpc.every
+    assert max(mpc.stats.bound_violation) <= 1e-2  # OSQP's tolerance; the block is clipped
+    assert np.all(np.abs(mpc._u1) <= mpc.spec.a_max_m_s2)
+    # transport: the set point moves towards the goal from the start
+    assert a.series["r1_ned_m"][-1, 0] > 1.0
+    assert math.isfinite(float(np.abs(a.series["a_pc_1_ned_m_s2"]).max()))
