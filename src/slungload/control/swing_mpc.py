@@ -64,7 +64,7 @@ from slungload.control.payload_mpc import MPCSpec, MPCStats, make_mpc
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "MPC_PLUGIN"]
+__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "MPC_PLUGIN", "TRANSPORT_PLUGIN"]
 
 LOGGER = logging.getLogger(__name__)
 _SOLVED = "solved"
@@ -693,11 +693,11 @@ class SwingMPC:
         self.stats.slack_m_s2.append(slack)
 
 
-def _mpc_for_run(context):
+def _mpc_for_run(context, spec: MPCSpec | None = None):
     """The run's MPC: ``mpc.mode`` ``"lq"`` the short-horizon
     :class:`~slungload.control.payload_mpc.PayloadMPC`, else a :class:`SwingMPC` on the
     context's linearised closed-loop tick (``context.closed_loop_model``)."""
-    spec = context.scenario.mpc
+    spec = spec or context.scenario.mpc
     if spec.mode == "lq":
         return make_mpc(context.scenario, gains=context.gains)
     if context.closed_loop_model is None:
@@ -710,3 +710,15 @@ def _mpc_for_run(context):
 MPC_PLUGIN = Plugin("mpc", "payload_controller",
                     "model-predictive payload control on OSQP (plain Python; mpc.mode "
                     "regulate, transport or lq)", python=_mpc_for_run)  # fmt: skip
+
+
+def _transport_for_run(context):
+    return _mpc_for_run(context, context.scenario.mpc.model_copy(update={"mode": "transport"}))
+
+
+TRANSPORT_PLUGIN = Plugin("mpc", "payload_controller",
+                          "model-predictive payload control on OSQP in transport mode "
+                          "(whatever the scenario's mpc.mode; pc_law 'feedforward')",
+                          python=_transport_for_run)  # fmt: skip
+"""The ``mpc`` plug-in held to ``mpc.mode = "transport"`` (not registered: the campaign's
+``mpc-transport`` controller passes it)."""

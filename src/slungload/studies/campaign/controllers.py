@@ -1,9 +1,10 @@
 """The controller axis of a campaign: how each run's payload control is set up.
 
 A campaign's ``controllers`` are names: the campaign's own (:data:`CONTROLLERS`: ``off``,
-``feedforward``, ``scenario`` and any a user registers with :func:`register_controller`)
-or a payload controller of :mod:`slungload.sim.registry` (``pd``, ``mpc``, ``damper``,
-...), which :func:`controller` turns into a :class:`Controller` by its name.
+``feedforward``, ``scenario``, ``mpc-transport`` and any a user registers with
+:func:`register_controller`) or a payload controller of :mod:`slungload.sim.registry`
+(``pd``, ``mpc``, ``damper``, ...), which :func:`controller` turns into a
+:class:`Controller` by its name.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ class Controller:
 
 CONTROLLERS: dict[str, Controller] = {}
 """The campaign's own controller names (:func:`register_controller`): ``off``,
-``feedforward`` (PD through the set-point generator), ``scenario``. Every payload
+``feedforward`` (PD through the set-point generator), ``scenario``, ``mpc-transport``
+(the long-horizon MPC planning the transfer). Every payload
 controller of :mod:`slungload.sim.registry` (``pd``, ``mpc``, ``damper``, ...) is a
 controller too, by its name (:func:`controller`)."""
 
@@ -102,3 +104,15 @@ register_controller(Controller("feedforward", True, "feedforward",
                                "(pc_law 'feedforward')", payload_controller="pd"))  # fmt: skip
 register_controller(Controller("scenario", None, description="payload control as the "
                                "scenario's payload_control says"))  # fmt: skip
+
+
+def _mpc_transport(_scenario) -> dict:
+    from slungload.control.swing_mpc import TRANSPORT_PLUGIN
+
+    return {"payload_controller": TRANSPORT_PLUGIN}
+
+
+register_controller(Controller("mpc-transport", True, "feedforward",
+                               description="the long-horizon MPC planning the transfer "
+                               "(mpc.mode 'transport', pc_law 'feedforward')",
+                               options=_mpc_transport))  # fmt: skip
