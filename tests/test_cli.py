@@ -67,6 +67,11 @@ def test_linearize_options(capsys):
         (["mass", "--gamma-bar", "0", "10", "0", "--attitude", "8", "0",
           "--disturbance", "0", "0", "0", "--attitude2", "8", "0"], "--disturbance2"),
         (["model", "export", "--format", "pdf", "--out", "x"], "invalid choice: 'pdf'"),
+        (["compare", "case2", "--controllers", "mpc", "--mpc-zeta-max", "0"],
+         "--mpc-zeta-max = 0: must be a finite number in (0, 45] deg"),
+        (["run", "case2", "--mpc-mode", "fast"], "invalid choice: 'fast'"),
+        (["run", "case2", "--payload-controller", "mpc", "--mpc-mode", "transport",
+          "--duration", "6"], "pc_law 'feedforward'"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
