@@ -221,3 +221,20 @@ def test_runs_are_deterministic_and_keep_the_bounds(case2):
     # transport: the set point moves towards the goal from the start
     assert a.series["r1_ned_m"][-1, 0] > 1.0
     assert math.isfinite(float(np.abs(a.series["a_pc_1_ned_m_s2"]).max()))
+
+
+@pytest.mark.slow
+def test_transport_meets_the_swing_free_targets():
+    """Case 2 in transport: t_m <= 25 s with max |zeta| <= 3 deg; with zeta_max = 2 deg the
+    closed loop's swing stays below 2.2 deg. Case 3: t_m <= 35 s, max |zeta| <= 3 deg."""
+    runs = {}
+    for case, zmax in (("case2", None), ("case2", 2.0), ("case3", None)):
+        sc = load_scenario(case).updated({"mpc.mode": "transport"})
+        if zmax is not None:
+            sc = sc.updated({"mpc.zeta_max_deg": zmax})
+        r = run_scenario(sc, True, payload_controller="mpc", pc_law="feedforward")
+        zeta_max_deg = float(np.degrees(np.abs(r.series["zeta_rad"])).max())
+        runs[case, zmax] = (r.indicators.t_m_s, zeta_max_deg)
+    assert runs["case2", None][0] <= 25.0 and runs["case2", None][1] <= 3.0
+    assert runs["case2", 2.0][1] < 2.2
+    assert runs["case3", None][0] <= 35.0 and runs["case3", None][1] <= 3.0
