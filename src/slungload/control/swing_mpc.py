@@ -17,8 +17,10 @@ Two modes (``MPCSpec.mode``):
   set point land exactly on the planned one (a_PC = (r_plan - r_sp) / dt^2, r_sp being
   where the generator would go this tick without payload control), which cancels the
   generator's own pull towards the reference. The target is the scenario's reference
-  trajectory r_r(t) over the horizon (known in advance); the set-point speed is bounded
-  by the generator's speed limit.
+  trajectory r_r(t) over the horizon (known in advance) plus the set point's present
+  offset from it, closed at the fastest rate ``transport_accel_m_s2`` and the speed limit
+  allow (a feasible target: the QP trades time against swing instead of saturating); the
+  set-point speed is bounded by the generator's speed limit.
 - ``"regulate"``: the set points are the flight software's; the MPC damps the swing
   about them (either law). The target is the set-point generator's path extrapolated at
   its present velocity.
@@ -28,12 +30,17 @@ one slack per swing point). Cost, on points every ``point_every_s`` over the hor
 (Bryson scales, per tick): zeta, zeta_dot; each vehicle's horizontal offset from the
 target plus its formation offset; the formation error (r1 - r2) - gamma_bar; the vehicles'
 and set points' velocity error; the set points' offset (transport); the inputs. The swing
-constraint |zeta| <= zeta_max is soft with an exact L1 penalty (``zeta_slack_weight`` per
-rad and point, far above the cost's gradient, so the slack is zero whenever the
-constraint can be met); the vehicles' tilt (the thrust axis's horizontal components,
-|.| <= sin(tilt_max)) and the input box |u| <= a_max are hard, and in transport the set
-points' speed per axis is held below the generator's limit. OSQP is set up once; each
-solve updates q, l and u only and warm-starts from the last solution.
+constraint |zeta| <= zeta_max is soft with an exact L1 penalty (slacks in deg,
+``zeta_slack_weight`` per deg and point, far above the cost's gradient, so the slack is
+zero whenever the constraint can be met); the vehicles' tilt (the thrust axis's
+horizontal components, |.| <= sin(tilt_max)) and the input box |u| <= a_max are hard, and
+in transport the set points' speed per axis is held below the generator's limit (and its
+norm clipped to it when applied), every ``hard_every_s``. OSQP is set up once per run;
+each solve updates q, l and u only (precomputed affine maps of the state and the
+target) and warm-starts from the last plan shifted by one solve period. Each solve has a
+budget of ``swing_max_iter`` ADMM iterations (default 100, about 1 ms); an iterate that
+reaches it is used all the same (the box is clipped) and counted in
+:attr:`SwingMPC.inexact_ticks`.
 
 State. The deviation of the whole loop state from the model's fixed point is estimated by
 a steady-state Kalman filter run at the solve rate on the model's N-tick map, measuring
@@ -44,8 +51,9 @@ not depend on it).
 
 Agent 2's share travels on the t_d link: agent 2 applies at tick k the block planned at
 the last solve at or before k - d, and each plan holds agent 2's first d ticks at what was
-already sent. A failed solve (OSQP status other than ``solved``) keeps the previous plan's
-next block, counted and logged (logger ``slungload.control.swing_mpc``).
+already sent. A failed solve (infeasible, or no finite iterate) keeps the previous plan's
+next block, counted (:attr:`SwingMPC.fallback_count`) and logged (logger
+``slungload.control.swing_mpc``).
 """
 
 from __future__ import annotations
@@ -273,7 +281,7 @@ class SwingMPC:
 
     def _cost_map(self) -> np.ndarray:
         """E (k, m): the weighted error rows per point, applied to the outputs; their
-        weights' roots and what each row's target is (``self._row_target``)."""
+        weights' roots and what each row's target is."""
         sp_ = self.spec
         m = self._c.shape[0]
         sl = self._out_slices
@@ -301,7 +309,6 @@ class SwingMPC:
             add(w_f, [("r1", ax, 1.0), ("r2", ax, -1.0)],
                 ("const", float(self.model.gamma_bar_m[ax]), ax))
         self._row_root = np.asarray(roots)
-        self._row_target = targets
         kind = np.array([{"zero": 0, "pos": 1, "vel": 2, "const": 3}[t[0]] for t in targets])
         self._row_kind = kind
         self._row_add = np.array([t[1] if len(t) > 1 else 0.0 for t in targets])
@@ -498,12 +505,10 @@ class SwingMPC:
         self._ref_r = self._ref_v = None
         if context is not None and self.spec.mode == "transport":
             self._reference_path(context.n_ticks)
-        n = self.model.n_states
         ini = self.scenario.initial
         r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
         v_mid0 = 0.5 * (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float))
         self._x = None  # the observer starts at the first solve from the measurements
-        self._n_state = n
         self._sp_r = {i: tuple(r_mid0 + self._offsets[i]) for i in (1, 2)}  # after last tick
         self._sp_v = {i: tuple(v_mid0) for i in (1, 2)}
         self._u1 = np.zeros(2)  # agent 1's block in force (model input)
@@ -514,7 +519,8 @@ class SwingMPC:
         self.stats = MPCStats()
         self.last_status = ""
         self.last_solution = None
-        self.inexact_ticks: list[int] = []
+        self.inexact_ticks: list[int] = []  # solves whose iterate ran out of iterations
+        self.swing_slack_deg: list[float] = []  # per solve: the plan's largest swing slack
 
     @property
     def fallback_count(self) -> int:
@@ -681,6 +687,7 @@ class SwingMPC:
             slack = math.nan
         else:
             slack = float(np.max(res.x[self._nu:])) if self._ns else 0.0
+        self.swing_slack_deg.append(slack)
         self._plan = plan.ravel()
         amax = self.spec.a_max_m_s2
         self._u1 = np.clip(plan[0, 0:2], -amax, amax)
@@ -690,7 +697,7 @@ class SwingMPC:
         self.stats.solve_s.append(float(res.info.solve_time))
         self.stats.iterations.append(int(res.info.iter))
         self.stats.status.append(status)
-        self.stats.slack_m_s2.append(slack)
+        self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard here
 
 
 def _mpc_for_run(context, spec: MPCSpec | None = None):
