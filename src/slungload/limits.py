@@ -121,5 +121,6 @@ LIMITS: dict[str, Limit] = {
     "--popsize": Limit(1, 100, integer=True),
     "--refine": Limit(0, 10000, integer=True),
     "--sweep-points": Limit(0, 100, integer=True),
+    "--mpc-zeta-max": Limit(0.0, 45.0, "deg", lo_open=True),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

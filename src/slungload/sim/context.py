@@ -10,6 +10,7 @@ estimator uses), and the simulation's start (trim, initial state, noise, wind).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from dataclasses import fields as dataclass_fields
 
@@ -46,7 +47,10 @@ class RunContext:
     on-board point-mass linearisation (None when the payload mass is not known on board:
     then no swing estimator runs); trajectory : PX4's set-point generator's settings when
     the run uses it (then ``smoother`` is unused), else None; cable_length_m : the cable
-    length the on-board models use (``estimation.cable_length_m``, default the true one), m.
+    length the on-board models use (``estimation.cable_length_m``, default the true one), m;
+    closed_loop_model : provider of the linearised closed-loop tick for model-predictive
+    plug-ins, ``fn(scenario, gains, pc_law)`` (the runner sets
+    :func:`slungload.sim.mpc_prediction.prediction_for`), or None.
     """
 
     scenario: Scenario
@@ -69,6 +73,7 @@ class RunContext:
     linear: LinearModel | None
     cable_length_m: float
     trajectory: Px4Trajectory | None = None
+    closed_loop_model: Callable | None = None
 
     @property
     def has_estimator(self) -> bool:
