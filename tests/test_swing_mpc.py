@@ -238,3 +238,18 @@ def test_transport_meets_the_swing_free_targets():
     assert runs["case2", None][0] <= 25.0 and runs["case2", None][1] <= 3.0
     assert runs["case2", 2.0][1] < 2.2
     assert runs["case3", None][0] <= 35.0 and runs["case3", None][1] <= 3.0
+
+
+def test_long_horizon_modes_refuse_the_px4_generator():
+    """The prediction model is linearised with the 'smoother' generator: a run that flies
+    PX4's generator must not get a plan made for another one."""
+    from types import SimpleNamespace
+
+    from slungload.control.swing_mpc import _mpc_for_run
+    from slungload.params import ParameterError
+    from slungload.sim.scenario import load_scenario
+
+    sc = load_scenario("case2").updated({"mpc.mode": "transport"})
+    ctx = SimpleNamespace(scenario=sc, trajectory=object(), closed_loop_model=None)
+    with pytest.raises(ParameterError, match="'smoother' set-point generator"):
+        _mpc_for_run(ctx)

@@ -707,6 +707,11 @@ def _mpc_for_run(context, spec: MPCSpec | None = None):
     spec = spec or context.scenario.mpc
     if spec.mode == "lq":
         return make_mpc(context.scenario, gains=context.gains)
+    if getattr(context, "trajectory", None) is not None:
+        raise ParameterError(f"mpc.mode = {spec.mode!r}: its prediction model has the "
+                             "'smoother' set-point generator, the run flies PX4's ('px4'); "
+                             "use setpoint_generator = 'smoother' (profile 'slungload') or "
+                             "mpc.mode = 'lq'")  # fmt: skip
     if context.closed_loop_model is None:
         raise ParameterError(f"mpc.mode = {spec.mode!r} needs the linearised closed loop: "
                              "run it through slungload.sim.runner.run_scenario")  # fmt: skip
