@@ -10,7 +10,7 @@ estimator uses), and the simulation's start (trim, initial state, noise, wind).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from dataclasses import fields as dataclass_fields
 
 import numpy as np
@@ -41,9 +41,12 @@ class RunContext:
     dt_s : the flight computer's tick, s; delay_ticks : t_d in ticks; x0 : plant state;
     trimmed : the trim it starts from; yaw_rad (2); g_fc : the flight computer's gravity,
     m/s^2; noise : the run's sensor noise; winds : (n_ticks, 3) NED m/s;
-    m_ff : payload mass fed forward, kg; u_ff : u_bar(m_ff) (6, NED N); linear : the
-    on-board point-mass linearisation (None when the payload mass is not known on board:
-    then no swing estimator runs).
+    m_ff : payload mass the flight software starts with, kg: the known on-board mass
+    ``estimation.payload_mass_kg``, else the prior ``estimation.payload_mass_prior_kg``
+    (0: no payload assumed); u_ff : u_bar(m_ff) (6, NED N); linear : the on-board
+    point-mass linearisation at m_ff (None when no mass is known or assumed: then no swing
+    estimator runs). Nothing here holds the plant's payload mass: the flight software's
+    parameters are made from this context and the scenario's ``estimation`` section.
     """
 
     scenario: Scenario
@@ -69,6 +72,30 @@ class RunContext:
     def has_estimator(self) -> bool:
         return self.linear is not None
 
+    @property
+    def mass_unknown(self) -> bool:
+        """The payload mass is not known on board: it is estimated and adapted to."""
+        return self.scenario.estimation.payload_mass_kg is None
+
+    def u_ff_at(self, payload_mass_kg: float) -> np.ndarray:
+        """u_bar (Eq. 22, NED N, both agents) for an assumed payload mass, kg."""
+        sc = self.scenario
+        return equilibrium_force(PointMassParams(
+            vehicle_mass_kg=sc.system.vehicle.mass_kg, payload_mass_kg=payload_mass_kg,
+            cable_length_m=sc.system.cable.length_m, g_m_s2=self.g_fc),
+            sc.formation.gamma_bar)  # fmt: skip
+
+    def linear_at(self, payload_mass_kg: float) -> LinearModel:
+        """The on-board linearisation for an assumed payload mass, kg (memoised)."""
+        sc = self.scenario
+        return onboard_linearization(sc.system.vehicle.mass_kg, payload_mass_kg,
+                                     sc.system.cable.length_m, self.g_fc,
+                                     sc.formation.gamma_bar, self.dt_s)  # fmt: skip
+
+    def with_linear(self, linear: LinearModel) -> RunContext:
+        """This context with another on-board linearisation (the swing-model table)."""
+        return replace(self, linear=linear)
+
 
 def smoother_settings(template: SetpointSmoother | None, dt_s: float) -> SetpointSmoother:
     """The set-point generator's settings (``template``'s or the defaults) at ``dt_s``."""
@@ -83,9 +110,11 @@ def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: 
     if pc_law not in PC_LAWS:
         raise ParameterError(f"pc_law = {pc_law!r}: must be 'paper' or 'feedforward'")
     pc = scenario.payload_control.enabled if payload_control is None else payload_control
-    if pc and scenario.estimation.payload_mass_kg is None:
+    est = scenario.estimation
+    if pc and est.payload_mass_kg is None and est.payload_mass_prior_kg is None:
         raise ParameterError("payload control needs the filter's payload mass "
-                             "(scenario.estimation.payload_mass_kg is not set)")
+                             "(scenario.estimation.payload_mass_kg is not set) or a prior "
+                             "(estimation.payload_mass_prior_kg)")
     if pc and pc_law == "feedforward" and smoother is not None and not math.isfinite(
             smoother.bandwidth_rad_s):
         raise ParameterError("pc_law = 'feedforward' feeds a_PC through the set-point "
@@ -131,8 +160,11 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     """Validate a run's options and build its :class:`RunContext`. ``trim_fn(r1, r2, yaw,
     wind, p)`` trims ``plant`` with plant parameters p = [m_l, L, K, C] (builds memoise it).
 
-    ``feedforward_payload_kg``: the mass in u_bar (default the on-board mass
-    ``estimation.payload_mass_kg`` or, when that is unknown, the true mass)."""
+    ``feedforward_payload_kg``: the mass in u_bar at the start (default the on-board mass
+    ``estimation.payload_mass_kg`` or, when that is unknown, the prior
+    ``estimation.payload_mass_prior_kg``, or 0: no payload assumed). The plant's payload
+    mass (``system.payload``) goes to the plant and the trim only, never to the flight
+    software."""
     pc = check_run_options(scenario, payload_control, pc_law, smoother)
     sysp = scenario.system
     est = scenario.estimation
@@ -157,14 +189,23 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     winds = wind_series(sysp.environment, n, dt, airspeed_m_s=float(np.linalg.norm(wind)),
                         altitude_m=-float(ini.r1_ned_m[2]))  # fmt: skip
     m_filter = est.payload_mass_kg
+    if m_filter is None:
+        m_filter = est.payload_mass_prior_kg
     m_ff = feedforward_payload_kg
     if m_ff is None:
-        m_ff = m_filter if m_filter is not None else sysp.payload.mass_kg
+        m_ff = m_filter if m_filter is not None else 0.0
+    if not (math.isfinite(m_ff) and m_ff >= 0):
+        raise ParameterError(f"feedforward_payload_kg = {m_ff!r}: must be a finite mass >= 0")
     length = sysp.cable.length_m
-    u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
+    u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=1.0,
                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar)
+    u_ff2 = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=2.0,
+                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar)
+    u_ff = (u_ff + (m_ff - 1.0) * (u_ff2 - u_ff) if m_ff <= 0 else
+            equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
+                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar))
     lin = None
-    if m_filter is not None:
+    if m_filter is not None and m_filter > 0:
         lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)
     return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
                       pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,

@@ -32,6 +32,11 @@ from slungload.control.setpoint import reference_parameters, smoother_parameters
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.core.plugin import Plugin
 from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
+from slungload.estimation.mass_observer import (
+    mass_guard_parameters,
+    pair_mass_parameters,
+    prior_variance_kg2,
+)
 from slungload.estimation.payload_mass import mass_parameters
 from slungload.estimation.swing_measurement import swing_measurement_parameters
 from slungload.model.plant import build_plant, plant_parameters, vehicle_slices
@@ -50,6 +55,7 @@ from slungload.sim.context import RunContext
 from slungload.sim.disturbance import disturbance_parameters
 from slungload.sim.flight_software import (
     LOG_LAYOUT,
+    MODEL_GRID_SIZE,
     PLANT_SIDE,
     FlightSoftware,
     build_flight_software,
@@ -164,7 +170,17 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         "dist": disturbance_parameters(sc.disturbances), "recon": {"mass_kg": m},
         "mass": mass_parameters(form.gamma_bar, sysp.cable.length_m, m, ctx.g_fc,
                                 ctx.dt_s / est.mass_lowpass_tau_s),
+        "pair": pair_mass_parameters(
+            cable_length_m=sysp.cable.length_m, vehicle_mass_kg=m, g_m_s2=ctx.g_fc,
+            hook_b_m=fs.plant.geometry.hook_b, dt_s=ctx.dt_s,
+            noise_density_kg2_s=est.mass_noise_density_kg2_s,
+            process_noise_kg2_s=est.mass_process_noise_kg2_s),
+        "mguard": mass_guard_parameters(
+            adapt=ctx.mass_unknown and est.mass_adaptation, bounds_kg=est.mass_bounds_kg,
+            rate_limit_kg_s=est.mass_rate_limit_kg_s,
+            converged_sd_kg=est.mass_converged_sd_kg, dt_s=ctx.dt_s),
     }  # fmt: skip
+    values |= _mass_values(fs, ctx)
     if ctx.has_estimator:
         parts["eq38"] = swing_measurement_parameters(ctx.linear)
         if "est" in fs.components:
@@ -175,6 +191,35 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         values |= {f"{prefix}.{k}": v for k, v in d.items()}
     # an estimator that does not run gets harmless numbers (its stage is switched off)
     return fs.params.pack(values, default=1.0)
+
+
+def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
+    """The payload-mass parameters: the plant's payload changes, u_bar(m) as base + m
+    per_kg, and (mass unknown on board, with a swing estimator) the swing model tabulated
+    over the mass bounds for the tick to interpolate at the adapted mass."""
+    sc = ctx.scenario
+    est = sc.estimation
+    times, masses = np.full(4, np.inf), np.zeros(4)
+    for j, change in enumerate(sc.payload_changes):
+        times[j], masses[j] = change.t_s, change.mass_kg
+    u1, u2 = (ctx.u_ff_at(m_l) for m_l in (1.0, 2.0))
+    grid = np.geomspace(*est.mass_bounds_kg, MODEL_GRID_SIZE)
+    sl = fs.params["model_table"]
+    rows = (sl.stop - sl.start) // MODEL_GRID_SIZE
+    table = np.ones(rows * MODEL_GRID_SIZE)
+    if ctx.mass_unknown and ctx.has_estimator:
+        cols = []
+        for m_l in grid:
+            lin = ctx.linear_at(m_l)
+            col = [fs.components["eq38"].params.pack(swing_measurement_parameters(lin))]
+            if "est" in fs.components:
+                col.append(fs.components["est"].params.pack(
+                    fs.estimator.parameters(ctx.with_linear(lin))))  # fmt: skip
+            cols.append(np.concatenate(col))
+        table = np.concatenate(cols)
+    return {"change_t_s": times, "change_kg": masses, "mass_unknown": float(ctx.mass_unknown),
+            "mass_pair": float(est.mass_method == "pair"), "u_ff_base": 2 * u1 - u2,
+            "u_ff_per_kg": u2 - u1, "model_grid_kg": grid, "model_table": table}
 
 
 def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
@@ -196,6 +241,9 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), x0[vehicle_slices(i)["v"]],
                                                        np.zeros(len(CASCADE_STATE_NAMES) - 6)])
     values["mass.mass_lp_kg"] = math.nan
+    values["pair.mass_kg"] = ctx.m_ff
+    values["pair.var_kg2"] = prior_variance_kg2(ctx.scenario.estimation.mass_bounds_kg)
+    values["mguard.used_kg"], values["mguard.previous_kg"] = ctx.m_ff, math.nan
     values["u_hat_1"], values["u_hat_2"] = ctx.u_ff[0:3], ctx.u_ff[3:6]
     if "est" in fs.components and ctx.has_estimator:
         values |= {f"est.{k}": v for k, v in fs.estimator.initial_state(ctx).items()}
@@ -273,7 +321,7 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
         else:
             steps.append(_PythonStage(obj, bus, *plugins[stage.plugin][1:]))
     plant = BufferedCall(build.compiled("plant_step"))
-    xp_in, u_in, wind_in, p_in = plant.inputs
+    xp_in, u_in, wind_in, p_in, tp_in = plant.inputs
     xp_next, monitor = plant.outputs
     p_in[:] = par
     n_xp = PLANT_SIDE.size
@@ -305,6 +353,7 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
             b[:] = step.outputs[1]
         u_in[:] = b[sl["u_cmd"]]
         wind_in[:] = winds[k]
+        tp_in[0] = k * dt
         plant.evaluate()
         if monitor[alarm]:
             checker.check(k, xp_in, xp_next, wind_in, monitor)

@@ -48,6 +48,7 @@ from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 from slungload.estimation.forces import reconstruction_component
 from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
+from slungload.estimation.mass_observer import mass_guard_component, pair_mass_component
 from slungload.estimation.payload_mass import mass_component
 from slungload.estimation.swing_measurement import swing_measurement_component
 from slungload.model.multirotor import N_ROTORS
@@ -61,8 +62,8 @@ from slungload.sim.sensors import (
     measurement_component,
 )
 
-__all__ = ["LOG_FIELDS", "LOG_LAYOUT", "PLANT_SIDE", "FlightSoftware", "Stage",
-           "build_flight_software", "own_acceleration_ned"]
+__all__ = ["LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "PLANT_SIDE", "FlightSoftware",
+           "Stage", "build_flight_software", "own_acceleration_ned", "plant_parameters_at"]
 
 LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("t_s", 1), ("zeta_rad", 1), ("zeta_dot_rad_s", 1), ("zeta_m_rad", 1),
@@ -76,12 +77,20 @@ LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("onboard_eta_1_rad", 3), ("onboard_f_1_b_m_s2", 3), ("onboard_r_1_ned_m", 3),
     ("onboard_r2_rx_ned_m", 3), ("onboard_u2_rx_ned_n", 3), ("onboard_thrust_1_n", 1),
     ("onboard_a_vc_i_1_ned_m_s2", 3), ("a_pc_1_ned_m_s2", 3),
+    # the payload-mass estimates (slungload.estimation.mass_observer) and what is used
+    ("mass_paper_kg", 1), ("mass_pair_kg", 1), ("mass_sd_kg", 1), ("mass_used_kg", 1),
+    ("mass_guard", 1), ("payload_mass_true_kg", 1),
 )  # fmt: skip
 """The log row: (series name, width); see :class:`~slungload.sim.runner.RunResult`. The
 ``onboard_*`` block is what agent 1's on-board chain reads each tick: the measured
 attitude (ZYX rad), accelerometer (body m/s^2) and position (NED m), agent 2's position and
 reconstructed force as received (t_d late), and its cascade's thrust set point (N) and
-velocity-integral acceleration a_VC|_I (NED m/s^2)."""
+velocity-integral acceleration a_VC|_I (NED m/s^2). ``mass_estimate_kg`` is the estimate of
+the scenario's ``estimation.mass_method``; ``mass_paper_kg`` (Theorem 1 on f_d~, LP
+filtered) and ``mass_pair_kg`` (with its ``mass_sd_kg``) are both methods' estimates,
+``mass_used_kg`` the mass the flight software feeds forward and models with,
+``mass_guard`` the guard's code (:data:`~slungload.estimation.mass_observer.GUARD_CODES`)
+and ``payload_mass_true_kg`` the plant's (truth, for the analysis only)."""
 LOG_LAYOUT = Layout(LOG_FIELDS)
 
 PLANT_SIDE = Layout.of(("x", STATE_SIZE), ("lam", 2 * N_ROTORS), ("u_prev", 2 * N_ROTORS),
@@ -97,6 +106,51 @@ _OWN_PARAMS = Layout.of(
 """The composition's own parameters: plant p = [m_l, L, K, C], the flight computer's
 gravity (m/s^2), u_bar(m_ff) (NED N), yaw set points (rad), switches (0/1), formation
 offsets d_bar_i and gamma_bar (NED m), vehicle mass (kg), divergence limits."""
+
+MODEL_GRID_SIZE = 41
+"""Payload masses at which the swing model (Eq. 38's and the estimator's parameters) is
+tabulated for a run whose payload mass is unknown on board; the tick interpolates the
+table linearly at the adapted mass."""
+
+_MASS_PARAMS = Layout.of(
+    ("change_t_s", 4), ("change_kg", 4), ("mass_unknown", 1), ("mass_pair", 1),
+    ("u_ff_base", 6), ("u_ff_per_kg", 6), ("model_grid_kg", MODEL_GRID_SIZE))
+"""The payload-mass parameters: the plant's payload changes (times s, masses kg; unused
+slots at t = inf), whether the mass is unknown on board (then u_bar and the swing model
+follow the adapted mass), the reported method (1 pair, 0 paper), u_bar(m) = base +
+m per_kg (NED N) and the swing model's mass grid (kg)."""
+
+
+def plant_parameters_at(p_plant, p: dict, t_s):
+    """The plant's p = [m_l, L, K, C] at time t_s with the scenario's payload changes."""
+    m_l = p_plant[0]
+    for j in range(4):
+        m_l = ca.if_else(t_s >= p["change_t_s"][j], p["change_kg"][j], m_l)
+    return ca.vertcat(m_l, p_plant[1:])
+
+
+def _model_weights(grid, m):
+    """Hat-function weights (K) of the piecewise-linear interpolation at m (clipped)."""
+    k = grid.numel()
+    m = ca.fmin(ca.fmax(m, grid[0]), grid[k - 1])
+    w = []
+    for j in range(k):
+        left = 1.0 if j == 0 else ca.fmin(ca.fmax((m - grid[j - 1]) / (grid[j] - grid[j - 1]),
+                                                  0.0), 1.0)  # fmt: skip
+        right = 1.0 if j == k - 1 else ca.fmin(ca.fmax((grid[j + 1] - m) / (grid[j + 1] - grid[j]),
+                                                       0.0), 1.0)  # fmt: skip
+        w.append(ca.fmin(left, right) if j not in (0, k - 1) else (right if j == 0 else left))
+    return ca.vertcat(*w)
+
+
+def _model_block(s, p, base, offset: int, size: int, rows: int):
+    """A swing-model parameter block: as given (mass known) or interpolated from the
+    run's table at the adapted mass ``mguard.used_kg`` (mass unknown)."""
+    if size == 0:
+        return base
+    table = ca.reshape(p["model_table"], rows, MODEL_GRID_SIZE)
+    w = _model_weights(p["model_grid_kg"], s["mguard.used_kg"])
+    return ca.if_else(p["mass_unknown"], table[offset : offset + size, :] @ w, base)
 
 
 @dataclass(frozen=True)
@@ -189,9 +243,10 @@ def own_acceleration_ned(eta_rad, f_b_m_s2, g_fc_m_s2):
     return euler_to_dcm(eta_rad) @ f_b_m_s2 + ca.vertcat(0, 0, g_fc_m_s2)
 
 
-def _sense(plant: Plant, c: dict[str, Component]):
+def _sense(plant: Plant, c: dict[str, Component], model_rows: int):
     def body(s, b, p, blocks):
-        y_all = plant.outputs(b["x"], b["u_prev"], b["wind"], p["plant"])
+        y_all = plant.outputs(b["x"], b["u_prev"], b["wind"],
+                              plant_parameters_at(p["plant"], p, b["t_s"]))
         y = {k: y_all[sl] for k, sl in plant.output_slices.items()}
         meas_in = {k: y[k] for k in c["meas"].inputs.names if k in y} | {
             k: b[f"noise.{k}"] for k in NOISE_LAYOUT.names}
@@ -199,7 +254,8 @@ def _sense(plant: Plant, c: dict[str, Component]):
         _, ref = c["ref"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("ref")[1])
         upd = {}
         st, _ = blocks("dl_to_agent1")
-        st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": ca.vertcat(m["r_2"], s["u_hat_2"])},
+        st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": ca.vertcat(m["r_2"], s["u_hat_2"],
+                                                                        m["eta_2"])},
                                                ca.SX(0, 1))  # fmt: skip
         upd |= _updates("dl_to_agent1", c["dl_to_agent1"], st_next)
         r2_rx, u2_rx = rx1["value"][0:3], rx1["value"][3:6]
@@ -207,29 +263,33 @@ def _sense(plant: Plant, c: dict[str, Component]):
         swing = ca.vertcat(y["zeta"], y["zeta_dot"])
         st, _ = blocks("dl_own1")
         st_next, own = c["dl_own1"].apply(st, {"value": ca.vertcat(a1_ned, m["r_1"], s["u_hat_1"],
-                                                                   swing)}, ca.SX(0, 1))
+                                                                   swing, m["eta_1"])},
+                                          ca.SX(0, 1))  # fmt: skip
         upd |= _updates("dl_own1", c["dl_own1"], st_next)
         own_d = own["value"]
         a1_d, r1_d, u1_d, swing_d = own_d[0:3], own_d[3:6], own_d[6:9], own_d[9:11]
         u_both = ca.vertcat(u1_d, u2_rx)
+        eq38_p = _model_block(s, p, blocks("eq38")[1], 0, c["eq38"].params.size, model_rows)
         _, z = c["eq38"].apply(ca.SX(0, 1), {"a1_ned_m_s2": a1_d, "r1_ned_m": r1_d,
                                              "r2_ned_m": r2_rx, "u_ned_n": u_both},
-                               blocks("eq38")[1])  # fmt: skip
+                               eq38_p)  # fmt: skip
         est_in = {"t_s": b["t_s"], "z_rad": z["z_rad"], "u_ned_n": u_both, "a1_ned_m_s2": a1_d,
                   "r1_ned_m": r1_d, "r2_ned_m": r2_rx, "swing_true": swing_d}
         bus = {"y": y_all, "r_ref": ref["r_ned_m"], "v_ref": ref["v_ned_m_s"]}
         bus |= {f"meas.{k}": v for k, v in m.items()}
         bus |= {f"est_in.{k}": v for k, v in est_in.items()}
+        bus |= {"mass_in.eta_1": own_d[11:14], "mass_in.eta_2": rx1["value"][6:9]}
         return upd, bus
 
     return body
 
 
-def _estimate(est: Component | None):
+def _estimate(est: Component | None, model_rows: int, eq38_size: int):
     def body(s, b, p, blocks):
         if est is None:  # a plain-Python estimator replaces this stage
             return {}, {}
         st, par = blocks("est")
+        par = _model_block(s, p, par, eq38_size, est.params.size, model_rows)
         st_next, out = est.apply(st, _prefixed_dict(b, "est_in"), par)
         has = p["has_estimator"]
         upd = {k: ca.if_else(has, v, s[k]) for k, v in _updates("est", est, st_next).items()}
@@ -287,6 +347,8 @@ def _command(plant: Plant, c: dict[str, Component]):
         _, dist = c["dist"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("dist")[1])
         ff = p["pc_feedforward"]
         zero3 = ca.SX.zeros(3)
+        u_ff = ca.if_else(p["mass_unknown"], p["u_ff_base"] + s["mguard.used_kg"] * p["u_ff_per_kg"],
+                          p["u_ff"])  # fmt: skip
         upd, cmds, u_hat, f_d, cascade_1 = {}, [], {}, {}, None
         for agent in (1, 2):
             pc = b[f"pc_out.a_pc_{agent}"]
@@ -299,7 +361,7 @@ def _command(plant: Plant, c: dict[str, Component]):
                 "r": meas[f"r_{agent}"], "v": meas[f"v_{agent}"], "q": meas[f"q_{agent}"],
                 "omega": meas[f"omega_{agent}"], "r_sp": sm["r_sp"] + p[f"offset_{agent}"],
                 "v_ff": sm["v_sp"], "a_extra": a_extra,
-                "u_ff": p["u_ff"][3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
+                "u_ff": u_ff[3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
                 ca.SX(0, 1))  # fmt: skip
             upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
             if agent == 1:
@@ -314,13 +376,28 @@ def _command(plant: Plant, c: dict[str, Component]):
                                                             "f_d_ned_n": f_d[1]},
                                         blocks("mass")[1])  # fmt: skip
         upd |= _updates("mass", c["mass"], st_next)
-        log = _log_row(plant, b, p, u_hat[1], f_d[1], mass["mass_kg"], cascade_1)
+        st_next, pair = c["pair"].apply(blocks("pair")[0], {
+            "eta_1_rad": b["mass_in.eta_1"], "eta_2_rad": b["mass_in.eta_2"],
+            "r1_ned_m": b["est_in.r1_ned_m"], "r2_ned_m": b["est_in.r2_ned_m"]},
+            blocks("pair")[1])  # fmt: skip
+        upd |= _updates("pair", c["pair"], st_next)
+        use_pair = p["mass_pair"]
+        estimate = ca.if_else(use_pair, pair["mass_kg"], mass["mass_kg"])
+        sd = ca.if_else(use_pair, pair["sd_kg"], ca.SX(math.nan))
+        st_next, guard = c["mguard"].apply(blocks("mguard")[0], {
+            "estimate_kg": estimate, "sd_kg": ca.if_else(use_pair, pair["sd_kg"], 0.0)},
+            blocks("mguard")[1])  # fmt: skip
+        upd |= _updates("mguard", c["mguard"], st_next)
+        masses = {"mass_paper_kg": mass["mass_kg"], "mass_pair_kg": pair["mass_kg"],
+                  "mass_sd_kg": sd, "mass_used_kg": guard["used_kg"], "mass_guard": guard["guard"],
+                  "payload_mass_true_kg": plant_parameters_at(p["plant"], p, b["t_s"])[0]}
+        log = _log_row(plant, b, p, u_hat[1], f_d[1], estimate, cascade_1, masses)
         return upd, {"u_cmd": ca.vertcat(*cmds), "log": log}
 
     return body
 
 
-def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1):
+def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1, masses):
     """The log row: what this tick's decisions were made on, and the plant's truth."""
     y = {k: b["y"][sl] for k, sl in plant.output_slices.items()}
     x = b["x"]
@@ -355,19 +432,21 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1):
         "onboard_u2_rx_ned_n": b["est_in.u_ned_n"][3:6],
         "onboard_thrust_1_n": cascade_1["thrust_n"],
         "onboard_a_vc_i_1_ned_m_s2": cascade_1["a_vc_i"], "a_pc_1_ned_m_s2": b["pc_out.a_pc_1"],
-    }  # fmt: skip
+    } | masses  # fmt: skip
     return ca.vertcat(*[row[name] for name in LOG_LAYOUT.names])
 
 
 # --------------------------------------------------------------------------- the plant side
 def _plant_step(plant: Plant, P: Layout) -> ca.Function:
-    """(Xp, u_cmd, wind, P) -> (Xp_next, monitor + alarm), MX."""
+    """(Xp, u_cmd, wind, P, t) -> (Xp_next, monitor + alarm), MX; t (s) the tick's time
+    (the payload changes)."""
     xp = ca.MX.sym("Xp", PLANT_SIDE.size)
     u_cmd = ca.MX.sym("u_cmd", 2 * N_ROTORS)
     wind = ca.MX.sym("wind", 3)
     par = ca.MX.sym("P", P.size)
+    t = ca.MX.sym("t")
     xs, ps = PLANT_SIDE.split(xp), P.split(par)
-    p_plant = ps["plant"]
+    p_plant = plant_parameters_at(ps["plant"], ps, t)
     x_next, energy, lam_next, mon = plant.tick(xs["x"], u_cmd, wind, p_plant, xs["lam"])
     taut = ca.vertcat(mon[1] > 0, mon[2] > 0)
     prev = xs["taut_prev"]
@@ -381,8 +460,9 @@ def _plant_step(plant: Plant, P: Layout) -> ca.Function:
     for flag in bad[1:]:
         alarm = ca.logic_or(alarm, flag)
     xp_next = ca.vertcat(x_next, lam_next, u_cmd, xs["energy_j"] + energy[0], taut)
-    return ca.Function("plant_step", [xp, u_cmd, wind, par], [xp_next, ca.vertcat(mon, alarm)],
-                       ["Xp", "u_cmd", "wind", "P"], ["Xp_next", "monitor"])  # fmt: skip
+    return ca.Function("plant_step", [xp, u_cmd, wind, par, t],
+                       [xp_next, ca.vertcat(mon, alarm)],
+                       ["Xp", "u_cmd", "wind", "P", "t"], ["Xp_next", "monitor"])  # fmt: skip
 
 
 # --------------------------------------------------------------------------- the build
@@ -391,7 +471,7 @@ def _bus_layout(plant: Plant) -> Layout:
         ("t_s", 1), *NOISE_LAYOUT.prefixed("noise.").fields, ("wind", 3), ("x", STATE_SIZE),
         ("u_prev", 2 * N_ROTORS), ("energy_j", 1), ("y", plant.outputs.numel_out(0)),
         ("r_ref", 3), ("v_ref", 3), *MEASUREMENT_LAYOUT.prefixed("meas.").fields,
-        *ESTIMATOR_INPUTS.prefixed("est_in.").fields,
+        *ESTIMATOR_INPUTS.prefixed("est_in.").fields, ("mass_in.eta_1", 3), ("mass_in.eta_2", 3),
         *ESTIMATOR_OUTPUTS.prefixed("est_out.").fields,
         *PAYLOAD_CONTROL_INPUTS.prefixed("pc_in.").fields,
         *PAYLOAD_CONTROL_OUTPUTS.prefixed("pc_out.").fields, ("u_cmd", 2 * N_ROTORS),
@@ -408,13 +488,14 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     d = delay_ticks
     c: dict[str, Component] = {
         "meas": measurement_component(), "ref": reference_component(),
-        "dl_to_agent1": delay_line_component("delay_to_agent1", 6, d),
-        "dl_own1": delay_line_component("delay_own1", 11, d),
+        "dl_to_agent1": delay_line_component("delay_to_agent1", 9, d),
+        "dl_own1": delay_line_component("delay_own1", 14, d),
         "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
         "eq38": swing_measurement_component(), "smoother": smoother_component(),
         "cac": collision_avoidance_component(), "dist": disturbance_component(),
         "cascade": cascade_component(plant.system, gains, dt_s),
         "recon": reconstruction_component(), "mass": mass_component(),
+        "pair": pair_mass_component(), "mguard": mass_guard_component(),
     }  # fmt: skip
     if est is not None:
         c["est"] = est
@@ -424,17 +505,20 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
                    ("est", est), ("dl_to_agent2", c["dl_to_agent2"]), ("pc", pc),
                    ("smoother_1", c["smoother"]), ("smoother_2", c["smoother"]),
                    ("cascade_1", c["cascade"]), ("cascade_2", c["cascade"]),
-                   ("mass", c["mass"])]  # fmt: skip
+                   ("mass", c["mass"]), ("pair", c["pair"]), ("mguard", c["mguard"])]  # fmt: skip
     S = Layout.of(*[f for prefix, comp in state_parts if comp is not None
                     for f in comp.state.prefixed(prefix + ".").fields],
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
-    P = _OWN_PARAMS + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac",
-                                                   "dist", "recon", "mass") if prefix in c
-                                  for f in c[prefix].params.prefixed(prefix + ".").fields])
+    eq38_size = c["eq38"].params.size
+    model_rows = eq38_size + (est.params.size if est is not None else 0)
+    P = (_OWN_PARAMS + _MASS_PARAMS + Layout.of(("model_table", model_rows * MODEL_GRID_SIZE))
+         + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac", "dist",
+                                        "recon", "mass", "pair", "mguard") if prefix in c
+                       for f in c[prefix].params.prefixed(prefix + ".").fields]))
     B = _bus_layout(plant)
     stages = (
-        _stage("fsw_sense", S, B, P, _sense(plant, c)),
-        _stage("fsw_estimate", S, B, P, _estimate(est), "estimator"),
+        _stage("fsw_sense", S, B, P, _sense(plant, c, model_rows)),
+        _stage("fsw_estimate", S, B, P, _estimate(est, model_rows, eq38_size), "estimator"),
         _stage("fsw_exchange", S, B, P, _exchange(c)),
         _stage("fsw_control", S, B, P, _control(pc), "payload_controller"),
         _stage("fsw_command", S, B, P, _command(plant, c)),
@@ -468,7 +552,7 @@ def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function
         ("noise_k", NOISE_LAYOUT.size), ("wind_k", 3), ("t_k", 1), ("p", P.size)))
     xp_m, s_m = X[0 : PLANT_SIDE.size], X[PLANT_SIDE.size :]
     u_cmd, s_next, log = fsw(xp_m, s_m, noise_m, wind_m, t_m, par_m)
-    xp_next, monitor = plant_step(xp_m, u_cmd, wind_m, par_m)
+    xp_next, monitor = plant_step(xp_m, u_cmd, wind_m, par_m, t_m)
     return ca.Function("closed_loop_tick", [X, noise_m, wind_m, t_m, par_m],
                        [ca.vertcat(xp_next, s_next), log, monitor],
                        ["X", "noise_k", "wind_k", "t_k", "p"], ["X_next", "log_k", "monitor"])

@@ -41,7 +41,7 @@ from slungload.sim.indicators import (
 )
 from slungload.sim.scenario import Scenario
 
-__all__ = ["RunResult", "run_scenario", "finish_run", "final_indicators_watch",
+__all__ = ["RunResult", "run_scenario", "finish_run", "mass_figures", "final_indicators_watch",
            "resolve_plugin", "warm_build"]
 
 TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
@@ -55,9 +55,12 @@ class RunResult:
     ``series`` maps names to arrays over the ticks (``t_s`` (n,)): true ``zeta_rad``,
     ``zeta_dot_rad_s``, measured ``zeta_m_rad``, estimated ``zeta_hat_rad``,
     ``zeta_dot_hat_rad_s``, FGDF ``trace_E``, ``e_r``, ``e_rs``, ``gamma_error_m``,
-    ``mass_estimate_kg`` (agent 1's Theorem 1 solution, LP filtered, computed in every
-    scenario; NaN without a root; the run's ``mass_estimate_kg`` is its mean over the last
-    ``estimation.mass_average_last_s`` when the scenario estimates the mass, else None),
+    ``mass_estimate_kg`` (agent 1's estimate by the scenario's ``estimation.mass_method``,
+    computed in every scenario, NaN without one; the run's ``mass_estimate_kg`` is its
+    mean over the last ``estimation.mass_average_last_s`` when the mass is unknown on
+    board, else None, with ``mass_estimate_sd_kg`` and ``mass_method``; both methods'
+    series ``mass_paper_kg``, ``mass_pair_kg``, ``mass_sd_kg``, the adapted
+    ``mass_used_kg``, the guard's ``mass_guard`` and the plant's ``payload_mass_true_kg``),
     ``r1_ned_m`` (n, 3), ``r2_ned_m``, ``tension_n`` (n, 2), ``power_1_w``,
     ``energy_1_j`` (cumulative),
     ``u_hat_1_n`` (n, 3), ``u_true_1_n`` (n, 3: control plus disturbance force from the
@@ -79,6 +82,8 @@ class RunResult:
     indicators: Indicators
     mass_estimate_kg: float | None
     summary: dict = field(default_factory=dict)
+    mass_estimate_sd_kg: float | None = None
+    mass_method: str = "pair"
     plugins: dict = field(default_factory=dict, repr=False)
 
     def to_pandas(self):
@@ -154,14 +159,42 @@ def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dic
                       R_measured_rad2=measurement_noise_variance(meas, zj, tj, TRANSIENT_S))
         delayed = {"zeta_rms_error_delayed_deg": rms_error_deg(then, hat, tj, TRANSIENT_S),
                    "R_delayed_rad2": measurement_noise_variance(meas, then, tj, TRANSIENT_S)}
-    last = t >= (t[-1] if t.size else 0.0) - est.mass_average_last_s
-    estimated = est.payload_mass_kg is None and t.size > 0
-    mass = float(np.nanmean(series["mass_estimate_kg"][last])) if estimated else None
+    masses = mass_figures(scenario, series)
     summary = {"scenario": scenario.name, "scenario_hash": scenario.scenario_hash(),
                "payload_control": pc, "seed": seed, "indicators": ind.to_dict(),
                "indicators_until_s": float(tj[-1]) if tj.size else None,
-               "mass_estimate_kg": mass, "feedforward_payload_kg": m_ff, **delayed}
-    return RunResult(scenario, pc, series, ind, mass, summary)
+               **masses, "feedforward_payload_kg": m_ff, **delayed}
+    result = RunResult(scenario, pc, series, ind, masses["mass_estimate_kg"], summary)
+    result.mass_estimate_sd_kg = masses["mass_estimate_sd_kg"]
+    result.mass_method = masses["mass_method"]
+    return result
+
+
+def _window_mean(values: np.ndarray, window: np.ndarray) -> float | None:
+    v = values[window]
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else None
+
+
+def mass_figures(scenario: Scenario, series: dict) -> dict:
+    """The run's payload-mass figures, means over the last ``estimation.mass_average_last_s``
+    of the record: ``mass_estimate_kg`` (the scenario's ``mass_method``) and its
+    ``mass_estimate_sd_kg`` (the ``pair`` filter's standard deviation; None for
+    ``paper``), None when the mass is known on board; ``mass_method``; both methods side
+    by side (``mass_paper_kg``, ``mass_pair_kg``, ``mass_pair_sd_kg``) and the mass the
+    flight software used at the end (``mass_used_kg``), in every run."""
+    est = scenario.estimation
+    t = series["t_s"]
+    last = t >= (t[-1] if t.size else 0.0) - est.mass_average_last_s
+    paper = _window_mean(series["mass_paper_kg"], last) if t.size else None
+    pair = _window_mean(series["mass_pair_kg"], last) if t.size else None
+    pair_sd = _window_mean(series["mass_sd_kg"], last) if t.size else None
+    estimated = est.payload_mass_kg is None and t.size > 0
+    chosen, sd = (pair, pair_sd) if est.mass_method == "pair" else (paper, None)
+    return {"mass_estimate_kg": chosen if estimated else None,
+            "mass_estimate_sd_kg": sd if estimated else None, "mass_method": est.mass_method,
+            "mass_paper_kg": paper, "mass_pair_kg": pair, "mass_pair_sd_kg": pair_sd,
+            "mass_used_kg": float(series["mass_used_kg"][-1]) if t.size else None}
 
 
 def final_indicators_watch(scenario: Scenario, every: int):

@@ -65,6 +65,7 @@ __all__ = [
     "EstimationSpec",
     "SensorSpec",
     "AccelerationDisturbance",
+    "PayloadChange",
     "StopCriterion",
     "Scenario",
     "load_scenario",
@@ -349,6 +350,28 @@ class EstimationSpec(Record):
     kf_q_rad2_s4 : the ``kf`` estimator's process noise, white angular acceleration of
         this spectral density, rad^2/s^4 (1e-5: the best of a sweep on Case 2).
     kf_r_rad2 : the ``kf`` estimator's measurement variance, rad^2 (None: ``r_star_rad2``).
+    payload_mass_prior_kg : the payload mass the flight software assumes while the mass is
+        not known (``payload_mass_kg`` omitted) and its estimate has not converged, kg.
+        Omitted: no payload assumed (u_bar fed forward with m_l = 0, as a stock autopilot
+        knows only its own hover thrust); the ``pair`` estimate does not depend on it.
+        Payload control with the mass unknown needs it (the swing model needs a mass).
+    mass_method : which payload-mass estimate the run reports and adapts to (both are
+        computed and logged in every run, :mod:`slungload.estimation.mass_observer`):
+        ``"pair"`` (both agents' thrust directions, the mirrored pull and the common
+        wind drag; independent of the feed-forward) or ``"paper"`` (Theorem 1 on
+        f_d~ = -m a_VC|_I as printed; it returns the mass fed forward).
+    mass_adaptation : with the mass unknown, feed the converged estimate forward in u_bar
+        and into the swing model (True), or fly the prior throughout (False).
+    mass_bounds_kg : [low, high] the adapted mass must lie in; an estimate outside is not
+        used (the log says so), kg.
+    mass_rate_limit_kg_s : the fastest the adapted mass may change, kg/s.
+    mass_converged_sd_kg : the estimate counts as converged when its standard deviation
+        is below this (and it changes by less than 1 kg/s), kg.
+    mass_noise_density_kg2_s : the ``pair`` measurement's noise as an equivalent white
+        noise, kg^2 s (Case 1 measured about 0.8).
+    mass_process_noise_kg2_s : the ``pair`` Kalman filter's random-walk process noise,
+        kg^2/s (sets how fast it follows a mass change: time constant
+        sqrt(noise density / process noise), 2.5 s by default).
     """
 
     beta: Annotated[float, Field(gt=0.0, le=1.0)] = 0.998
@@ -361,10 +384,21 @@ class EstimationSpec(Record):
     estimator: str = "fgdf"
     kf_q_rad2_s4: Positive = DEFAULT_Q_RAD2_S4
     kf_r_rad2: Positive | None = None
+    payload_mass_prior_kg: Positive | None = None
+    mass_method: Literal["pair", "paper"] = "pair"
+    mass_adaptation: bool = True
+    mass_bounds_kg: tuple[Positive, Positive] = (1.0, 500.0)
+    mass_rate_limit_kg_s: Positive = 10.0
+    mass_converged_sd_kg: Positive = 1.0
+    mass_noise_density_kg2_s: Positive = 1.0
+    mass_process_noise_kg2_s: Positive = 0.16
 
     @model_validator(mode="after")
     def _registered(self) -> EstimationSpec:
         _check_registered("estimator", "estimator", self.estimator)
+        lo, hi = self.mass_bounds_kg
+        if not hi > lo:
+            _raise([_issue("mass_bounds_kg", self.mass_bounds_kg, "high must exceed low")])
         return self
 
 
@@ -463,6 +497,25 @@ class AccelerationDisturbance(Record):
         return (t >= self.t_start_s) & (t <= self.t_end_s)
 
 
+class PayloadChange(Record):
+    """The true payload mass changes in flight (part of the load dropped or picked up):
+    from ``t_s`` on, the plant's payload mass is ``mass_kg``. The flight software is not
+    told; its mass estimate has to follow.
+
+    Attributes
+    ----------
+    t_s : when, s (inside the run).
+    mass_kg : the payload mass from then on, kg.
+    """
+
+    t_s: NonNegative
+    mass_kg: Positive
+
+
+MAX_PAYLOAD_CHANGES = 4
+"""Payload changes the compiled tick takes."""
+
+
 class StopCriterion(Record):
     """What ends the maneuver, defining t_m (Sec. 4.4).
 
@@ -497,6 +550,7 @@ class Scenario(Record):
     system : the plant's constants (Table 1; wind in ``system.environment``); its
         ``formation`` and ``sampling`` sections are derived (module docstring).
     initial, reference, formation, payload_control, estimation, sensors, disturbances,
+    payload_changes (the true payload mass changing in flight, :class:`PayloadChange`),
     stop : see their classes.
     mpc : the model-predictive payload controller's horizon, weights and bounds
         (:class:`slungload.control.payload_mpc.MPCSpec`), used with ``--payload-controller
@@ -515,6 +569,7 @@ class Scenario(Record):
     estimation: EstimationSpec = EstimationSpec()
     sensors: SensorSpec = SensorSpec()
     disturbances: tuple[AccelerationDisturbance, ...] = ()
+    payload_changes: tuple[PayloadChange, ...] = ()
     stop: StopCriterion = StopCriterion()
     mpc: MPCSpec = MPCSpec()
     seed: Annotated[int, Field(ge=0)] = 0
@@ -607,16 +662,25 @@ class Scenario(Record):
                         f"must be within the run (duration_s = {self.duration_s:g} s)",
                     )
                 )
+        times = [c.t_s for c in self.payload_changes]
+        for k, c in enumerate(self.payload_changes):
+            if not c.t_s < self.duration_s or (k and not c.t_s > times[k - 1]):
+                issues.append(_issue(f"payload_changes.{k}.t_s", c.t_s,
+                                     "must be inside the run and after the change before"))
+        if len(times) > MAX_PAYLOAD_CHANGES:
+            issues.append(_issue("payload_changes", len(times),
+                                 f"at most {MAX_PAYLOAD_CHANGES} changes"))
         est = self.estimation
         if est.payload_mass_kg is None:
-            if self.payload_control.enabled:
+            if self.payload_control.enabled and est.payload_mass_prior_kg is None:
                 issues.append(
                     _issue(
                         "estimation.payload_mass_kg",
                         None,
                         "payload control needs the filter, and the filter a "
                         "payload mass (Cases 2 and 3: 99.76 kg, the Case 1 "
-                        "estimate); give it or set payload_control.enabled = "
+                        "estimate) or a prior (estimation.payload_mass_prior_kg) "
+                        "to start from; give one or set payload_control.enabled = "
                         "false",
                     )
                 )
