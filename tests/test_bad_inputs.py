@@ -30,6 +30,10 @@ BAD_SCENARIO_FILES = {
     "short_cable.toml": None,  # case2 with a 6 m cable at 10 m separation
     "wind.toml": None,  # case2 in a 30 m/s wind
     "mpc.toml": None,  # case2 with the MPC, which has no C form
+    "prior_neg.toml": None,  # case1 with payload_mass_prior_kg = -5
+    "prior_zero.toml": None,  # ... = 0
+    "prior_nan.toml": None,  # ... = nan
+    "mass_method.toml": None,  # case1 with mass_method = "magic"
 }
 CAMPAIGNS = {
     "short.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.run]\n'
@@ -99,6 +103,10 @@ CASES = [
     (["run", "long.toml"], 2, "a run of 1e+14 ticks needs about"),
     (["run", "short_cable.toml"], 2, "cannot hold this hover"),
     (["run", "wind.toml"], 2, "cannot hold this hover"),
+    (["run", "prior_neg.toml"], 2, "estimation.payload_mass_prior_kg = -5.0"),
+    (["run", "prior_zero.toml"], 2, "estimation.payload_mass_prior_kg = 0.0"),
+    (["run", "prior_nan.toml"], 2, "estimation.payload_mass_prior_kg = nan"),
+    (["run", "mass_method.toml"], 2, "estimation.mass_method = 'magic'"),
     # output paths: checked before any work, never a file slungload did not write
     (["run", "case2", "--duration", "6", "--out", "."], 2, "--out = '.'"),
     (["run", "case2", "--duration", "6", "--out", ".."], 2, "--out = '..'"),
@@ -166,6 +174,12 @@ def tree(tmp_path_factory):
     case2.updated({"system.environment.wind_ned_m_s": [30.0, 0.0, 0.0]}).to_toml(
         work / "wind.toml")
     case2.updated({"payload_control.controller": "mpc"}).to_toml(work / "mpc.toml")
+    case1 = load_scenario("case1").to_toml()
+    for name, value in (("neg", "-5.0"), ("zero", "0.0"), ("nan", "nan")):
+        (work / f"prior_{name}.toml").write_text(case1.replace(
+            "payload_mass_prior_kg = 80.0", f"payload_mass_prior_kg = {value}"))
+    (work / "mass_method.toml").write_text(case1.replace('mass_method = "pair"',
+                                                         'mass_method = "magic"'))
     for name, text in CAMPAIGNS.items():
         (work / name).write_text(text)
     from slungload.output_dir import results_dir

@@ -121,6 +121,7 @@ def test_ideal_estimator_returns_the_true_swing_t_d_earlier():
 
 def test_plugins_that_cannot_run_are_errors():
     case1, case2 = load_scenario("case1"), load_scenario("case2")
+    case1 = case1.updated({"estimation.payload_mass_prior_kg": None})  # no mass at all
     with pytest.raises(ParameterError, match="estimator 'kf' cannot run"):
         run_scenario(case1, duration_s=0.1, estimator="kf")
     with pytest.raises(ParameterError, match="payload control off"):

@@ -42,12 +42,16 @@ def test_hover_without_noise_estimates_the_fed_forward_mass():
         "sensors.enabled": False, "system.environment.wind_ned_m_s": [0.0, 0.0, 0.0],
         "initial.r1_ned_m": [0.0, 5.0, -20.0], "initial.r2_ned_m": [0.0, -5.0, -20.0],
         "initial.eta1_deg": None, "initial.eta2_deg": None, "initial.zeta_deg": None,
+        "estimation.mass_method": "paper",
     })  # fmt: skip
     # PX4's faster velocity integral (0.4) settles within the minute: mean of 50-60 s
     r = run_scenario(sc, payload_control=False, duration_s=60.0, feedforward_payload_kg=99.76,
                      gains=CascadeGains(vel_xy_i=0.4))  # fmt: skip
     assert r.mass_estimate_kg == pytest.approx(99.76, abs=0.1)
     assert abs(r.mass_estimate_kg - 100.0) > 0.1  # not the true mass
+    assert r.mass_method == "paper" and r.mass_estimate_sd_kg is None
+    # the pair method, run alongside, finds the true mass whatever is fed forward
+    assert r.summary["mass_pair_kg"] == pytest.approx(100.0, rel=2e-3)
 
 
 def test_pc_law_and_smoother_options():

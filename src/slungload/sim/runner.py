@@ -319,7 +319,8 @@ def run_scenario(
     if estimator is not None and not ctx.has_estimator:
         raise ParameterError(f"estimator {est_plugin.name!r} cannot run in scenario "
                              f"{scenario.name!r}: the on-board payload mass "
-                             "(estimation.payload_mass_kg) is not set, so there is no swing "
+                             "(estimation.payload_mass_kg) and its prior (estimation."
+                             "payload_mass_prior_kg) are not set, so there is no swing "
                              "model")  # fmt: skip
     if payload_controller is not None and not ctx.pc:
         raise ParameterError(f"payload controller {pc_plugin.name!r} given with payload "
