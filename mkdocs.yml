@@ -15,6 +15,7 @@ nav:
       - Plant: plant.md
       - Closed loop: closed-loop.md
       - Beyond the paper: beyond-the-paper.md
+      - Mass estimation: mass-estimation.md
       - Campaigns: campaigns.md
       - Extending: extending.md
       - On-board code: onboard.md

@@ -46,9 +46,13 @@ def test_equilibrium_is_a_fixed_point(loop):
         assert res < 1e-9
         step = np.array(loop.tick(x, theta)).ravel() - x
         assert np.abs(step[loop.active]).max() < 1e-9
-        # frozen: only the log (agent 1's shaft energy grows by its hover power x dt)
+        # frozen: only the log (agent 1's shaft energy grows by its hover power x dt; the
+        # payload-mass estimators, log-only with the mass known, settle on their own)
         energy = loop.slices["energy_j"].start
-        assert np.abs(np.delete(step, energy)).max() < 1e-9
+        log_only = [k for name in ("pair.mass_kg", "pair.var_kg2", "mguard.previous_kg",
+                                   "mguard.rate_kg_s")
+                    for k in range(loop.slices[name].start, loop.slices[name].stop)]
+        assert np.abs(np.delete(step, [energy, *log_only])).max() < 1e-9
         assert 100 < step[energy] < 200  # J per 10 ms: 10-20 kW
         for i in (1, 2):  # hover: at rest, unit quaternions
             sl = vehicle_slices(i)
@@ -142,10 +146,12 @@ def test_zero_integral_gain_is_frozen_and_swing_mode_api():
     names = [loop.state_names[k] for k in loop.frozen]
     cascade = [n for n in names if n.startswith(("c1_", "c2_"))]
     assert cascade == ["c1_vel_int_x", "c1_vel_int_y", "c2_vel_int_x", "c2_vel_int_y"]
-    # and the states that feed nothing back: energy, taut flags, delay-line flags, mass LP
+    # and the states that feed nothing back: energy, taut flags, delay-line flags, mass
+    # LP, the pair mass estimate and the guard (the mass is known here)
     assert set(names) - set(cascade) == {
         "energy_j", "taut_prev[0]", "taut_prev[1]", "mass.mass_lp_kg", "dl_to_agent1.first",
-        "dl_own1.first", "dl_to_agent2.first"}
+        "dl_own1.first", "dl_to_agent2.first", "pair.mass_kg", "pair.var_kg2",
+        "mguard.used_kg", "mguard.previous_kg", "mguard.rate_kg_s"}
     sw = swing_mode("paper", 9.0, 2.0, loop=loop)
     assert sw.real_part_1_s < 0
     assert 0.5 < sw.frequency_rad_s < 0.9

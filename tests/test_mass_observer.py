@@ -220,3 +220,27 @@ def test_pair_parameters_check_the_tick():
         pair_mass_parameters(cable_length_m=15.0, vehicle_mass_kg=70.0, g_m_s2=G,
                              hook_b_m=(0, 0, 0), dt_s=0.0, noise_density_kg2_s=1.0,
                              process_noise_kg2_s=0.1)  # fmt: skip
+
+
+def test_swing_model_table_interpolates_the_exact_model():
+    """With the mass unknown, Eq. 38's and the FGDF's parameters come from a table over
+    the mass bounds: interpolated at 99.76 kg they match the model built at 99.76 kg."""
+    from slungload.sim.flight_software import MODEL_GRID_SIZE, _model_weights
+
+    known = load_scenario("case2")
+    unknown = known.updated({"estimation.payload_mass_kg": None,
+                             "estimation.payload_mass_prior_kg": 60.0})
+    est, pc = registry.lookup("estimator", "fgdf"), registry.lookup("payload_controller", "pd")
+    build = get_build(unknown, CascadeGains(), est, pc)
+    fs = build.software
+    assert fs.adapts_model and not get_build(known, CascadeGains(), est, pc).software.adapts_model
+    par = [flight_parameters(fs, prepare_run(sc, fs.plant, build.trim, duration_s=1.0))
+           for sc in (known, unknown)]  # fmt: skip
+    eq38, est_block = fs.params["eq38.alpha1"].start, fs.param_block("est")
+    exact = np.concatenate([par[0][eq38 : fs.param_block("eq38").stop], par[0][est_block]])
+    table = par[1][fs.params["model_table"]].reshape(MODEL_GRID_SIZE, -1).T
+    w = np.array(ca.evalf(_model_weights(ca.DM(par[1][fs.params["model_grid_kg"]]), 99.76)))
+    assert w.sum() == pytest.approx(1.0, abs=1e-12) and np.count_nonzero(w) == 2
+    interpolated = (table @ w).ravel()
+    scale = np.maximum(np.abs(exact), 1e-3 * np.max(np.abs(exact)))
+    assert np.max(np.abs(interpolated - exact) / scale) < 5e-3

@@ -378,6 +378,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
+                "mass_estimate_sd_kg": r.mass_estimate_sd_kg, "mass_method": r.mass_method,
+                **{key: r.summary[key] for key in ("mass_paper_kg", "mass_pair_kg")},
                 **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine")},
                 **_solver_stats(r)} for k, r in table.items()}}
         print(json_text(out))
@@ -403,7 +405,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for c in cols:
         r = table[c]
         done = "completed" if r.indicators.completed else "stop criterion never met"
-        mass = "" if r.mass_estimate_kg is None else f", mass estimate {r.mass_estimate_kg:.2f} kg"
+        mass = "" if r.mass_estimate_kg is None else (
+            f", mass estimate {r.mass_estimate_kg:.2f} kg ({r.mass_method}"
+            + ("" if r.mass_estimate_sd_kg is None else f", sd {r.mass_estimate_sd_kg:.2f} kg")
+            + ")")
         print(f"{'with PC' if c == 'on' else 'without PC'}: {done}{mass}")
         stats = _solver_stats(r).get("solver")
         if stats:

@@ -18,8 +18,8 @@ The law and its gains are parameters of the tick: theta = [k_p, k_d, c_paper, c_
 Collision avoidance adds nothing to the linearisation: its acceleration and its gradient
 vanish at gamma = gamma_bar (Eq. 46 is cubic in gamma_bar - gamma). States that feed
 nothing back (agent 1's shaft energy, the cables' taut flags, the delay lines' "first"
-flags, the payload-mass low-pass) and velocity- or rate-integral states whose gain is zero
-are frozen (held constant) and left out of the Jacobian, or the loop would have no fixed
+flags, the payload-mass estimators and guard, which the known mass leaves log-only) and
+velocity- or rate-integral states whose gain is zero are frozen (held constant) and left out of the Jacobian, or the loop would have no fixed
 point.
 
 The fixed point is found by Gauss-Newton on F(X) - X = 0 started from the trim
@@ -303,8 +303,14 @@ def _frozen(fs: FlightSoftware, gains: CascadeGains, slices) -> tuple[int, ...]:
     """Log-only states and integrators with zero gain (module docstring)."""
     idx = []
     for name in ("energy_j", "taut_prev", "mass.mass_lp_kg", "dl_to_agent1.first",
-                 "dl_own1.first", "dl_to_agent2.first"):
+                 "dl_own1.first", "dl_to_agent2.first", "pair.mass_kg", "pair.var_kg2",
+                 "mguard.used_kg", "mguard.previous_kg", "mguard.rate_kg_s"):
         idx += list(range(slices[name].start, slices[name].stop))
+    n = fs.delay_ticks
+    for name in ("dl_own1.buffer", "dl_to_agent1.buffer"):  # the attitudes at the end of
+        sl = slices[name]  # each slot feed only the pair mass estimate
+        width = (sl.stop - sl.start) // n if n else 0
+        idx += [sl.start + j * width + k for j in range(n) for k in range(width - 3, width)]
     int_gains = [gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i, None, None, None,
                  gains.rate_i, gains.rate_i, gains.rate_yaw_i]  # fmt: skip
     for i in (1, 2):
@@ -335,9 +341,13 @@ def _guess(fs: FlightSoftware, ctx: RunContext, tick, slices) -> np.ndarray:
         c0[6:9] = np.divide(np.linalg.solve(inertia, t_tau[1:4]), kwi, out=np.zeros(3),
                             where=kwi > 0)  # fmt: skip
     x[slices["mass.mass_lp_kg"]] = plant.system.payload.mass_kg  # (frozen; finite)
+    x[slices["mguard.previous_kg"]] = ctx.m_ff  # (frozen, with the mass known; finite)
     x1 = np.array(tick(x, law_parameters("off"))).ravel()
+    ticked = x1.copy()
     frozen = _frozen(fs, gains, slices)
     x1[list(frozen)] = x[list(frozen)]
+    for name in ("dl_own1.buffer", "dl_to_agent1.buffer"):  # filled by the tick, frozen parts too
+        x1[slices[name]] = ticked[slices[name]]
     for name in ("dl_to_agent1.first", "dl_own1.first", "dl_to_agent2.first"):
         x1[slices[name]] = 0.0
     x1[slices["taut_prev"]] = 1.0

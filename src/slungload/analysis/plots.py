@@ -16,8 +16,8 @@ forces.png            vehicle 1's control and disturbance forces, true and   7, 
                       estimated, three NED components (PC-off run, or the
                       only run; ``forces-pc-on.png`` for the PC-on run of
                       a pair)
-mass_estimate.png     Theorem 1's LP-filtered estimate, its last-window      6b
-                      mean and the true mass (scenarios that estimate it)
+mass_estimate.png     both mass methods (pair with its band, paper's), the   6b
+                      mass used, the true mass (scenarios that estimate it)
 tension.png           cable tensions                                         (not shown)
 ===================== ===================================================== ==============
 
@@ -292,39 +292,50 @@ def _forces(case, run, directory: Path, file: str) -> Path | None:
 
 
 def _mass_estimate(case, runs, directory: Path) -> Path | None:
+    """Both methods' estimates (the ``pair`` one with its 2-sigma band), the mass the
+    flight software used, the true mass (a step where the payload changes) and the
+    reported last-window mean; (b) zooms on the true mass."""
     file = "mass_estimate.png"
     est = [r for r in runs if r.scenario.estimation.payload_mass_kg is None]
-    drawn = [(r, _get(r, "t_s"), _get(r, "mass_estimate_kg")) for r in est]
+    drawn = [(r, _get(r, "t_s"), _get(r, "mass_pair_kg")) for r in est]
     drawn = [d for d in drawn if d[1] is not None and d[2] is not None]
     if not drawn:
         return None
-    # (a) the whole run, (b) zoomed on the settled part: the first transient (the paper's
-    # t <= 2 s, here longer) would otherwise set the scale
     fig, axes = new_figure(2, 1, figsize=(8, 6.4), sharex=True)
-    true_mass = drawn[0][0].scenario.system.payload.mass_kg
-    lo, hi = true_mass, true_mass
-    for r, t, y in drawn:
-        c = _COLOR[r.payload_control]
-        window = r.scenario.estimation.mass_average_last_s
-        last = t >= t[-1] - window
-        settled = y[(t >= t[0] + 0.25 * (t[-1] - t[0])) & np.isfinite(y)]
-        if settled.size:
-            lo, hi = min(lo, float(np.min(settled))), max(hi, float(np.max(settled)))
-        for ax in axes:
-            ax.plot(t, y, color=c, lw=1.0, label=f"LP-filtered estimate, {_label(r)}")
-            if r.mass_estimate_kg is not None and np.isfinite(r.mass_estimate_kg):
-                ax.plot(t[last], np.full(int(last.sum()), r.mass_estimate_kg), color="C2",
-                        lw=2.5, label=f"mean of the last {window:g} s = "
-                        f"{r.mass_estimate_kg:.2f} kg")  # fmt: skip
+    r, t, pair = drawn[0]
+    sd = _get(r, "mass_sd_kg")
+    paper = _get(r, "mass_paper_kg")
+    used = _get(r, "mass_used_kg")
+    true = _get(r, "payload_mass_true_kg")
+    if true is None:
+        true = np.full(t.shape, r.scenario.system.payload.mass_kg)
+    window = r.scenario.estimation.mass_average_last_s
+    last = t >= t[-1] - window
     for ax in axes:
-        ax.axhline(true_mass, color="k", ls="-.", lw=1.0, label=f"true mass {true_mass:g} kg")
+        if sd is not None:
+            ax.fill_between(t, pair - 2 * sd, pair + 2 * sd, color="C0", alpha=0.25, lw=0,
+                            label="pair: +-2 sd")  # fmt: skip
+        ax.plot(t, pair, color="C0", lw=1.0, label="pair method (both thrust directions)")
+        if paper is not None:
+            ax.plot(t, paper, color="C3", lw=1.0,
+                    label="paper's method (Theorem 1 on f_d~ = -m a_VC|_I, LP)")
+        if used is not None:
+            ax.plot(t, used, color="C1", ls="--", lw=1.2, label="mass the flight software used")
+        if r.mass_estimate_kg is not None and np.isfinite(r.mass_estimate_kg):
+            ax.plot(t[last], np.full(int(last.sum()), r.mass_estimate_kg), color="C2", lw=2.5,
+                    label=f"{r.mass_method}: mean of the last {window:g} s = "
+                    f"{r.mass_estimate_kg:.2f} kg")  # fmt: skip
+        ax.plot(t, true, color="k", ls="-.", lw=1.0, label="true mass")
         ax.set_ylabel("payload mass m_l (kg)")
-    pad = max(0.2 * (hi - lo), 0.01 * true_mass)
+    settled = t >= t[0] + 0.25 * (t[-1] - t[0])
+    lo, hi = float(np.min(true[settled])), float(np.max(true[settled]))
+    pad = max(0.05 * hi, 0.25 * (hi - lo))
     axes[1].set_ylim(lo - pad, hi + pad)
+    axes[0].set_ylim(bottom=min(0.0, float(np.nanmin(pair[settled]))))
     axes[0].set_title("(a) whole run", loc="left", fontsize=9)
-    axes[1].set_title("(b) zoom on the last 75 % of the run", loc="left", fontsize=9)
+    axes[1].set_title("(b) zoom on the true mass, last 75 % of the run", loc="left", fontsize=9)
     axes[1].set_xlabel("t (s)")
-    fig.suptitle(_title(case, file, "payload mass estimate (Theorem 1)"), fontsize=10)
+    fig.suptitle(_title(case, file, "payload mass estimates"), fontsize=10)
     return _finish(fig, axes, directory / file)
 
 

@@ -645,7 +645,10 @@ def linear_model_for(scenario) -> LinearModel:
     payload mass, local gravity, the scenario's tick), as the runner builds it."""
     est = scenario.estimation
     sysp = scenario.system
-    m_l = est.payload_mass_kg if est.payload_mass_kg is not None else sysp.payload.mass_kg
+    m_l = est.payload_mass_kg if est.payload_mass_kg is not None else est.payload_mass_prior_kg
+    if m_l is None:  # the flight software never reads the true mass (system.payload)
+        raise ParameterError("the MPC needs estimation.payload_mass_kg or "
+                             "estimation.payload_mass_prior_kg")
     params = PointMassParams(vehicle_mass_kg=sysp.vehicle.mass_kg, payload_mass_kg=m_l,
                              cable_length_m=sysp.cable.length_m,
                              g_m_s2=_local_gravity(scenario))  # fmt: skip

@@ -316,6 +316,6 @@ def expected_outputs(series: dict) -> np.ndarray:
             "zeta_dot_hat_rad_s": series["zeta_dot_hat_rad_s"], "trace_E": series["trace_E"],
             "zeta_m_rad": series["zeta_m_rad"], "a_pc_ned_m_s2": series["a_pc_1_ned_m_s2"],
             "u_hat_prev_ned_n": prev("u_hat_1_n", 3),
-            "mass_estimate_prev_kg": prev("mass_estimate_kg", 1)}
+            "mass_estimate_prev_kg": prev("mass_paper_kg", 1)}  # the chain has Theorem 1 only
     return np.hstack([np.asarray(cols[name], float).reshape(n, w)
                       for name, w in ONBOARD_OUTPUTS.fields])  # fmt: skip

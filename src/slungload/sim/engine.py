@@ -137,12 +137,14 @@ def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
               payload_controller: Plugin, *, flags=DEFAULT_FLAGS) -> Build:  # fmt: skip
     """The (memoised) build for ``scenario``'s system and sampling with these plug-ins."""
     dt, delay = scenario.sensors.dt_s, scenario.sensors.delay_samples
+    est = scenario.estimation  # does the swing model follow the adapted mass?
+    adapts = est.payload_mass_kg is None and est.mass_adaptation
     key = (_system_key(scenario.system), gains.model_dump_json(), dt, delay, estimator,
-           payload_controller, tuple(flags))  # fmt: skip
+           payload_controller, tuple(flags), adapts)  # fmt: skip
     hit = _BUILDS.get(key)
     if hit is None:
         fs = build_flight_software(build_plant(scenario.system), gains, dt, delay, estimator,
-                                   payload_controller)  # fmt: skip
+                                   payload_controller, adapts)  # fmt: skip
         hit = _BUILDS[key] = Build(fs, tuple(flags))
     return hit
 
@@ -203,11 +205,17 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
     for j, change in enumerate(sc.payload_changes):
         times[j], masses[j] = change.t_s, change.mass_kg
     u1, u2 = (ctx.u_ff_at(m_l) for m_l in (1.0, 2.0))
+    adapt = ctx.mass_unknown and est.mass_adaptation
+    out = {"change_t_s": times, "change_kg": masses, "mass_adapt": float(adapt),
+           "mass_pair": float(est.mass_method == "pair"), "u_ff_base": 2 * u1 - u2,
+           "u_ff_per_kg": u2 - u1}
+    if not fs.adapts_model:
+        return out
     grid = np.geomspace(*est.mass_bounds_kg, MODEL_GRID_SIZE)
     sl = fs.params["model_table"]
     rows = (sl.stop - sl.start) // MODEL_GRID_SIZE
     table = np.ones(rows * MODEL_GRID_SIZE)
-    if ctx.mass_unknown and ctx.has_estimator:
+    if adapt and ctx.has_estimator:
         cols = []
         for m_l in grid:
             lin = ctx.linear_at(m_l)
@@ -217,9 +225,7 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
                     fs.estimator.parameters(ctx.with_linear(lin))))  # fmt: skip
             cols.append(np.concatenate(col))
         table = np.concatenate(cols)
-    return {"change_t_s": times, "change_kg": masses, "mass_unknown": float(ctx.mass_unknown),
-            "mass_pair": float(est.mass_method == "pair"), "u_ff_base": 2 * u1 - u2,
-            "u_ff_per_kg": u2 - u1, "model_grid_kg": grid, "model_table": table}
+    return out | {"model_grid_kg": grid, "model_table": table}
 
 
 def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:

@@ -107,18 +107,21 @@ _OWN_PARAMS = Layout.of(
 gravity (m/s^2), u_bar(m_ff) (NED N), yaw set points (rad), switches (0/1), formation
 offsets d_bar_i and gamma_bar (NED m), vehicle mass (kg), divergence limits."""
 
-MODEL_GRID_SIZE = 41
+MODEL_GRID_SIZE = 61
 """Payload masses at which the swing model (Eq. 38's and the estimator's parameters) is
-tabulated for a run whose payload mass is unknown on board; the tick interpolates the
-table linearly at the adapted mass."""
+tabulated for a run whose payload mass is unknown on board (log-spaced over the mass
+bounds); the tick interpolates the table linearly at the adapted mass (within 0.3 % of
+the model built at that mass, 5-400 kg). Only a build with ``adapts_model`` has it."""
 
 _MASS_PARAMS = Layout.of(
-    ("change_t_s", 4), ("change_kg", 4), ("mass_unknown", 1), ("mass_pair", 1),
-    ("u_ff_base", 6), ("u_ff_per_kg", 6), ("model_grid_kg", MODEL_GRID_SIZE))
+    ("change_t_s", 4), ("change_kg", 4), ("mass_adapt", 1), ("mass_pair", 1),
+    ("u_ff_base", 6), ("u_ff_per_kg", 6))
 """The payload-mass parameters: the plant's payload changes (times s, masses kg; unused
-slots at t = inf), whether the mass is unknown on board (then u_bar and the swing model
-follow the adapted mass), the reported method (1 pair, 0 paper), u_bar(m) = base +
-m per_kg (NED N) and the swing model's mass grid (kg)."""
+slots at t = inf), whether the flight software adapts to its mass estimate (mass unknown
+on board, adaptation on: then u_bar and, in a build that adapts its model, the swing
+model follow the adapted mass), the reported method (1 pair,
+0 paper) and u_bar(m) = base + m per_kg (NED N). A build that adapts its model adds the
+swing model's mass grid ``model_grid_kg`` (kg) and its table ``model_table``."""
 
 
 def plant_parameters_at(p_plant, p: dict, t_s):
@@ -144,13 +147,13 @@ def _model_weights(grid, m):
 
 
 def _model_block(s, p, base, offset: int, size: int, rows: int):
-    """A swing-model parameter block: as given (mass known) or interpolated from the
-    run's table at the adapted mass ``mguard.used_kg`` (mass unknown)."""
-    if size == 0:
+    """A swing-model parameter block: as given (the known mass or the prior) or, when the
+    flight software adapts, interpolated from the run's table at ``mguard.used_kg``."""
+    if size == 0 or "model_table" not in p:
         return base
     table = ca.reshape(p["model_table"], rows, MODEL_GRID_SIZE)
     w = _model_weights(p["model_grid_kg"], s["mguard.used_kg"])
-    return ca.if_else(p["mass_unknown"], table[offset : offset + size, :] @ w, base)
+    return ca.if_else(p["mass_adapt"], table[offset : offset + size, :] @ w, base)
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,7 @@ class FlightSoftware:
     estimator: Plugin
     payload_controller: Plugin
     delay_ticks: int
+    adapts_model: bool = False
 
     @property
     def loop_state(self) -> Layout:
@@ -347,7 +351,7 @@ def _command(plant: Plant, c: dict[str, Component]):
         _, dist = c["dist"].apply(ca.SX(0, 1), {"t_s": b["t_s"]}, blocks("dist")[1])
         ff = p["pc_feedforward"]
         zero3 = ca.SX.zeros(3)
-        u_ff = ca.if_else(p["mass_unknown"], p["u_ff_base"] + s["mguard.used_kg"] * p["u_ff_per_kg"],
+        u_ff = ca.if_else(p["mass_adapt"], p["u_ff_base"] + s["mguard.used_kg"] * p["u_ff_per_kg"],
                           p["u_ff"])  # fmt: skip
         upd, cmds, u_hat, f_d, cascade_1 = {}, [], {}, {}, None
         for agent in (1, 2):
@@ -479,10 +483,14 @@ def _bus_layout(plant: Plant) -> Layout:
 
 
 def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_ticks: int,
-                          estimator: Plugin, payload_controller: Plugin) -> FlightSoftware:
+                          estimator: Plugin, payload_controller: Plugin,
+                          adapts_model: bool = False) -> FlightSoftware:  # fmt: skip
     """Compose the flight software (see the module docstring). ``estimator`` and
     ``payload_controller`` are registry entries; one without a CasADi form leaves its
-    stage empty, for the stepped engine's plain-Python plug-in."""
+    stage empty, for the stepped engine's plain-Python plug-in. ``adapts_model``: the swing
+    model follows the adapted payload mass (a table over the mass bounds, interpolated in
+    the tick: about half as much work again per tick, so only builds for runs whose mass
+    is unknown on board have it)."""
     est = estimator.component() if estimator.component else None
     pc = payload_controller.component() if payload_controller.component else None
     d = delay_ticks
@@ -511,7 +519,10 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
                   ("u_hat_1", 3), ("u_hat_2", 3))  # fmt: skip
     eq38_size = c["eq38"].params.size
     model_rows = eq38_size + (est.params.size if est is not None else 0)
-    P = (_OWN_PARAMS + _MASS_PARAMS + Layout.of(("model_table", model_rows * MODEL_GRID_SIZE))
+    table = (Layout.of(("model_grid_kg", MODEL_GRID_SIZE),
+                       ("model_table", model_rows * MODEL_GRID_SIZE))
+             if adapts_model else Layout())  # fmt: skip
+    P = (_OWN_PARAMS + _MASS_PARAMS + table
          + Layout.of(*[f for prefix in ("ref", "eq38", "est", "pc", "smoother", "cac", "dist",
                                         "recon", "mass", "pair", "mguard") if prefix in c
                        for f in c[prefix].params.prefixed(prefix + ".").fields]))
@@ -526,7 +537,7 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     plant_step = _plant_step(plant, P)
     tick = _compose(stages, plant_step, S, B, P) if est is not None and pc is not None else None
     return FlightSoftware(plant, S, B, P, stages, plant_step, tick, c, estimator,
-                          payload_controller, d)  # fmt: skip
+                          payload_controller, d, adapts_model)  # fmt: skip
 
 
 def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function:

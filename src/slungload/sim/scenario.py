@@ -364,7 +364,9 @@ class EstimationSpec(Record):
         and into the swing model (True), or fly the prior throughout (False).
     mass_bounds_kg : [low, high] the adapted mass must lie in; an estimate outside is not
         used (the log says so), kg.
-    mass_rate_limit_kg_s : the fastest the adapted mass may change, kg/s.
+    mass_rate_limit_kg_s : the fastest the adapted mass may change, kg/s (30: u_bar's
+        vertical part then changes by at most 2.1 m/s^3 per 70 kg vehicle, half PX4's
+        MPC_JERK_AUTO of 4 m/s^3, while a 30 % prior error is made up in about 1 s).
     mass_converged_sd_kg : the estimate counts as converged when its standard deviation
         is below this (and it changes by less than 1 kg/s), kg.
     mass_noise_density_kg2_s : the ``pair`` measurement's noise as an equivalent white
@@ -388,7 +390,7 @@ class EstimationSpec(Record):
     mass_method: Literal["pair", "paper"] = "pair"
     mass_adaptation: bool = True
     mass_bounds_kg: tuple[Positive, Positive] = (1.0, 500.0)
-    mass_rate_limit_kg_s: Positive = 10.0
+    mass_rate_limit_kg_s: Positive = 30.0
     mass_converged_sd_kg: Positive = 1.0
     mass_noise_density_kg2_s: Positive = 1.0
     mass_process_noise_kg2_s: Positive = 0.16

@@ -158,18 +158,19 @@ def explanation_keys() -> list[str]:
 EXPLANATIONS: dict[str, str] = dict.fromkeys(explanation_keys(), "")
 EXPLANATIONS.update({
     "case1.mass": (
-        "Theorem 1 needs the disturbance force f_d; Sec. 4.3 reads it from the velocity "
-        "integral, f_d~ = -m a_VC|_I. With the equilibrium force u_bar(m_ff) fed forward, "
-        "the integral holds exactly what u_bar(m_ff) misses, so at equilibrium the "
-        "quadratic is solved by the fed-forward mass m_ff, whatever the "
-        "true mass: the estimate returns its own input (tests/test_runner.py shows 99.76 kg "
-        "fed forward giving 99.76 kg with 100 kg true; feeding 90 kg forward gives 90.8 "
-        "kg). Case 1 therefore feeds the true 100 kg forward, as the paper's 99.76 kg "
-        "(-0.24 %, 'mostly the hook point distinct from the CG') suggests it did; what is "
-        "left is the hook offset, sensor noise and a velocity integral not fully settled "
-        "after 60 s (its tuned gain 0.1 1/s^2 is slow). The paper's figure is reproduced "
-        "to 0.2 kg, but the method as written cannot find an unknown mass: it needs a "
-        "disturbance estimate that does not also absorb the payload's pull."),
+        "Case 1 runs with the mass unknown on board: the flight software flies an 80 kg "
+        "prior and is never given the true 100 kg. Theorem 1 needs the disturbance force "
+        "f_d; Sec. 4.3 reads it from the velocity integral, f_d~ = -m a_VC|_I. With "
+        "u_bar(m_ff) fed forward the integral holds exactly what u_bar(m_ff) misses, the "
+        "payload's pull included, so at equilibrium the quadratic is solved by the "
+        "fed-forward mass: the paper's method returns about its prior (82 kg from 80 kg; "
+        "117 kg from 120 kg). Fed the true mass, as the paper's 99.76 kg suggests it was, "
+        "it gives 99.6 kg. The pair method (slungload.estimation.mass_observer) uses both "
+        "vehicles' thrust directions instead: the cables' pull is mirrored across the "
+        "formation, the wind drag on the two identical vehicles is common, so it needs "
+        "neither the disturbance nor the thrust magnitude nor the feed-forward; it finds "
+        "the mass to 0.1 % here, within 1 % for 50-150 kg and 1.1 % in a 5 m/s wind "
+        "along the formation (docs/mass-estimation.md)."),
     "case1.attitude": (
         "Within 0.2 deg. The octarotor's aerodynamics are ours (the paper's Ref. 11 is not "
         "public): frame drag areas of Table 1 at the centre of pressure, blade-element "
@@ -404,13 +405,16 @@ def _table_rows(case: str, runs: Sequence) -> list[Row]:
 
 def _case1_rows(runs: Sequence) -> list[Row]:
     run = _by_pc(runs).get(False) or runs[0]
-    mass = _finite(run.mass_estimate_kg)
     true_mass = run.scenario.system.payload.mass_kg
-    err = None if mass is None else 100.0 * (mass - true_mass) / true_mass
-    rows = [Row("case1.mass", "payload mass estimate (Theorem 1, LP, last-window mean)", "kg",
-                PAPER_CASE1["mass_kg"], mass),
-            Row("case1.mass", f"its error against the true {true_mass:g} kg", "%",
-                PAPER_CASE1["mass_error_pct"], err)]  # fmt: skip
+    rows = []
+    for key, label in (("mass_pair_kg", "pair method (both thrust directions)"),
+                       ("mass_paper_kg", "paper's method as printed (Theorem 1 on f_d~)")):
+        mass = _finite(run.summary.get(key))
+        err = None if mass is None else 100.0 * (mass - true_mass) / true_mass
+        rows += [Row("case1.mass", f"payload mass, {label}, last-window mean", "kg",
+                     PAPER_CASE1["mass_kg"], mass),
+                 Row("case1.mass", f"its error against the true {true_mass:g} kg", "%",
+                     PAPER_CASE1["mass_error_pct"], err)]  # fmt: skip
     phi = theta = alpha = None
     eta = run.series.get("eta_1_rad")
     t = run.series.get("t_s")

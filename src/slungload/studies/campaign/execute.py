@@ -113,12 +113,20 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         row["mass_error_kg"] = _float(None if m is None else m - true_mass)
         row["mass_error_pct"] = _float(None if m is None else 100 * (m - true_mass) / true_mass)
         row["feedforward_payload_kg"] = _float(result.summary.get("feedforward_payload_kg"))
+        row["mass_estimate_sd_kg"] = _float(result.mass_estimate_sd_kg)
+        for method in ("paper", "pair"):
+            mm = result.summary.get(f"mass_{method}_kg")
+            row[f"mass_{method}_kg"] = _float(mm)
+            row[f"mass_{method}_error_pct"] = _float(
+                None if mm is None else 100 * (mm - true_mass) / true_mass)
         row["status"] = "ok"
     except Exception as exc:  # the run's own failure: recorded, never dropped
         row["error"] = f"{type(exc).__name__}: {exc}"
     if scenario is not None:
         row["payload_mass_kg"] = float(scenario.system.payload.mass_kg)
         row["wind_speed_m_s"] = float(np.linalg.norm(scenario.system.environment.wind_ned_m_s))
+        wn, we, _ = scenario.system.environment.wind_ned_m_s
+        row["wind_direction_deg"] = float(np.degrees(np.arctan2(we, wn)) % 360.0)
     row["wall_s"] = time.perf_counter() - t0
     return row
 
