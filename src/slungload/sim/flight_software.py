@@ -6,7 +6,8 @@ of the flight software's state S, a signal bus B and the parameters P (all named
 
 1. ``sense``: the plant's outputs, both agents' measurements (Sec. 4.3 noise), the
    reference r_r(t), what the agents exchange over the t_d delay lines (Fig. 3: agent 2's
-   position and reconstructed force to agent 1; agent 1's own data delayed to match) and
+   position, reconstructed force and attitude to agent 1; agent 1's own data delayed to
+   match) and
    Eq. 38's zeta_m: the estimator's inputs (:mod:`slungload.estimation.interface`);
 2. ``estimate``: the swing estimator (plug-in point);
 3. ``exchange``: the estimate and agent 1's position to agent 2 (t_d late), and the set
@@ -16,8 +17,11 @@ of the flight software's state S, a signal bus B and the parameters P (all named
 5. ``command``: collision avoidance (Eqs. 44-46, law "descent"), the injected
    disturbances, each agent's set-point generator (with a_PC through it for the
    ``feedforward`` law) and cascade (Eq. 43 with a_PC added for the ``paper`` law, u_bar_i
-   fed forward), force reconstruction, Theorem 1 with its low-pass, the motor commands
-   and the log row.
+   fed forward, u_bar_i of the adapted payload mass when the mass is unknown on board),
+   force reconstruction, the payload-mass estimates (Theorem 1 with its low-pass; the
+   pair method with its filter, :mod:`slungload.estimation.mass_observer`) and the guard
+   that adapts the mass, the motor commands and the log row. The plant's parameters
+   follow the scenario's payload changes (:func:`plant_parameters_at`).
 
 Eq. 38 at tick k pairs agent 1's acceleration with the forces reconstructed at tick k - 1
 (the latest there are), and the estimator predicts with the same forces.

@@ -12,8 +12,11 @@ to agent 1 and agent 1 the swing estimate to agent 2, each t_d late; agent 1 for
 Eq. 38 from its own data delayed by t_d (so it matches agent 2's) and runs the estimator;
 each cascade gets r_sp = r_r + d_bar_i through the set-point generator, the reference
 velocity and acceleration fed forward, a_CAC + a_PC + the scenario's disturbance
-(Eq. 43) and u_bar_i (Eq. 22) fed forward; agent 1 solves Theorem 1 from its measured
-attitude and f_d~ = -m a_VC|_I, low-pass filtered; the plant advances one tick.
+(Eq. 43) and u_bar_i (Eq. 22) fed forward; agent 1 estimates the payload mass both ways
+(Theorem 1 from its measured attitude and f_d~ = -m a_VC|_I, low-pass filtered; the pair
+method from both vehicles' attitudes and positions, :mod:`slungload.estimation.
+mass_observer`) and, with the mass unknown, adapts u_bar and the swing model to the
+converged estimate; the plant advances one tick.
 """
 
 from __future__ import annotations
@@ -290,8 +293,10 @@ def run_scenario(
     ``"feedforward"`` feeds it through each agent's set-point generator, so r_sp, v_sp and
     the acceleration feed-forward carry it consistently. ``smoother``: the set-point
     generator's settings (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw
-    reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward
-    (default the on-board mass, or the true mass when that is unknown). ``progress``:
+    reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward at
+    the start (default the on-board mass, or with the mass unknown the prior
+    ``estimation.payload_mass_prior_kg``, or 0; with adaptation on it then follows the
+    estimate; never the true mass). ``progress``:
     optional callable(k, n) called every 100 ticks.
 
     ``stop_at_final``: end the run once every indicator is final (:func:`finish_run`):
