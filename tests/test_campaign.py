@@ -59,13 +59,15 @@ def test_examples_load_and_plan():
         t.seed for t in plan if t.controller.name == "pd"]
 
     mass = load_campaign(EXAMPLES / "case1_mass_wind.toml")
-    assert mass.base.name == "case1" and mass.n_runs == 5 * 6 * 4
-    assert mass.param_columns == ("system.payload.mass_kg", "wind_speed")
-    assert mass.run_options["feedforward_payload_kg"] == 100.0
+    assert mass.base.name == "case1" and mass.n_runs == 3 * 18 * 2
+    assert mass.param_columns == ("system.payload.mass_kg", "wind_ned_m_s")
+    assert mass.base.estimation.payload_mass_kg is None  # the mass unknown on board
     t = mass.plan()[-1]
-    assert t.params == {"system.payload.mass_kg": 150.0, "wind_speed": 5.0}
-    assert t.changes["system.environment.wind_ned_m_s"] == pytest.approx([-4.0, 3.0, 0.0])
-    assert t.run_options == {"feedforward_payload_kg": 100.0}
+    assert t.params["system.payload.mass_kg"] == 150.0
+    assert t.changes["system.environment.wind_ned_m_s"] == pytest.approx([3.54, -3.54, 0.0])
+    speeds = {round(float(np.linalg.norm(p.changes["system.environment.wind_ned_m_s"])), 1)
+              for p in mass.plan()}
+    assert speeds == {0.0, 2.5, 5.0}
 
 
 @pytest.mark.parametrize("change, needles", [

@@ -169,8 +169,8 @@ EXPLANATIONS.update({
         "vehicles' thrust directions instead: the cables' pull is mirrored across the "
         "formation, the wind drag on the two identical vehicles is common, so it needs "
         "neither the disturbance nor the thrust magnitude nor the feed-forward; it finds "
-        "the mass to 0.1 % here, within 1 % for 50-150 kg and 1.1 % in a 5 m/s wind "
-        "along the formation (docs/mass-estimation.md)."),
+        "the mass to 0.1 % here and for 50-150 kg in Case 1's wind, and within 1.1 % in "
+        "any wind up to 5 m/s (docs/mass-estimation.md)."),
     "case1.attitude": (
         "Within 0.2 deg. The octarotor's aerodynamics are ours (the paper's Ref. 11 is not "
         "public): frame drag areas of Table 1 at the centre of pressure, blade-element "
