@@ -127,10 +127,16 @@ def test_bad_specs_name_the_field(change, needles):
         assert needle in str(err.value), (needle, str(err.value))
 
 
-def test_payload_control_needs_a_filter_mass():
-    """Case 1 estimates the mass: it has no filter, so "pd" cannot run it."""
+def test_payload_control_needs_a_filter_mass(tmp_path):
+    """A scenario with the mass unknown and no prior has no filter, so "pd" cannot run it
+    (Case 1 itself flies an 80 kg prior, which the filter's model can start from)."""
+    from slungload.sim.scenario import load_scenario
+
+    path = tmp_path / "no_prior.toml"
+    load_scenario("case1").updated({"estimation.payload_mass_prior_kg": None}).to_toml(path)
     with pytest.raises(ParameterError, match=r"campaign.controllers.1 = 'pd'.*payload control"):
-        load_campaign(campaign(scenario="case1", controllers=["off", "pd"]))
+        load_campaign(campaign(scenario=str(path), controllers=["off", "pd"]))
+    load_campaign(campaign(scenario="case1", controllers=["off", "pd"]))
 
 
 def test_same_runs_same_ids_however_written(tmp_path):

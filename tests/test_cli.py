@@ -138,9 +138,18 @@ def test_run_json_and_table(capsys, tmp_path):
 @pytest.mark.parametrize("argv, needle", [
     (["run", "nosuch"], "neither a packaged case"),
     (["run", "case2", "--duration", "-1"], "--duration = -1: must be a finite number"),
-    (["run", "case1", "--pc", "on", "--duration", "10"], "payload control needs"),
 ])  # fmt: skip
 def test_run_bad_input(capsys, argv, needle):
     code = main(argv)
     err = capsys.readouterr().err
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_payload_control_needs_a_mass_or_a_prior(capsys, tmp_path):
+    from slungload.sim.scenario import load_scenario
+
+    path = tmp_path / "no_prior.toml"
+    load_scenario("case1").updated({"estimation.payload_mass_prior_kg": None}).to_toml(path)
+    code = main(["run", str(path), "--pc", "on", "--duration", "10"])
+    err = capsys.readouterr().err
+    assert code == 2 and "payload control needs" in err and len(err.strip().splitlines()) == 1

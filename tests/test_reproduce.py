@@ -35,7 +35,8 @@ def _is_png(path):
 def test_figures_are_written(reproduced):
     out, _, _ = reproduced
     expected = {
-        "case1": ["formation_error", "swing", "forces", "mass_estimate", "tension"],
+        "case1": ["formation_error", "swing", "swing_estimate", "covariance", "forces",
+                  "mass_estimate", "tension"],
         "case2": ["formation_error", "swing", "swing_estimate", "covariance", "forces",
                   "forces-pc-on", "tension"],
         "case3": ["formation_error", "swing", "swing_estimate", "covariance", "forces",
@@ -44,9 +45,8 @@ def test_figures_are_written(reproduced):
     for case, names in expected.items():
         for name in names:
             assert _is_png(out / case / f"{name}.png"), (case, name)
-    # Case 1 has no filter: no estimate or covariance figure; Cases 2, 3 no mass estimate
-    assert not (out / "case1" / "covariance.png").exists()
-    assert not (out / "case1" / "swing_estimate.png").exists()
+    # Case 1's filter runs on its 80 kg prior (the mass unknown on board); Cases 2, 3
+    # know the mass: no mass-estimate figure
     assert not (out / "case2" / "mass_estimate.png").exists()
     assert (out / "case2" / "summary.json").is_file()
 
@@ -79,9 +79,9 @@ def test_report_has_a_row_per_paper_number(reproduced):
     for name, (_, matrix) in rp.PAPER_LINEAR.items():
         nonzero = [s for line in matrix for s in line if float(s) != 0]
         assert sum(f"{name} (" in r and "printed as 0" not in r for r in rows) == len(nonzero)
-    # Case 1
-    for value in rp.PAPER_CASE1.values():
-        assert count(value) == 1, value
+    # Case 1: the mass rows twice (the pair method and the paper's, side by side)
+    for key, value in rp.PAPER_CASE1.items():
+        assert count(value) == (2 if key.startswith("mass") else 1), value
     # Tables 2 and 3, both t_m conventions; the percentage changes too
     for case, table in rp.PAPER_TABLES.items():
         for entry in table.values():

@@ -162,7 +162,10 @@ def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dic
                       R_measured_rad2=measurement_noise_variance(meas, zj, tj, TRANSIENT_S))
         delayed = {"zeta_rms_error_delayed_deg": rms_error_deg(then, hat, tj, TRANSIENT_S),
                    "R_delayed_rad2": measurement_noise_variance(meas, then, tj, TRANSIENT_S)}
-    masses = mass_figures(scenario, series)
+    # with the mass known the estimates are side figures: taken up to t_m when the
+    # maneuver completes, like the rest, so a run stopped there reports the same
+    known_end = float(tj[-1]) if mt.completed and est.payload_mass_kg is not None else None
+    masses = mass_figures(scenario, series, known_end)
     summary = {"scenario": scenario.name, "scenario_hash": scenario.scenario_hash(),
                "payload_control": pc, "seed": seed, "indicators": ind.to_dict(),
                "indicators_until_s": float(tj[-1]) if tj.size else None,
@@ -179,16 +182,17 @@ def _window_mean(values: np.ndarray, window: np.ndarray) -> float | None:
     return float(v.mean()) if v.size else None
 
 
-def mass_figures(scenario: Scenario, series: dict) -> dict:
+def mass_figures(scenario: Scenario, series: dict, end_s: float | None = None) -> dict:
     """The run's payload-mass figures, means over the last ``estimation.mass_average_last_s``
-    of the record: ``mass_estimate_kg`` (the scenario's ``mass_method``) and its
+    of the record (or up to ``end_s``, s): ``mass_estimate_kg`` (the scenario's ``mass_method``) and its
     ``mass_estimate_sd_kg`` (the ``pair`` filter's standard deviation; None for
     ``paper``), None when the mass is known on board; ``mass_method``; both methods side
     by side (``mass_paper_kg``, ``mass_pair_kg``, ``mass_pair_sd_kg``) and the mass the
     flight software used at the end (``mass_used_kg``), in every run."""
     est = scenario.estimation
     t = series["t_s"]
-    last = t >= (t[-1] if t.size else 0.0) - est.mass_average_last_s
+    end = (t[-1] if t.size else 0.0) if end_s is None else end_s
+    last = (t >= end - est.mass_average_last_s) & (t <= end)
     paper = _window_mean(series["mass_paper_kg"], last) if t.size else None
     pair = _window_mean(series["mass_pair_kg"], last) if t.size else None
     pair_sd = _window_mean(series["mass_sd_kg"], last) if t.size else None
@@ -197,7 +201,7 @@ def mass_figures(scenario: Scenario, series: dict) -> dict:
     return {"mass_estimate_kg": chosen if estimated else None,
             "mass_estimate_sd_kg": sd if estimated else None, "mass_method": est.mass_method,
             "mass_paper_kg": paper, "mass_pair_kg": pair, "mass_pair_sd_kg": pair_sd,
-            "mass_used_kg": float(series["mass_used_kg"][-1]) if t.size else None}
+            "mass_used_kg": float(series["mass_used_kg"][last][-1]) if last.any() else None}
 
 
 def final_indicators_watch(scenario: Scenario, every: int):

@@ -325,7 +325,8 @@ def _check_registered(kind: str, field: str, name: str) -> None:
 
 
 class EstimationSpec(Record):
-    """Swing-state filter (FGDF, Sec. 3.2 and 4.5) and payload-mass estimate (Theorem 1).
+    """Swing-state filter (FGDF, Sec. 3.2 and 4.5) and payload-mass estimate (Theorem 1 and
+    the pair method) with its adaptation.
 
     Attributes
     ----------
@@ -336,10 +337,10 @@ class EstimationSpec(Record):
     x0 : initial estimate [zeta, zeta_dot], [rad, rad/s] (paper: null).
     payload_mass_kg : payload mass m_l the filter's model (Eqs. 30-32, 38) and the
         equilibrium force feed-forward use, kg. Cases 2 and 3: 99.76, the Case 1 estimate
-        (the true mass is ``system.payload.mass_kg``, 100). Omitted (None): not known in
-        advance; it is estimated on agent 1 by Theorem 1 (Eq. 24, root
-        (-b1 + sqrt(b1^2 - 4 a1 c1)) / (2 a1)), low-pass filtered and averaged (Case 1); the
-        filter, without a model, does not run, so payload control must be off.
+        (the true mass is ``system.payload.mass_kg``, 100, which the flight software never
+        reads). Omitted (None): not known on board (Case 1); it is estimated on agent 1
+        (``mass_method``), starting from ``payload_mass_prior_kg``; without a prior the
+        filter has no model and does not run, so payload control must be off.
     mass_lowpass_tau_s : time constant of the first-order low-pass on Theorem 1's
         solution, s (paper 0.5).
     mass_average_last_s : the estimate is the mean of the filtered value over the last
