@@ -244,3 +244,22 @@ def test_swing_model_table_interpolates_the_exact_model():
     interpolated = (table @ w).ravel()
     scale = np.maximum(np.abs(exact), 1e-3 * np.max(np.abs(exact)))
     assert np.max(np.abs(interpolated - exact) / scale) < 5e-3
+
+
+def _reductions(scenario):
+    """PC reduction, %, of t_m, I_zeta, zeta_av and E_prop: (on - off) / off."""
+    off, on = (run_scenario(scenario, pc).indicators.to_dict() for pc in (False, True))
+    keys = ("t_m_s", "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ")
+    return np.array([100 * (on[k] - off[k]) / off[k] for k in keys])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["case2", "case3"])
+@pytest.mark.parametrize("prior_kg", [70.0, 130.0])
+def test_adaptation_keeps_the_pc_reductions(case, prior_kg):
+    """Started with the mass unknown on board (a prior 30 % off), adaptation on: every PC
+    reduction within 5 points of the run that knows the mass (measured: within 4)."""
+    known = load_scenario(case)
+    unknown = known.updated({"estimation.payload_mass_kg": None,
+                             "estimation.payload_mass_prior_kg": prior_kg})
+    assert np.max(np.abs(_reductions(unknown) - _reductions(known))) < 5.0
