@@ -18,9 +18,10 @@ The law and its gains are parameters of the tick: theta = [k_p, k_d, c_paper, c_
 Collision avoidance adds nothing to the linearisation: its acceleration and its gradient
 vanish at gamma = gamma_bar (Eq. 46 is cubic in gamma_bar - gamma). States that feed
 nothing back (agent 1's shaft energy, the cables' taut flags, the delay lines' "first"
-flags, the payload-mass estimators and guard, which the known mass leaves log-only) and
-velocity- or rate-integral states whose gain is zero are frozen (held constant) and left out of the Jacobian, or the loop would have no fixed
-point.
+flags, the payload-mass estimators and guard and the attitudes the delay lines carry
+for them, which the known mass leaves log-only) and velocity- or rate-integral states
+whose gain is zero are frozen (held constant) and left out of the Jacobian, or the loop
+would have no fixed point.
 
 The fixed point is found by Gauss-Newton on F(X) - X = 0 started from the trim
 (:func:`~slungload.model.trim.trim`) and the integrator values that hold it, with

@@ -184,11 +184,11 @@ def _window_mean(values: np.ndarray, window: np.ndarray) -> float | None:
 
 def mass_figures(scenario: Scenario, series: dict, end_s: float | None = None) -> dict:
     """The run's payload-mass figures, means over the last ``estimation.mass_average_last_s``
-    of the record (or up to ``end_s``, s): ``mass_estimate_kg`` (the scenario's ``mass_method``) and its
-    ``mass_estimate_sd_kg`` (the ``pair`` filter's standard deviation; None for
-    ``paper``), None when the mass is known on board; ``mass_method``; both methods side
-    by side (``mass_paper_kg``, ``mass_pair_kg``, ``mass_pair_sd_kg``) and the mass the
-    flight software used at the end (``mass_used_kg``), in every run."""
+    of the record (or up to ``end_s``, s): ``mass_estimate_kg`` (the scenario's
+    ``mass_method``) and its ``mass_estimate_sd_kg`` (the ``pair`` filter's standard
+    deviation; None for ``paper``), None when the mass is known on board; ``mass_method``;
+    both methods side by side (``mass_paper_kg``, ``mass_pair_kg``, ``mass_pair_sd_kg``)
+    and the mass the flight software used at the end (``mass_used_kg``), in every run."""
     est = scenario.estimation
     t = series["t_s"]
     end = (t[-1] if t.size else 0.0) if end_s is None else end_s
