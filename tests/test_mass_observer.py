@@ -263,3 +263,15 @@ def test_adaptation_keeps_the_pc_reductions(case, prior_kg):
     unknown = known.updated({"estimation.payload_mass_kg": None,
                              "estimation.payload_mass_prior_kg": prior_kg})
     assert np.max(np.abs(_reductions(unknown) - _reductions(known))) < 5.0
+
+
+def test_engines_agree_with_a_payload_change_and_adaptation():
+    """The stepped engine (the plant step told the time) and the compiled tick run the
+    same arithmetic, payload change and adapted model included."""
+    sc = load_scenario("case2").updated({
+        "estimation.payload_mass_kg": None, "estimation.payload_mass_prior_kg": 70.0,
+        "payload_changes": [{"t_s": 2.0, "mass_kg": 80.0}]})  # fmt: skip
+    a, b = (run_scenario(sc, True, duration_s=4.0, engine=e) for e in ("compiled", "stepped"))
+    assert np.all(b.series["payload_mass_true_kg"][b.series["t_s"] >= 2.0] == 80.0)
+    for key in ("zeta_rad", "zeta_hat_rad", "mass_pair_kg", "mass_used_kg", "r1_ned_m"):
+        assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
