@@ -17,6 +17,7 @@ nav:
       - PX4 parameters and calibration: px4.md
       - Beyond the paper: beyond-the-paper.md
       - Input shaping and robustness: shaping.md
+      - Mass estimation: mass-estimation.md
       - Campaigns: campaigns.md
       - Extending: extending.md
       - On-board code: onboard.md

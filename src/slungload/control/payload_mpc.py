@@ -121,11 +121,11 @@ class MPCSpec(Record):
 
     Attributes
     ----------
-    mode : ``"regulate"`` (default: damp the swing about the flight software's set
-        points), ``"transport"`` (plan the reference point's transfer: the set points
-        themselves, with the ``feedforward`` PC law) — both the long-horizon
-        :class:`~slungload.control.swing_mpc.SwingMPC` — or ``"lq"`` (this module's
-        short-horizon :class:`PayloadMPC`, ``paper`` law).
+    mode : ``"lq"`` (default: this module's short-horizon :class:`PayloadMPC`, ``paper``
+        law), ``"regulate"`` (damp the swing about the flight software's set points) or
+        ``"transport"`` (plan the reference point's transfer: the set points themselves,
+        with the ``feedforward`` PC law), both the long-horizon
+        :class:`~slungload.control.swing_mpc.SwingMPC`.
     zeta_max_deg : swing limit |zeta| <= zeta_max of the long-horizon MPC, deg (soft,
         exact L1 penalty ``zeta_slack_weight`` per rad and point).
     horizon_s : its horizon, s (default 10 s, beyond one closed-loop swing period).
@@ -675,7 +675,10 @@ def linear_model_for(scenario) -> LinearModel:
     builds it."""
     est = scenario.estimation
     sysp = scenario.system
-    m_l = est.payload_mass_kg if est.payload_mass_kg is not None else sysp.payload.mass_kg
+    m_l = est.payload_mass_kg if est.payload_mass_kg is not None else est.payload_mass_prior_kg
+    if m_l is None:  # the flight software never reads the true mass (system.payload)
+        raise ParameterError("the MPC needs estimation.payload_mass_kg or "
+                             "estimation.payload_mass_prior_kg")
     params = PointMassParams(vehicle_mass_kg=sysp.vehicle.mass_kg, payload_mass_kg=m_l,
                              cable_length_m=scenario.onboard_cable_length_m,
                              g_m_s2=_local_gravity(scenario))  # fmt: skip

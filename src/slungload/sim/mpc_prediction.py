@@ -66,15 +66,21 @@ def _rows(loop, x_eq: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def prediction_for(scenario, gains, law: str) -> PredictionModel:
-    """The prediction model for ``scenario`` (its system with the on-board payload mass and
-    cable length, formation, hover altitude, link delay, tick), cascade ``gains`` and PC ``law``
-    (``"paper"`` or ``"feedforward"``), memoised."""
+    """The prediction model for ``scenario`` (its system with the on-board payload mass,
+    the known one or else the prior, and the on-board cable length; formation, hover
+    altitude, link delay, tick), cascade ``gains`` and PC ``law`` (``"paper"`` or
+    ``"feedforward"``), memoised."""
     if law not in ("paper", "feedforward"):
         raise ParameterError(f"pc_law = {law!r}: the swing MPC predicts 'paper' or "
                              "'feedforward'")  # fmt: skip
     sysp = scenario.system
     est = scenario.estimation
-    m_onboard = est.payload_mass_kg if est.payload_mass_kg is not None else sysp.payload.mass_kg
+    m_onboard = (est.payload_mass_kg if est.payload_mass_kg is not None
+                 else est.payload_mass_prior_kg)  # never the true mass (system.payload)
+    if m_onboard is None:
+        raise ParameterError("the swing MPC needs estimation.payload_mass_kg or "
+                             "estimation.payload_mass_prior_kg (its prediction model needs a "
+                             "payload mass)")  # fmt: skip
     system = sysp.model_copy(update={
         "payload": sysp.payload.model_copy(update={"mass_kg": float(m_onboard)}),
         "cable": sysp.cable.model_copy(update={"length_m": scenario.onboard_cable_length_m})})
