@@ -225,3 +225,19 @@ def test_shaper_runs_the_same_in_both_engines():
     for key in ("zeta_rad", "r_ref_ned_m", "r1_ned_m", "e_rs"):
         x, y = a.series[key], b.series[key]
         assert np.max(np.abs(x - y)) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))), key
+
+
+def test_shaper_tuning_uses_the_onboard_mass_never_the_true_one():
+    """The tuning model takes the known on-board mass, else the prior; with neither it is
+    an error, never a silent read of the plant's payload mass."""
+    from slungload.analysis.input_shaping import onboard_system
+    from slungload.params import ParameterError
+    from slungload.sim.scenario import load_scenario
+
+    sc = load_scenario("case2").updated({"system.payload.mass_kg": 137.0})
+    assert onboard_system(sc).payload.mass_kg == 99.76
+    unknown = sc.updated({"estimation.payload_mass_kg": None,
+                          "estimation.payload_mass_prior_kg": 80.0})
+    assert onboard_system(unknown).payload.mass_kg == 80.0
+    with pytest.raises(ParameterError, match="payload_mass_prior_kg"):
+        onboard_system(unknown.updated({"estimation.payload_mass_prior_kg": None}))

@@ -7,8 +7,9 @@ so the hooks move with the payload and the swing is a 0.74 rad/s mode with dampi
 free-vehicle pendulum would be 1.09 rad/s. :func:`shaper_mode` takes that mode from the
 flight software's own tick linearised at the hover of the scenario's formation, with the
 model the flight computers have: the on-board cable length (``estimation.cable_length_m``)
-and payload mass (``estimation.payload_mass_kg``; the true mass when that is not known
-on board), the scenario's delay, cascade gains and set-point generator, payload control
+and payload mass (``estimation.payload_mass_kg``, or the prior
+``estimation.payload_mass_prior_kg`` when the mass is not known on board; never the true
+one), the scenario's delay, cascade gains and set-point generator, payload control
 off (the shaper adds no feedback). A cable of another length than the on-board one
 therefore detunes the shaper, as it would in flight.
 
@@ -25,7 +26,7 @@ import numpy as np
 
 from slungload.analysis.closed_loop import SwingMode, swing_mode
 from slungload.control.cascade import CascadeGains
-from slungload.params import SystemParams
+from slungload.params import ParameterError, SystemParams
 from slungload.sim.scenario import Scenario
 
 __all__ = ["onboard_system", "shaper_mode", "tune_shaper"]
@@ -36,12 +37,17 @@ _MEMO_SIZE = 32
 
 def onboard_system(scenario: Scenario) -> SystemParams:
     """``scenario``'s system as the flight computers model it: the on-board cable length
-    and payload mass in place of the true ones."""
+    and payload mass (known, or else the prior) in place of the true ones."""
     d = scenario.system.model_dump(mode="json", exclude={"formation", "sampling"})
     d["cable"]["length_m"] = scenario.onboard_cable_length_m
-    m_onboard = scenario.estimation.payload_mass_kg
-    if m_onboard is not None:
-        d["payload"]["mass_kg"] = m_onboard
+    est = scenario.estimation
+    m_onboard = est.payload_mass_kg if est.payload_mass_kg is not None else \
+        est.payload_mass_prior_kg  # fmt: skip
+    if m_onboard is None:
+        raise ParameterError("the shaper's tuning needs estimation.payload_mass_kg or "
+                             "estimation.payload_mass_prior_kg (the on-board model's payload "
+                             "mass; the flight software never reads the true one)")
+    d["payload"]["mass_kg"] = m_onboard
     return SystemParams.model_validate(d)
 
 
