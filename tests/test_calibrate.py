@@ -1,5 +1,6 @@
 """`slungload calibrate`: a small calibration end to end, and its bookkeeping."""
 
+import dataclasses
 import json
 import math
 
@@ -8,7 +9,10 @@ import pytest
 
 from slungload.cli import main
 from slungload.control.px4_params import SUPPORTED, flight_settings, load_profile
-from slungload.studies.calibrate import PARAMETERS, TARGETS, CalibParameter, _cost, calibrate
+from slungload.sim.runner import run_scenario
+from slungload.sim.scenario import load_scenario
+from slungload.studies.calibrate import (PARAMETERS, PREDICTIONS, TARGETS, CalibParameter, _cost,
+                                         calibrate)
 
 
 def test_ranges_are_inside_px4s():
@@ -41,9 +45,34 @@ def test_small_calibration_end_to_end(tmp_path):
     assert cal.cost == pytest.approx(float(np.sqrt(np.mean(np.square(errs)))))
     assert cal.cost <= min(h["cost"] for h in cal.history) + 0.05  # rounding to 3 digits
     assert out["evaluations"] == len(cal.history) >= 2 + 2 + 2 * 2
-    assert out["wall_s"] > 0 and out["runs"] == 2 * out["evaluations"]
+    # every evaluation is a Case 2 pair; the sweeps' 2 x 2 points run Case 3 as well
+    assert out["wall_s"] > 0 and out["runs"] == 2 * out["evaluations"] + 2 * 4
     assert set(out["sweeps"]) == {"MPC_ACC_HOR", "MPC_XY_P"}
     assert all(len(v) == 2 for v in out["sweeps"].values())
+    labels = {"case2 PC off I_zeta", "case3 PC off t_m", "case3 PC off I_zeta",
+              "case3 PC off E_prop", "case3 PC on E_prop", "table2_rms_rel_error"}
+    for prm in params:
+        pts = out["sweeps"][prm.name]
+        assert [p["value"] for p in pts] == [prm.low, prm.high]
+        for p in pts:
+            assert labels <= set(p)
+    assert {s["figure"] for s in out["sensitivity"]} >= {"case3 PC off I_zeta"}
+    # a sweep point's Case 3 figures are those of a direct run of that point's profile
+    value, figs = cal.sweeps["MPC_XY_P"][0]
+    point = cal.fitted | {"MPC_XY_P": value}
+    f = tmp_path / "point.toml"
+    f.write_text(dataclasses.replace(cal, fitted=point).profile_toml())
+    for pc in (False, True):
+        ind = run_scenario(load_scenario("case3"), pc, profile=f).indicators
+        for col in ("t_m_s", "I_zeta_deg_s", "E_prop_kJ"):
+            ours = figs[("case3", pc, col)]
+            direct = getattr(ind, col)
+            assert (ours is None) == (direct is None or not ind.completed), (pc, col)
+            if ours is not None:
+                assert ours == pytest.approx(direct, rel=1e-9), (pc, col)
+    # the sweep's Table 2 RMS error is its Case 2 figures'
+    assert out["sweeps"]["MPC_XY_P"][0]["table2_rms_rel_error"] == _cost(figs, TARGETS)
+    assert set(PREDICTIONS) <= set(figs)
     # the profile it writes loads and carries the fitted values over the base profile
     f = tmp_path / "fitted.toml"
     f.write_text(cal.profile_toml())

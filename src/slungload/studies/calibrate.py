@@ -16,8 +16,9 @@ octarotor would fly with), with PX4's jerk-limited generator
    as run parameters, so no point recompiles);
 3. a local refinement (Nelder-Mead from the best point, bounded by clipping);
 4. one-at-a-time sweeps through the optimum (each parameter over its range, the others
-   fixed): the sensitivity of every figure, and the evidence when a figure cannot reach
-   its target within the ranges;
+   fixed; :func:`sweep` for any point), each point run on Case 2 and Case 3: the
+   sensitivity of every fitted and predicted figure, and the evidence when a figure
+   cannot reach its target within the ranges;
 5. with no refit, the prediction of Table 3 (Case 3 without and with PC) and Case 1's
    attitude and mass estimate.
 
@@ -40,7 +41,7 @@ import numpy as np
 from slungload.params import ParameterError
 
 __all__ = ["CalibParameter", "PARAMETERS", "TARGETS", "PREDICTIONS", "Calibration",
-           "calibrate", "evaluate_points"]
+           "calibrate", "evaluate_points", "sweep"]
 
 
 @dataclass(frozen=True)
@@ -206,7 +207,8 @@ class Calibration:
     ``paper-calibrated`` profile holds and what every figure here is computed with);
     ``parameters``: the :class:`CalibParameter` s; ``fitted_figures`` / ``predicted_figures``:
     (case, pc, column) -> ours; ``case1``: agent 1's attitude and the mass estimate;
-    ``sweeps``: name -> list of (value, figures) through the optimum; ``history``: every
+    ``sweeps``: name -> list of (value, figures) through the optimum, figures Case 2's and
+    Case 3's (PC off and on); ``history``: every
     evaluated point (values, cost); ``evaluations``; ``wall_s``.
     """
 
@@ -250,9 +252,11 @@ class Calibration:
         return out
 
     def sensitivity(self) -> list[dict]:
-        """Per parameter and fitted figure: the change of the figure (%) per 10 % of the
-        parameter's range, from the sweep's points either side of the optimum."""
+        """Per parameter and figure (fitted, then predicted): the change of the figure (%)
+        per 10 % of the parameter's range, from the sweep's points either side of the
+        optimum (None where the optimum's or both neighbours' figure is missing)."""
         out = []
+        at_optimum = {**self.fitted_figures, **self.predicted_figures}
         for p in self.parameters:
             pts = self.sweeps.get(p.name, [])
             x0 = self.fitted[p.name]
@@ -260,8 +264,8 @@ class Calibration:
             above = [(x, f) for x, f in pts if x > x0]
             lo = max(below, key=lambda t: t[0]) if below else None
             hi = min(above, key=lambda t: t[0]) if above else None
-            for key in TARGETS:
-                f0 = self.fitted_figures.get(key)
+            for key in (*TARGETS, *PREDICTIONS):
+                f0 = at_optimum.get(key)
                 vals = [(x, f.get(key)) for x, f in (lo, hi) if f is not None] \
                     if lo or hi else []  # fmt: skip
                 pairs = [(x, v) for x, v in vals if v is not None]
@@ -288,7 +292,9 @@ class Calibration:
             + self._reductions(self.predicted_figures, PREDICTIONS),
             "case1": self.case1,
             "sensitivity": self.sensitivity(),
-            "sweeps": {n: [{"value": x, **{_label(k): v for k, v in f.items() if k in TARGETS}}
+            "sweeps": {n: [{"value": x, "table2_rms_rel_error": _cost(f, TARGETS),
+                            **{_label(k): v for k, v in f.items()
+                               if k in TARGETS or k in PREDICTIONS}}
                            for x, f in pts] for n, pts in self.sweeps.items()},
             "evaluations": self.evaluations, "runs": self.runs, "wall_s": self.wall_s,
             "base_profile": self.base_profile, "settings": self.settings,
@@ -400,15 +406,7 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
 
         sweeps: dict[str, list] = {}
         if sweep_points > 0:
-            pts, where = [], []
-            for k, p in enumerate(params):
-                for v in np.linspace(p.low, p.high, sweep_points):
-                    x = np.array([fitted[n] for n in names])
-                    x[k] = v
-                    pts.append(x)
-                    where.append((p.name, float(v)))
-            for (name, v), (_c, f) in zip(where, run_points(pts), strict=True):
-                sweeps.setdefault(name, []).append((v, f))
+            sweeps = _sweep(ev, fitted, params, sweep_points, run_points)
             say("sweeps done")
 
         predicted, case1 = {}, {}
@@ -423,6 +421,55 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
                        n_eval, runs, time.perf_counter() - t0, base_profile,
                        {"maxiter": maxiter, "popsize": popsize, "refine_evals": refine_evals,
                         "sweep_points": sweep_points, "seed": seed})  # fmt: skip
+
+
+def _sweep_points(center: Mapping[str, float], params: Sequence[CalibParameter],
+                  n: int) -> list[tuple[str, float, dict[str, float]]]:  # fmt: skip
+    """(name, value, point) of the one-at-a-time sweeps: each parameter at ``n`` values
+    evenly over its range, the others at ``center``."""
+    out = []
+    for p in params:
+        for v in np.linspace(p.low, p.high, n):
+            out.append((p.name, float(v), {**{q.name: float(center[q.name]) for q in params},
+                                           p.name: float(v)}))  # fmt: skip
+    return out
+
+
+def _sweep(ev: _Evaluator, center, params, n: int, run_case2=None) -> dict[str, list]:
+    """The sweeps through ``center`` (:func:`_sweep_points`): name -> [(value, figures)],
+    figures Case 2's (fitted) and Case 3's (predicted), PC off and on. ``run_case2``:
+    the calibration's evaluator of Case 2 points (which records them in its history)."""
+    from slungload.sim.scenario import load_scenario
+
+    where = _sweep_points(center, params, n)
+    pts = [pt for _n, _v, pt in where]
+    if run_case2 is None:
+        case2 = [_figures(r, "case2") for r in ev.rows(load_scenario("case2"), pts)]
+    else:
+        names = [p.name for p in params]
+        case2 = [f for _c, f in run_case2([np.array([pt[k] for k in names]) for pt in pts])]
+    case3 = [_figures(r, "case3") for r in ev.rows(load_scenario("case3"), pts)]
+    sweeps: dict[str, list] = {}
+    for (name, v, _pt), f2, f3 in zip(where, case2, case3, strict=True):
+        sweeps.setdefault(name, []).append((v, {**f2, **f3}))
+    return sweeps
+
+
+def sweep(center: Mapping[str, float], *, points: int = 5,
+          parameters: Sequence[CalibParameter] = PARAMETERS, base_profile: str = "slungload",
+          scheduler: str | None = None, workers: int | None = None) -> dict[str, list]:  # fmt: skip
+    """One-at-a-time sweeps through ``center`` (PX4 name -> value, e.g. a profile's fitted
+    values) on PX4's generator over ``base_profile``: each of ``parameters`` at ``points``
+    values over its range, the others at ``center``; name -> [(value, figures)], figures
+    {(case, pc, column): value} of Case 2 and Case 3, PC off and on, on the campaign
+    engine (``scheduler`` as in :func:`calibrate`)."""
+    if isinstance(points, bool) or not isinstance(points, int) or points < 1:
+        raise ParameterError(f"points = {points!r}: must be a whole number >= 1")
+    missing = [p.name for p in parameters if p.name not in center]
+    if missing:
+        raise ParameterError(f"center: no value for {', '.join(missing)}")
+    with _client(scheduler, workers) as client:
+        return _sweep(_Evaluator(client, base_profile), center, tuple(parameters), points)
 
 
 def _case1(fitted: Mapping[str, float], base_profile: str) -> dict:
