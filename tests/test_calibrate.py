@@ -9,10 +9,18 @@ import pytest
 
 from slungload.cli import main
 from slungload.control.px4_params import SUPPORTED, flight_settings, load_profile
+from slungload.params import ParameterError
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
-from slungload.studies.calibrate import (PARAMETERS, PREDICTIONS, TARGETS, CalibParameter, _cost,
-                                         calibrate)
+from slungload.studies.calibrate import (
+    PARAMETERS,
+    PREDICTIONS,
+    TARGETS,
+    CalibParameter,
+    _cost,
+    calibrate,
+    sweep,
+)
 
 
 def test_ranges_are_inside_px4s():
@@ -99,3 +107,18 @@ def test_cli_calibrate_json(capsys):
 def test_cli_calibrate_bad_input(argv, capsys):
     assert main(argv) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_sweep_keeps_every_other_name_at_the_center():
+    center = {"MPC_ACC_HOR": 2.5, "MPC_XY_P": 0.6, "MPC_JERK_AUTO": 3.0}
+    one = (CalibParameter("MPC_XY_P", 0.5, 0.7, "1/s", "test"),)
+    sw = sweep(center, points=1, parameters=one, scheduler="inline")
+    [(value, figs)] = sw["MPC_XY_P"]
+    assert value == 0.5
+    changes = {"setpoint_generator": "px4", "px4.MPC_ACC_HOR": 2.5, "px4.MPC_XY_P": 0.5,
+               "px4.MPC_JERK_AUTO": 3.0}  # fmt: skip
+    ind = run_scenario(load_scenario("case3").updated(changes), False).indicators
+    assert figs[("case3", False, "I_zeta_deg_s")] == pytest.approx(ind.I_zeta_deg_s, rel=1e-9)
+    assert {k[0] for k in figs} == {"case2", "case3"}
+    with pytest.raises(ParameterError, match="NOPE"):
+        sweep({"NOPE": 1.0}, points=1, parameters=one, scheduler="inline")

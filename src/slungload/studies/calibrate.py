@@ -426,11 +426,11 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
 def _sweep_points(center: Mapping[str, float], params: Sequence[CalibParameter],
                   n: int) -> list[tuple[str, float, dict[str, float]]]:  # fmt: skip
     """(name, value, point) of the one-at-a-time sweeps: each parameter at ``n`` values
-    evenly over its range, the others at ``center``."""
+    evenly over its range, everything else at ``center``."""
     out = []
     for p in params:
         for v in np.linspace(p.low, p.high, n):
-            out.append((p.name, float(v), {**{q.name: float(center[q.name]) for q in params},
+            out.append((p.name, float(v), {**{k: float(x) for k, x in center.items()},
                                            p.name: float(v)}))  # fmt: skip
     return out
 
@@ -459,15 +459,18 @@ def sweep(center: Mapping[str, float], *, points: int = 5,
           parameters: Sequence[CalibParameter] = PARAMETERS, base_profile: str = "slungload",
           scheduler: str | None = None, workers: int | None = None) -> dict[str, list]:  # fmt: skip
     """One-at-a-time sweeps through ``center`` (PX4 name -> value, e.g. a profile's fitted
-    values) on PX4's generator over ``base_profile``: each of ``parameters`` at ``points``
-    values over its range, the others at ``center``; name -> [(value, figures)], figures
+    values; names not given keep ``base_profile``'s) on PX4's generator over
+    ``base_profile``: each of ``parameters`` at ``points`` values over its range, every
+    other name at ``center``; name -> [(value, figures)], figures
     {(case, pc, column): value} of Case 2 and Case 3, PC off and on, on the campaign
     engine (``scheduler`` as in :func:`calibrate`)."""
     if isinstance(points, bool) or not isinstance(points, int) or points < 1:
         raise ParameterError(f"points = {points!r}: must be a whole number >= 1")
-    missing = [p.name for p in parameters if p.name not in center]
-    if missing:
-        raise ParameterError(f"center: no value for {', '.join(missing)}")
+    from slungload.control.px4_params import SUPPORTED
+
+    unknown = [k for k in center if k not in SUPPORTED]
+    if unknown:
+        raise ParameterError(f"center: {', '.join(unknown)} not a supported PX4 name")
     with _client(scheduler, workers) as client:
         return _sweep(_Evaluator(client, base_profile), center, tuple(parameters), points)
 
