@@ -156,7 +156,7 @@ def test_swing_limit_holds_on_the_prediction(case2, model):
     peaks = {}
     for zmax in (1.0, 45.0):
         mpc = transport(case2, model, zeta_max_deg=zmax, **EXACT)
-        x0 = np.zeros(model.n_states)
+        x0 = np.zeros(mpc.model.n_states)
         mpc._sp_r = {i: tuple(np.r_[0.0, 0.0, -20.0] + mpc._offsets[i]) for i in (1, 2)}
         tr, tv = mpc._target(0, None)
         plan, status, res = mpc.solve(x0, np.zeros(2), tr, tv)
@@ -169,6 +169,31 @@ def test_swing_limit_holds_on_the_prediction(case2, model):
     assert anywhere <= 1.05
     assert peaks[45.0][1] > 1.5  # the limit, not the weights, holds it
     del rng
+
+
+def test_wind_load_state_is_the_steady_drag_angle(case2, model):
+    """The load state: a constant acceleration across the formation line on the payload
+    hangs it at atan(a / g) (the closed form of a steady drag), and the observer, fed the
+    model's outputs under such a load from rest, converges to it: the swing about the
+    equilibrium (``zeta``) goes to zero, the total angle to the drag angle."""
+    mpc = transport(case2, model)
+    mdl, n = mpc.model, mpc.model.n_states
+    assert mdl.n_load == 1 and n == model.n_states + 1
+    g = case2.system.g_m_s2
+    gain = -mdl.rows["zeta"][0, n - 1]  # steady zeta per m/s^2 of load
+    assert abs(gain - 1.0 / g) < 0.02 / g
+    load = 0.1  # m/s^2 across the line, a 5 m/s wind's drag on a 100 kg payload's order
+    x_true = np.zeros(n)
+    x_true[n - 1] = load
+    x_hat = np.linalg.lstsq(mpc._obs_c, mpc._obs_c @ x_true, rcond=None)[0]
+    for _ in range(600):  # 120 s at the solve rate, no input
+        x_true = mpc._a_n @ x_true
+        x_pred = mpc._a_n @ x_hat
+        x_hat = x_pred + mpc._obs_gain @ (mpc._obs_c @ x_true - mpc._obs_c @ x_pred)
+    assert abs(x_hat[n - 1] - load) < 0.02 * load
+    zeta_total = float(mdl.rows["zeta_total"][0] @ x_true)
+    assert abs(zeta_total - math.atan(load / g)) < 0.03 * load / g
+    assert abs(float(mdl.rows["zeta"][0] @ x_hat)) < 1e-2 * load / g
 
 
 def test_prediction_model_has_the_analysis_swing_mode(case2, model):

@@ -72,7 +72,8 @@ from slungload.control.payload_mpc import MPCSpec, MPCStats, make_mpc
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "MPC_PLUGIN", "TRANSPORT_PLUGIN"]
+__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "with_wind_load", "MPC_PLUGIN",
+           "TRANSPORT_PLUGIN"]
 
 LOGGER = logging.getLogger(__name__)
 _SOLVED = "solved"
@@ -101,6 +102,7 @@ class PredictionModel:
     origin_ned_m : the hover point of the linearisation (NED m; horizontal 0)
     offsets_ned_m : agent -> d_bar_i (NED m)
     gamma_bar_m : r1 - r2 desired (NED m)
+    n_load : how many of the last states are constant loads (:func:`with_wind_load`)
     """
 
     A: np.ndarray
@@ -113,10 +115,47 @@ class PredictionModel:
     origin_ned_m: np.ndarray
     offsets_ned_m: dict
     gamma_bar_m: np.ndarray
+    n_load: int = 0
 
     @property
     def n_states(self) -> int:
         return self.A.shape[0]
+
+
+DISTURBANCE_SIGMA_M_S2 = 0.005
+"""Random-walk step of the wind-load state per second, m/s^2 / sqrt(s): slow against the
+swing (the estimate settles in about 10 s, beyond a swing period, so a swing is not taken
+for a load)."""
+
+
+def with_wind_load(model: PredictionModel) -> PredictionModel:
+    """``model`` with one more state, constant: the payload's horizontal acceleration
+    across the formation line (along x_H, NED m/s^2), the part of a steady wind's drag that
+    tilts the cable about y_H. x+ = A x + e w (w the load, a velocity kick of w dt per
+    tick on the payload); ``zeta`` becomes the swing about the load's equilibrium (the
+    total angle less its steady drag angle, ``zeta_total`` the total). The load along the
+    line is left out: the vehicles' position loops take it at no steady angle, so it is
+    not observable from the measured positions and swing."""
+    n, dt = model.n_states, model.dt_s
+    gb = np.asarray(model.gamma_bar_m, float)
+    x_h = np.array([gb[1], -gb[0]]) / math.hypot(gb[0], gb[1])
+    vl = model.rows["vl"][0:2]  # (2, n) unit rows on the payload's velocity
+    e = dt * (vl.T @ np.linalg.solve(vl @ vl.T, x_h))
+    a = np.block([[model.A, e[:, None]], [np.zeros((1, n)), np.ones((1, 1))]])
+    b = np.vstack([model.B, np.zeros((1, model.B.shape[1]))])
+    rows = {k: np.hstack([v, np.zeros((v.shape[0], 1))]) for k, v in model.rows.items()}
+    # the steady swing under a unit load: (A - I) x + e = 0 (the translations that solve
+    # it too move everything together and leave zeta alone)
+    x_ss = np.linalg.lstsq(model.A - np.eye(n), -e, rcond=None)[0]
+    gain = float(model.rows["zeta"][0] @ x_ss)  # rad per m/s^2, about 1/g
+    rows["zeta_total"] = rows["zeta"].copy()
+    rows["zeta"] = rows["zeta"].copy()
+    rows["zeta"][0, n] = -gain
+    values = dict(model.values, zeta_total=model.values["zeta"])
+    return PredictionModel(A=a, B=b, rows=rows, values=values, dt_s=dt,
+                           delay_ticks=model.delay_ticks, law=model.law,
+                           origin_ned_m=model.origin_ned_m, offsets_ned_m=model.offsets_ned_m,
+                           gamma_bar_m=model.gamma_bar_m, n_load=1)  # fmt: skip
 
 
 def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
@@ -188,6 +227,8 @@ class SwingMPC:
             raise ParameterError("mpc.mode = 'transport' plans the set points through the "
                                  "set-point generators: run it with pc_law 'feedforward' "
                                  f"(the run has {model.law!r})")  # fmt: skip
+        self.base_model = model
+        model = model if model.n_load else with_wind_load(model)
         self.model, self.spec, self.scenario = model, spec, scenario
         self.dt_s, self.delay_ticks = model.dt_s, model.delay_ticks
         self._ff = model.law == "feedforward"
@@ -209,9 +250,10 @@ class SwingMPC:
         self._offsets = {i: np.asarray(model.offsets_ned_m[i], float) for i in (1, 2)}
         sens = scenario.sensors
         self._sigma_pos = max(sens.sigma_pos_xy_m if sens.enabled else 1e-3, 1e-3)
-        key = (id(model), spec.model_dump_json(), self.speed_limit_m_s, self._sigma_pos)
+        key = (id(self.base_model), spec.model_dump_json(), self.speed_limit_m_s,
+               self._sigma_pos)  # fmt: skip
         hit = _STRUCTURES.get(key)
-        if hit is not None and hit[0] is model:
+        if hit is not None and hit[0] is self.base_model:
             self.__dict__.update(hit[1])
         else:
             before = set(self.__dict__)
@@ -221,7 +263,7 @@ class SwingMPC:
             self._affine_maps()
             if len(_STRUCTURES) >= 8:
                 _STRUCTURES.clear()
-            _STRUCTURES[key] = (model, {k: v for k, v in self.__dict__.items()
+            _STRUCTURES[key] = (self.base_model, {k: v for k, v in self.__dict__.items()
                                         if k not in before})  # fmt: skip
         self.reset()
 
@@ -472,8 +514,9 @@ class SwingMPC:
         self._m2a = part(0, d, [2, 3]) if d else np.zeros((n, 2))
         self._m2b = part(d, N, [2, 3])
         rw = mdl.rows
+        zt = rw.get("zeta_total", rw["zeta"])  # the swing sensed: the total angle
         c = np.vstack([rw["r1"], rw["r2"] - d * dt * rw["v2"],
-                       rw["zeta"][0:1] - d * dt * rw["zeta"][1:2], rw["zeta"][1:2],
+                       zt[0:1] - d * dt * zt[1:2], zt[1:2],
                        rw["sp1_r"], rw["sp1_v"], rw["sp2_r"], rw["sp2_v"]])  # fmt: skip
         sig = self._sigma_pos
         rn = np.diag([sig**2] * 6 + [math.radians(0.05) ** 2, math.radians(0.2) ** 2]
@@ -482,6 +525,9 @@ class SwingMPC:
         # process noise: vehicle accelerations (through their velocity states) and a floor
         qn = N * (self.spec.sigma_accel_m_s2 * dt) ** 2 * (vel_rows.T @ vel_rows)
         qn += 1e-10 * np.eye(n)
+        nl = mdl.n_load
+        if nl:  # the loads walk slowly
+            qn[n - nl:, n - nl:] += N * dt * DISTURBANCE_SIGMA_M_S2**2 * np.eye(nl)
         p = scipy.linalg.solve_discrete_are(self._a_n.T, c.T, qn, rn)
         self._obs_c = c
         self._obs_gain = p @ c.T @ np.linalg.inv(c @ p @ c.T + rn)

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from slungload.control.swing_mpc import PredictionModel
-from slungload.model.plant import vehicle_slices
+from slungload.model.plant import PAYLOAD_V, vehicle_slices
 from slungload.model.rotation import quat_to_dcm
 from slungload.params import ParameterError
 from slungload.sim.linear_tick import build_closed_loop, equilibrium, law_parameters
@@ -55,6 +55,7 @@ def _rows(loop, x_eq: np.ndarray) -> dict[str, np.ndarray]:
         outs[f"tilt{i}"] = quat_to_dcm(xp[sl["q"]])[0:2, 2]  # -thrust axis, horizontal
         outs[f"sp{i}_r"] = X[loop.slices[f"smoother_{i}.r"]]
         outs[f"sp{i}_v"] = X[loop.slices[f"smoother_{i}.v"]]
+    outs["vl"] = xp[PAYLOAD_V]  # the payload's velocity (where a force on it enters)
     act = loop.active
     names = list(outs)
     fn = ca.Function("mpc_outputs", [X], [ca.jacobian(outs[n], X) for n in names]
