@@ -49,6 +49,16 @@ generators' states (known exactly: the MPC reads r_sp and knows what it added). 
 horizontal position is carried in absolute coordinates (the windless linearisation does
 not depend on it).
 
+Wind (offset-free). The model is linearised without wind; the observer adds one constant
+state (:func:`with_wind_load`): a horizontal acceleration of the payload across the
+formation line (a steady drag), whose equilibrium hangs the payload at the drag angle
+atan(a / g) about y_H. The prediction runs about that equilibrium, and the swing the cost
+weighs and ``zeta_max_deg`` limits is the swing about it: the total angle less the steady
+drag angle, which no controller can remove (a limit on the total angle below it would be
+infeasible in that wind). The closed loop's total |zeta| may thus exceed ``zeta_max_deg``
+by the drag angle. The load along the line is left out: the vehicles' position loops take
+it with no steady angle, so the measurements cannot tell it apart.
+
 Agent 2's share travels on the t_d link: agent 2 applies at tick k the block planned at
 the last solve at or before k - d, and each plan holds agent 2's first d ticks at what was
 already sent. A failed solve (infeasible, or no finite iterate) keeps the previous plan's
