@@ -112,3 +112,16 @@ def test_drag_couples_zeta_dot_into_the_vehicles():
 def test_linearize_rejects_formations_that_do_not_fit():
     with pytest.raises(ParameterError, match="must be below 2 L"):
         linearize(PointMassParams(cable_length_m=4.0), Formation(gamma_bar_m=(8.0, 0.0, 0.0)))
+
+
+def test_equilibrium_force_is_affine_in_the_payload_mass():
+    """Eq. 22 at any payload mass equals base + m_l per_kg; at no payload each vehicle
+    carries exactly its own weight."""
+    from slungload.model.linear import equilibrium_force_affine
+
+    p = PointMassParams(vehicle_mass_kg=70.0, cable_length_m=15.0, g_m_s2=9.81)
+    base, per_kg = equilibrium_force_affine(p, (0.0, 10.0, 0.0))
+    np.testing.assert_array_equal(base, [0, 0, -9.81 * 70, 0, 0, -9.81 * 70])
+    for m_l in (1.0, 37.0, 150.0):
+        u = equilibrium_force(p.model_copy(update={"payload_mass_kg": m_l}), (0.0, 10.0, 0.0))
+        np.testing.assert_allclose(base + m_l * per_kg, u, rtol=1e-13, atol=1e-10)

@@ -21,6 +21,7 @@ from slungload.params import Formation, ParameterError, PointMassParams, check_f
 __all__ = [
     "LinearModel",
     "equilibrium_force",
+    "equilibrium_force_affine",
     "equilibrium_state",
     "linearize",
     "discretize",
@@ -48,6 +49,17 @@ def equilibrium_force(params: PointMassParams, gamma_bar_m) -> np.ndarray:
     for xi in (1.0, -1.0):
         u += [g * m_l * xi * gx / (2 * root), g * m_l * xi * gy / (2 * root), -g * total / 2]
     return np.array(u)
+
+
+def equilibrium_force_affine(params: PointMassParams, gamma_bar_m) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    """u_bar(m_l) = base + m_l per_kg: Eq. 22 is linear in the payload mass. Returns
+    (base, the vehicles' own weight, NED N; per_kg, NED N/kg); ``params``' payload mass is
+    not used (any payload mass, 0 included, follows from the pair)."""
+    per_kg_plus_base = equilibrium_force(params.model_copy(update={"payload_mass_kg": 1.0}),
+                                         gamma_bar_m)
+    base = np.tile([0.0, 0.0, -params.g_m_s2 * params.vehicle_mass_kg], 2)
+    return base, per_kg_plus_base - base
 
 
 def equilibrium_state(formation: Formation) -> np.ndarray:

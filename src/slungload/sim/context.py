@@ -20,7 +20,12 @@ from slungload.control.cascade import CascadeGains
 from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
 from slungload.model.environment import wind_series
-from slungload.model.linear import LinearModel, equilibrium_force, linearize
+from slungload.model.linear import (
+    LinearModel,
+    equilibrium_force,
+    equilibrium_force_affine,
+    linearize,
+)
 from slungload.model.plant import Plant, plant_parameters, vehicle_slices
 from slungload.model.trim import TrimResult, initial_state
 from slungload.params import Formation, ParameterError, PointMassParams
@@ -88,13 +93,13 @@ class RunContext:
         """The payload mass is not known on board: it is estimated and adapted to."""
         return self.scenario.estimation.payload_mass_kg is None
 
-    def u_ff_at(self, payload_mass_kg: float) -> np.ndarray:
-        """u_bar (Eq. 22, NED N, both agents) for an assumed payload mass, kg."""
+    def u_ff_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """u_bar (Eq. 22, both agents) = base + m_l per_kg with the on-board cable length
+        and gravity: (base NED N, per_kg NED N/kg)."""
         sc = self.scenario
-        return equilibrium_force(PointMassParams(
-            vehicle_mass_kg=sc.system.vehicle.mass_kg, payload_mass_kg=payload_mass_kg,
-            cable_length_m=self.cable_length_m, g_m_s2=self.g_fc),
-            sc.formation.gamma_bar)  # fmt: skip
+        return equilibrium_force_affine(PointMassParams(
+            vehicle_mass_kg=sc.system.vehicle.mass_kg, cable_length_m=self.cable_length_m,
+            g_m_s2=self.g_fc), sc.formation.gamma_bar)  # fmt: skip
 
     def linear_at(self, payload_mass_kg: float) -> LinearModel:
         """The on-board linearisation for an assumed payload mass, kg (memoised)."""
@@ -209,13 +214,9 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     if not (math.isfinite(m_ff) and m_ff >= 0):
         raise ParameterError(f"feedforward_payload_kg = {m_ff!r}: must be a finite mass >= 0")
     length = scenario.onboard_cable_length_m  # the on-board models' (nominal) length
-    u_ff = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=1.0,
-                                             cable_length_m=length, g_m_s2=g_fc), gamma_bar)
-    u_ff2 = equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=2.0,
-                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar)
-    u_ff = (u_ff + (m_ff - 1.0) * (u_ff2 - u_ff) if m_ff <= 0 else
-            equilibrium_force(PointMassParams(vehicle_mass_kg=m, payload_mass_kg=m_ff,
-                                              cable_length_m=length, g_m_s2=g_fc), gamma_bar))
+    onboard = PointMassParams(vehicle_mass_kg=m, cable_length_m=length, g_m_s2=g_fc)
+    u_ff = (equilibrium_force(onboard.model_copy(update={"payload_mass_kg": m_ff}), gamma_bar)
+            if m_ff > 0 else equilibrium_force_affine(onboard, gamma_bar)[0])
     lin = None
     if m_filter is not None and m_filter > 0:
         lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)

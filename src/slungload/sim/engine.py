@@ -221,11 +221,11 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
     times, masses = np.full(4, np.inf), np.zeros(4)
     for j, change in enumerate(sc.payload_changes):
         times[j], masses[j] = change.t_s, change.mass_kg
-    u1, u2 = (ctx.u_ff_at(m_l) for m_l in (1.0, 2.0))
+    u_base, u_per_kg = ctx.u_ff_affine()
     adapt = ctx.mass_unknown and est.mass_adaptation
     out = {"change_t_s": times, "change_kg": masses, "mass_adapt": float(adapt),
-           "mass_pair": float(est.mass_method == "pair"), "u_ff_base": 2 * u1 - u2,
-           "u_ff_per_kg": u2 - u1}
+           "mass_pair": float(est.mass_method == "pair"), "u_ff_base": u_base,
+           "u_ff_per_kg": u_per_kg}
     if not fs.adapts_model:
         return out
     grid = np.geomspace(*est.mass_bounds_kg, MODEL_GRID_SIZE)
