@@ -136,17 +136,27 @@ def test_shaped_reference_off_is_the_reference_and_on_is_the_impulse_sum():
     assert MAX_IMPULSES == 3
 
 
-def test_shaper_run_damps_case2_and_needs_its_mode():
-    from slungload.analysis.input_shaping import tune_shaper
+def test_shaper_tunes_itself_at_run_start_and_damps_case2():
+    """With no mode in the scenario the shaper's ``prepare`` tunes it to the linearised
+    closed loop's swing mode: the run equals one whose scenario gives that mode, and the
+    scenario is left as it was."""
+    from slungload.analysis.input_shaping import shaper_mode
     from slungload.sim.runner import run_scenario
 
     sc = load_scenario("case2")
-    with pytest.raises(ParameterError, match="shaper_frequency_rad_s"):
-        run_scenario(sc, True, payload_controller="shaper", duration_s=1.0)
-    tuned = tune_shaper(sc)
-    assert tuned.payload_control.shaper_frequency_rad_s == pytest.approx(0.739, abs=0.005)
+    mode = shaper_mode(sc)
+    given = sc.updated({"payload_control.shaper_frequency_rad_s": mode.frequency_rad_s,
+                        "payload_control.shaper_damping_ratio": mode.damping_ratio})
+    a = run_scenario(sc, True, payload_controller="shaper", duration_s=20.0)
+    b = run_scenario(given, True, payload_controller="shaper", duration_s=20.0)
+    np.testing.assert_array_equal(a.series["r_ref_ned_m"], b.series["r_ref_ned_m"])
+    assert sc.payload_control.shaper_frequency_rad_s is None  # nothing written back
+    # a mode given wrongly (twice the frequency) changes the shaped reference
+    wrong = sc.updated({"payload_control.shaper_frequency_rad_s": 2 * mode.frequency_rad_s})
+    c = run_scenario(wrong, True, payload_controller="shaper", duration_s=20.0)
+    assert np.max(np.abs(c.series["r_ref_ned_m"] - a.series["r_ref_ned_m"])) > 0.1
     off = run_scenario(sc, False, stop_at_final=True)
-    shaped = run_scenario(tuned, True, payload_controller="shaper")  # the whole 150 s
+    shaped = run_scenario(sc, True, payload_controller="shaper")  # the whole 150 s
     peak_off = np.max(np.abs(off.series["zeta_rad"]))
     peak_shaped = np.max(np.abs(shaped.series["zeta_rad"]))
     assert shaped.indicators.completed and off.indicators.completed
@@ -159,15 +169,17 @@ def test_shaper_run_damps_case2_and_needs_its_mode():
 
 def test_onboard_cable_length_is_the_nominal_one():
     from slungload.model.plant import plant_parameters
-    from slungload.sim.context import onboard_linearization, prepare_run
+    from slungload.sim.context import prepare_run
     from slungload.sim.engine import flight_parameters, get_build
+    from slungload.sim.onboard_model import onboard_linearization, onboard_model
     from slungload.sim.registry import lookup
     from slungload.sim.runner import CascadeGains
 
     sc = load_scenario("case2").updated({"system.cable.length_m": 18.0,
                                          "estimation.cable_length_m": 15.0})
-    assert sc.onboard_cable_length_m == 15.0
-    assert load_scenario("case2").onboard_cable_length_m == 15.0  # default: the true one
+    assert onboard_model(sc).cable_length_m == 15.0
+    true_18 = load_scenario("case2").updated({"system.cable.length_m": 18.0})
+    assert onboard_model(true_18).cable_length_m == 18.0  # default: the true one
     build = get_build(sc, CascadeGains(), lookup("estimator", "fgdf"),
                       lookup("payload_controller", "pd"))
     ctx = prepare_run(sc, build.software.plant, build.trim, True, duration_s=1.0)
@@ -178,10 +190,8 @@ def test_onboard_cable_length_is_the_nominal_one():
     p = flight_parameters(build.software, ctx)
     fs = build.software
     assert p[fs.params["plant"]][1] == 18.0 == plant_parameters(sc.system)[1]
-    from slungload.analysis.input_shaping import onboard_system
-
-    assert onboard_system(sc).cable.length_m == 15.0
-    assert onboard_system(sc).payload.mass_kg == 99.76
+    assert onboard_model(sc).system.cable.length_m == 15.0
+    assert onboard_model(sc).system.payload.mass_kg == 99.76
 
 
 def test_compare_runs_the_shaper_and_reports_max_zeta():
@@ -216,10 +226,9 @@ def test_campaign_tunes_the_shaper_on_the_worker(tmp_path):
 
 
 def test_shaper_runs_the_same_in_both_engines():
-    from slungload.analysis.input_shaping import tune_shaper
     from slungload.sim.runner import run_scenario
 
-    sc = tune_shaper(load_scenario("case3"))
+    sc = load_scenario("case3")
     a = run_scenario(sc, True, payload_controller="shaper", engine="compiled", duration_s=25.0)
     b = run_scenario(sc, True, payload_controller="shaper", engine="stepped", duration_s=25.0)
     for key in ("zeta_rad", "r_ref_ned_m", "r1_ned_m", "e_rs"):
@@ -230,14 +239,19 @@ def test_shaper_runs_the_same_in_both_engines():
 def test_shaper_tuning_uses_the_onboard_mass_never_the_true_one():
     """The tuning model takes the known on-board mass, else the prior; with neither it is
     an error, never a silent read of the plant's payload mass."""
-    from slungload.analysis.input_shaping import onboard_system
+    from slungload.analysis.input_shaping import shaper_mode
     from slungload.params import ParameterError
+    from slungload.sim.onboard_model import onboard_model
     from slungload.sim.scenario import load_scenario
 
     sc = load_scenario("case2").updated({"system.payload.mass_kg": 137.0})
-    assert onboard_system(sc).payload.mass_kg == 99.76
+    assert onboard_model(sc).system.payload.mass_kg == 99.76
     unknown = sc.updated({"estimation.payload_mass_kg": None,
                           "estimation.payload_mass_prior_kg": 80.0})
-    assert onboard_system(unknown).payload.mass_kg == 80.0
+    assert onboard_model(unknown).system.payload.mass_kg == 80.0
+    assert not onboard_model(unknown).payload_mass_known
+    neither = unknown.updated({"estimation.payload_mass_prior_kg": None,
+                               "payload_control.enabled": False})
+    assert onboard_model(neither).system is None
     with pytest.raises(ParameterError, match="payload_mass_prior_kg"):
-        onboard_system(unknown.updated({"estimation.payload_mass_prior_kg": None}))
+        shaper_mode(neither)

@@ -17,6 +17,7 @@ from slungload.control.setpoint import SetpointSmoother
 from slungload.control.swing_mpc import SwingMPC, _closing, block_lengths
 from slungload.params import ParameterError
 from slungload.sim.mpc_prediction import prediction_for
+from slungload.sim.onboard_model import onboard_model
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -30,7 +31,7 @@ def case2():
 
 @pytest.fixture(scope="module")
 def model(case2):
-    return prediction_for(case2, CascadeGains(), "feedforward")
+    return prediction_for(onboard_model(case2), CascadeGains(), "feedforward")
 
 
 def transport(case2, model, **spec) -> SwingMPC:
@@ -200,7 +201,7 @@ def test_prediction_model_has_the_analysis_swing_mode(case2, model):
     """The MPC's A (paper law, its own a_PC zero) contains the closed loop's swing pole of
     the analysis (PC off: the same loop), to the generator's part, which it does not
     drive."""
-    pm = prediction_for(case2, CascadeGains(), "paper")
+    pm = prediction_for(onboard_model(case2), CascadeGains(), "paper")
     m = case2.estimation.payload_mass_kg  # the on-board mass the MPC predicts with
     system = case2.system.model_copy(update={"payload": case2.system.payload.model_copy(
         update={"mass_kg": m})})  # fmt: skip
@@ -214,7 +215,7 @@ def test_prediction_model_has_the_analysis_swing_mode(case2, model):
 
 
 def test_transport_needs_the_feedforward_law(case2):
-    pm = prediction_for(case2, CascadeGains(), "paper")
+    pm = prediction_for(onboard_model(case2), CascadeGains(), "paper")
     with pytest.raises(ParameterError, match="feedforward"):
         SwingMPC(pm, case2.mpc, scenario=case2)
     with pytest.raises(ParameterError, match="delay"):
@@ -224,9 +225,12 @@ def test_transport_needs_the_feedforward_law(case2):
                 {"mode": "fast"}):
         with pytest.raises(ValueError):
             MPCSpec(**bad)
-    with pytest.raises(ParameterError, match="pc_law"):
-        run_scenario(load_scenario("case2").updated({"mpc.mode": "transport"}), True,
-                     payload_controller="mpc", duration_s=0.1)
+    sc = load_scenario("case2").updated({"mpc.mode": "transport"})
+    with pytest.raises(ParameterError, match="pc_law"):  # the paper's law named explicitly
+        run_scenario(sc, True, payload_controller="mpc", pc_law="paper", duration_s=0.1)
+    # with no law named the plug-in flies its own
+    run = run_scenario(sc, True, payload_controller="mpc", duration_s=0.3)
+    assert run.summary["pc_law"] == "feedforward"
 
 
 def test_runs_are_deterministic_and_keep_the_bounds(case2):
@@ -270,11 +274,9 @@ def test_long_horizon_modes_refuse_the_px4_generator():
     PX4's generator must not get a plan made for another one."""
     from types import SimpleNamespace
 
-    from slungload.control.swing_mpc import _mpc_for_run
-    from slungload.params import ParameterError
-    from slungload.sim.scenario import load_scenario
+    from slungload.control.swing_mpc import MPC_PLUGIN
 
     sc = load_scenario("case2").updated({"mpc.mode": "transport"})
-    ctx = SimpleNamespace(scenario=sc, trajectory=object(), closed_loop_model=None)
+    ctx = SimpleNamespace(scenario=sc, trajectory=object())
     with pytest.raises(ParameterError, match="'smoother' set-point generator"):
-        _mpc_for_run(ctx)
+        MPC_PLUGIN.prepare(ctx)

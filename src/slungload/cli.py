@@ -106,12 +106,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", choices=("compiled", "stepped"), default=None,
                      help="compiled: one C call per tick; stepped: the same stages one by one "
                      "(default compiled, stepped for plain-Python plug-ins)")
-    run.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
+    run.add_argument("--pc-law", choices=("paper", "feedforward"), default=None,
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
-                     "generator (default paper)")
+                     "generator (default: the payload controller's, feedforward for the "
+                     "mpc in transport mode, else paper)")
     run.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"), default=None,
                      help="the mpc payload controller's mode (default: the scenario's "
-                     "mpc.mode; transport needs --pc-law feedforward)")
+                     "mpc.mode; transport needs the feedforward PC law)")
     run.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                      metavar="DEG", help="the long-horizon MPC's swing limit (default: the "
                      "scenario's mpc.zeta_max_deg)")
@@ -398,11 +399,11 @@ RUN_KEYS = ("t_m_s", "t_m_window_start_s", "I_zeta_deg_s", "zeta_av_deg", "E_pro
 
 
 def _with_mpc(scenario, args: argparse.Namespace):
-    """``scenario`` with ``--mpc-mode`` (run only) and ``--mpc-zeta-max`` applied."""
+    """``scenario`` with ``--mpc-mode`` and ``--mpc-zeta-max`` applied."""
     update = {}
     if getattr(args, "mpc_zeta_max", None) is not None:
         update["mpc.zeta_max_deg"] = args.mpc_zeta_max
-    if args.command == "run" and args.mpc_mode is not None:
+    if getattr(args, "mpc_mode", None) is not None:
         update["mpc.mode"] = args.mpc_mode
     return scenario.updated(update) if update else scenario
 
@@ -428,10 +429,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         pcs = [True]
     else:
         pcs = [scenario.payload_control.enabled]
-    if True in pcs and (choice or scenario.payload_control.controller) == "shaper":
-        from slungload.analysis.input_shaping import tune_shaper
-
-        scenario = tune_shaper(scenario)  # the shaper's swing mode, where the file has none
     options = {"estimator": args.estimator, "engine": args.engine,
                "payload_controller": None if choice == "off" else choice}
     options |= _px4_options(args, scenario)
@@ -441,7 +438,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                         overwrite=args.overwrite, run_options=options)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
     if args.json:
-        out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
+        out = {"scenario": scenario.name, "pc_law": runs[-1].summary["pc_law"], "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
                 "mass_estimate_sd_kg": r.mass_estimate_sd_kg, "mass_method": r.mass_method,
@@ -459,7 +456,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cols = list(table)
     first = runs[-1].summary
     print(f"scenario {scenario.name} (estimator {first['estimator']}, payload controller "
-          f"{first['payload_controller']}, PC law {args.pc_law}, {first['engine']} engine)")
+          f"{first['payload_controller']}, PC law {first['pc_law']}, {first['engine']} engine)")
     header = f"{'index':<24}" + "".join(f"{'with PC' if c == 'on' else 'without PC':>14}"
                                          for c in cols)  # fmt: skip
     print(header + (f"{'change [%]':>12}" if len(cols) == 2 else ""))
@@ -628,8 +625,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      f"{sc.name!r} has no filter model (estimation."
                                      "payload_mass_kg is not set), so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
-                     overwrite=args.overwrite, estimator=args.estimator,
-                     mpc_mode=args.mpc_mode)  # fmt: skip
+                     overwrite=args.overwrite, estimator=args.estimator)
     if args.json:
         print(json_text(result.to_json()))
         return 0

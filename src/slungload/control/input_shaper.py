@@ -30,9 +30,11 @@ the flight software's own generator then follows r_s with its velocity fed forwa
 :data:`SHAPER_PLUGIN` is the registry's payload controller ``shaper``: no feedback
 (a_PC = 0), its impulses from the scenario's ``payload_control.shaper`` (``"zv"`` or
 ``"zvd"``), ``shaper_frequency_rad_s`` and ``shaper_damping_ratio``: the swing mode of the
-closed loop the shaper cancels, which :mod:`slungload.analysis.input_shaping` takes from
-the linearised tick at the on-board model (the command line, comparisons and campaigns do
-that when the scenario does not give them).
+closed loop the shaper cancels. Where the scenario does not give them the plug-in tunes
+itself at the start of each run (its ``prepare``, :func:`tuned_impulses`): the swing mode
+of the flight software's own tick linearised at the on-board model with payload control
+off (:meth:`slungload.sim.loop_modes.OnboardLoop.swing_mode`; in Case 2 0.74 rad/s,
+damping ratio 0.058, where the free-vehicle pendulum would be 1.09 rad/s).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
 __all__ = ["SHAPERS", "MAX_IMPULSES", "shaper_impulses", "residual_vibration",
-           "shaped_reference_component", "shaping_parameters", "scenario_impulses",
+           "shaped_reference_component", "shaping_parameters", "tuned_impulses",
            "SHAPER_PLUGIN"]
 
 SHAPERS = ("zv", "zvd")
@@ -173,21 +175,23 @@ def _no_feedback_component() -> Component:
                             outputs=PAYLOAD_CONTROL_OUTPUTS, params=Layout(), body=_zero_body)
 
 
-def scenario_impulses(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The impulses of ``scenario``'s shaper (``payload_control.shaper``, tuned to
-    ``shaper_frequency_rad_s`` and ``shaper_damping_ratio``, which must be set)."""
-    pc = scenario.payload_control
-    missing = [f"payload_control.{n}" for n in ("shaper_frequency_rad_s", "shaper_damping_ratio")
-               if getattr(pc, n) is None]
-    if missing:
-        raise ParameterError(f"{' and '.join(missing)} not set: the shaper needs the swing mode "
-                             "it cancels; give them, or tune them from the linearised closed "
-                             "loop with slungload.analysis.input_shaping.tune_shaper(scenario)")
-    return shaper_impulses(pc.shaper, pc.shaper_frequency_rad_s, pc.shaper_damping_ratio)
+def tuned_impulses(context) -> tuple[np.ndarray, np.ndarray]:
+    """The ``shaper`` plug-in's ``prepare``: the impulses (amplitudes, times in s) of the
+    scenario's ``payload_control.shaper`` for the swing mode it cancels, the scenario's
+    ``shaper_frequency_rad_s`` and ``shaper_damping_ratio`` where it gives them, else the
+    closed loop's (payload control off) at the on-board model,
+    ``context.closed_loop.swing_mode()``. The scenario is not changed."""
+    pc = context.scenario.payload_control
+    freq, damping = pc.shaper_frequency_rad_s, pc.shaper_damping_ratio
+    if freq is None or damping is None:
+        mode = context.closed_loop.swing_mode()
+        freq = mode.frequency_rad_s if freq is None else freq
+        damping = mode.damping_ratio if damping is None else damping
+    return shaper_impulses(pc.shaper, freq, damping)
 
 
 def _reference_shaping(context) -> dict[str, np.ndarray]:
-    amp, times = scenario_impulses(context.scenario)
+    amp, times = context.preparation("payload_controller")
     ini = context.scenario.initial
     r0 = (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float)) / 2
     v0 = (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float)) / 2
@@ -196,5 +200,5 @@ def _reference_shaping(context) -> dict[str, np.ndarray]:
 
 SHAPER_PLUGIN = Plugin("shaper", "payload_controller",
                        "zero-vibration input shaper (ZV / ZVD) on the reference, no feedback",
-                       component=_no_feedback_component,
+                       component=_no_feedback_component, prepare=tuned_impulses,
                        reference_shaping=_reference_shaping)  # fmt: skip

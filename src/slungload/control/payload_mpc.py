@@ -680,7 +680,9 @@ def linear_model_for(scenario) -> LinearModel:
         raise ParameterError("the MPC needs estimation.payload_mass_kg or "
                              "estimation.payload_mass_prior_kg")
     params = PointMassParams(vehicle_mass_kg=sysp.vehicle.mass_kg, payload_mass_kg=m_l,
-                             cable_length_m=scenario.onboard_cable_length_m,
+                             cable_length_m=(scenario.system.cable.length_m
+                                             if est.cable_length_m is None
+                                             else est.cable_length_m),
                              g_m_s2=_local_gravity(scenario))  # fmt: skip
     gamma_bar = tuple(scenario.formation.gamma_bar_m)
     r1 = np.asarray(scenario.reference.position(0.0)) + scenario.formation.offset_m(1)

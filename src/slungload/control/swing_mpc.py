@@ -72,6 +72,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import osqp
@@ -756,37 +757,49 @@ class SwingMPC:
         self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard here
 
 
-def _mpc_for_run(context, spec: MPCSpec | None = None):
-    """The run's MPC: ``mpc.mode`` ``"lq"`` the short-horizon
-    :class:`~slungload.control.payload_mpc.PayloadMPC`, else a :class:`SwingMPC` on the
-    context's linearised closed-loop tick (``context.closed_loop_model``)."""
-    spec = spec or context.scenario.mpc
+def _spec(context_or_scenario, mode: str | None) -> MPCSpec:
+    spec = context_or_scenario.mpc if hasattr(context_or_scenario, "mpc") else \
+        context_or_scenario.scenario.mpc  # fmt: skip
+    return spec if mode is None else spec.model_copy(update={"mode": mode})
+
+
+def _pc_law(mode: str | None, scenario) -> str:
+    return "feedforward" if _spec(scenario, mode).mode == "transport" else "paper"
+
+
+def _prepare(mode: str | None, context):
+    """The prediction model of the run (None in ``lq``, which builds its own)."""
+    spec = _spec(context, mode)
     if spec.mode == "lq":
-        return make_mpc(context.scenario, gains=context.gains)
-    if getattr(context, "trajectory", None) is not None:
+        return None
+    if context.trajectory is not None:
         raise ParameterError(f"mpc.mode = {spec.mode!r}: its prediction model has the "
                              "'smoother' set-point generator, the run flies PX4's ('px4'); "
-                             "use setpoint_generator = 'smoother' (profile 'slungload') or "
-                             "mpc.mode = 'lq'")  # fmt: skip
-    if context.closed_loop_model is None:
-        raise ParameterError(f"mpc.mode = {spec.mode!r} needs the linearised closed loop: "
-                             "run it through slungload.sim.runner.run_scenario")  # fmt: skip
-    model = context.closed_loop_model(context.scenario, context.gains, context.pc_law)
-    return SwingMPC(model, spec, scenario=context.scenario, smoother=context.smoother)
+                             "use setpoint_generator = 'smoother' (profile 'slungload')")
+    return context.closed_loop.prediction_model(context.pc_law)
 
 
-MPC_PLUGIN = Plugin("mpc", "payload_controller",
-                    "model-predictive payload control on OSQP (plain Python; mpc.mode "
-                    "regulate, transport or lq)", python=_mpc_for_run)  # fmt: skip
+def _python(mode: str | None, context):
+    spec = _spec(context, mode)
+    if spec.mode == "lq":
+        return make_mpc(context.scenario, spec, gains=context.gains)
+    return SwingMPC(context.preparation("payload_controller"), spec,
+                    scenario=context.scenario, smoother=context.smoother)
 
 
-def _transport_for_run(context):
-    return _mpc_for_run(context, context.scenario.mpc.model_copy(update={"mode": "transport"}))
+def _plugin(mode: str | None) -> Plugin:
+    """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``."""
+    label = "mpc.mode regulate, transport or lq" if mode is None else f"mode {mode!r}"
+    return Plugin("mpc", "payload_controller", "model-predictive payload control on OSQP "
+                  f"(plain Python; {label})", python=partial(_python, mode),
+                  prepare=partial(_prepare, mode), pc_law=partial(_pc_law, mode))  # fmt: skip
 
 
-TRANSPORT_PLUGIN = Plugin("mpc", "payload_controller",
-                          "model-predictive payload control on OSQP in transport mode "
-                          "(whatever the scenario's mpc.mode; pc_law 'feedforward')",
-                          python=_transport_for_run)  # fmt: skip
+MPC_PLUGIN = _plugin(None)
+"""The registry's ``mpc``: :class:`SwingMPC` in the scenario's ``mpc.mode``, its prediction
+model built when the run starts (``prepare``), flown with the ``feedforward`` PC law in
+``transport`` (unless the run names another)."""
+
+TRANSPORT_PLUGIN = _plugin("transport")
 """The ``mpc`` plug-in held to ``mpc.mode = "transport"`` (not registered: the campaign's
 ``mpc-transport`` controller passes it)."""

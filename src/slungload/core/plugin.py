@@ -7,6 +7,17 @@ is a :class:`Plugin`. ``component`` builds the CasADi
 ``parameters`` and ``initial_state`` fill its parameter and state vectors from the run's
 context; ``python`` makes a plain-Python object (``reset(context)``, ``step(inputs)``)
 for the stepped engine, where a part has no CasADi form or the user wants one.
+
+``prepare`` (None for most) is the part's own set-up for a run: called once by the
+runner, after the run's context is made and before anything reads the part, with that
+context (the scenario, its on-board model ``context.onboard``, the cascade gains, the PC
+law, and ``context.closed_loop``: the flight software's tick linearised at the on-board
+model); what it returns is ``context.preparation(kind)`` for ``parameters``,
+``initial_state``, ``python`` and ``reference_shaping``. The input shaper tunes itself
+there, the MPC builds its prediction model; nobody else needs to know. ``pc_law`` (None:
+``"paper"``) gives the payload-control law the part flies when the run does not name one
+(``fn(scenario) -> "paper" | "feedforward"``; the MPC's transport mode needs
+``"feedforward"``).
 ``reference_shaping`` (payload controllers only; None for most) gives the parameters of
 the shaped reference the run flies instead of r_r(t) (an input shaper's impulses,
 :func:`slungload.control.input_shaper.shaping_parameters`), while payload control is on.
@@ -41,6 +52,8 @@ class Plugin:
     initial_state: Callable[[object], dict] = _nothing
     python: Callable[[object], object] | None = None
     reference_shaping: Callable[[object], dict] | None = None
+    prepare: Callable[[object], object] | None = None
+    pc_law: Callable[[object], str] | None = None
 
     @property
     def compiled(self) -> bool:

@@ -1,17 +1,20 @@
 """What a run starts from: the options checked, the trim, the noise, the on-board models.
 
 :func:`prepare_run` builds a :class:`RunContext` from a scenario and the run's options.
-Plug-ins receive it in ``reset(context)`` and in their ``parameters(context)``: it holds
-everything the flight software may know (the scenario, the tick, the delay, the local
-gravity, the payload mass fed forward and the point-mass linearisation the on-board
-estimator uses), and the simulation's start (trim, initial state, noise, wind).
+Plug-ins receive it in ``prepare(context)``, ``reset(context)`` and their
+``parameters(context)``: it holds everything the flight software may know (the scenario,
+its :class:`~slungload.sim.onboard_model.OnboardModel`: the on-board payload mass, cable
+length, local gravity, tick and delay; the payload mass fed forward and the point-mass
+linearisation the on-board estimator uses; the linearised closed loop at that model for
+plug-ins that set themselves up on it), what each plug-in's ``prepare`` returned, and the
+simulation's start (trim, initial state, noise, wind).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from dataclasses import fields as dataclass_fields
 
 import numpy as np
@@ -20,15 +23,11 @@ from slungload.control.cascade import CascadeGains
 from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
 from slungload.model.environment import wind_series
-from slungload.model.linear import (
-    LinearModel,
-    equilibrium_force,
-    equilibrium_force_affine,
-    linearize,
-)
+from slungload.model.linear import LinearModel, equilibrium_force, equilibrium_force_affine
 from slungload.model.plant import Plant, plant_parameters, vehicle_slices
 from slungload.model.trim import TrimResult, initial_state
-from slungload.params import Formation, ParameterError, PointMassParams
+from slungload.params import ParameterError
+from slungload.sim.onboard_model import OnboardModel, onboard_linearization, onboard_model
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import SensorNoise, draw_sensor_noise
 
@@ -53,13 +52,15 @@ class RunContext:
     (0: no payload assumed); u_ff : u_bar(m_ff) (6, NED N); linear : the on-board
     point-mass linearisation at m_ff (None when no mass is known or assumed: then no swing
     estimator runs); trajectory : PX4's set-point generator's settings when the run uses
-    it (then ``smoother`` is unused), else None; cable_length_m : the cable length the
-    on-board models use (``estimation.cable_length_m``, default the true one), m;
-    closed_loop_model : provider of the linearised closed-loop tick for model-predictive
-    plug-ins, ``fn(scenario, gains, pc_law)`` (the runner sets
-    :func:`slungload.sim.mpc_prediction.prediction_for`), or None. Nothing here holds the
-    plant's payload mass: the flight software's parameters are made from this context and
-    the scenario's ``estimation`` section.
+    it (then ``smoother`` is unused), else None; onboard : the
+    :class:`~slungload.sim.onboard_model.OnboardModel` (``g_fc`` and ``cable_length_m``
+    are its gravity and nominal cable length); prepared : plug-in kind
+    (``"estimator"``, ``"payload_controller"``) -> what that plug-in's ``prepare``
+    returned for this run (:meth:`preparation`); closed_loop : the run's closed-loop tick
+    linearised at the on-board model, for a plug-in's ``prepare``
+    (:class:`~slungload.sim.loop_modes.OnboardLoop`, set by the runner). Nothing here
+    holds the plant's payload mass: the flight software's parameters are made from this
+    context and the scenario's ``estimation`` section.
     """
 
     scenario: Scenario
@@ -74,15 +75,34 @@ class RunContext:
     x0: np.ndarray
     trimmed: TrimResult
     yaw_rad: np.ndarray
-    g_fc: float
     noise: SensorNoise
     winds: np.ndarray
     m_ff: float
     u_ff: np.ndarray
     linear: LinearModel | None
-    cable_length_m: float
+    onboard: OnboardModel
     trajectory: Px4Trajectory | None = None
-    closed_loop_model: Callable | None = None
+    prepared: Mapping[str, object] = field(default_factory=dict)
+    closed_loop: object | None = None
+
+    @property
+    def g_fc(self) -> float:
+        """The flight computer's (local) gravity, m/s^2."""
+        return self.onboard.g_m_s2
+
+    @property
+    def cable_length_m(self) -> float:
+        """The cable length the on-board models use, m."""
+        return self.onboard.cable_length_m
+
+    def preparation(self, kind: str):
+        """What the ``kind`` plug-in's ``prepare`` returned for this run; a RuntimeError
+        when it has not been prepared (the runner prepares each active plug-in)."""
+        try:
+            return self.prepared[kind]
+        except KeyError:
+            raise RuntimeError(f"the {kind.replace('_', ' ')} was not prepared for this run "
+                               "(run it through slungload.sim.runner.run_scenario)") from None
 
     @property
     def has_estimator(self) -> bool:
@@ -96,17 +116,12 @@ class RunContext:
     def u_ff_affine(self) -> tuple[np.ndarray, np.ndarray]:
         """u_bar (Eq. 22, both agents) = base + m_l per_kg with the on-board cable length
         and gravity: (base NED N, per_kg NED N/kg)."""
-        sc = self.scenario
-        return equilibrium_force_affine(PointMassParams(
-            vehicle_mass_kg=sc.system.vehicle.mass_kg, cable_length_m=self.cable_length_m,
-            g_m_s2=self.g_fc), sc.formation.gamma_bar)  # fmt: skip
+        return equilibrium_force_affine(self.onboard.point_mass(),
+                                        self.scenario.formation.gamma_bar)
 
     def linear_at(self, payload_mass_kg: float) -> LinearModel:
         """The on-board linearisation for an assumed payload mass, kg (memoised)."""
-        sc = self.scenario
-        return onboard_linearization(sc.system.vehicle.mass_kg, payload_mass_kg,
-                                     self.cable_length_m, self.g_fc,
-                                     sc.formation.gamma_bar, self.dt_s)  # fmt: skip
+        return self.onboard.linearization(payload_mass_kg)
 
     def with_linear(self, linear: LinearModel) -> RunContext:
         """This context with another on-board linearisation (the swing-model table)."""
@@ -142,33 +157,6 @@ def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: 
     return pc
 
 
-_LINEAR_MEMO: dict[tuple[float, ...], LinearModel] = {}
-_LINEAR_MEMO_SIZE = 64  # linearisations kept in a process before the memo is cleared
-
-
-def onboard_linearization(vehicle_mass_kg: float, payload_mass_kg: float, cable_length_m: float,
-                          g_m_s2: float, gamma_bar_m, dt_s: float) -> LinearModel:  # fmt: skip
-    """The on-board estimator's point-mass linearisation about the hover of formation
-    ``gamma_bar_m`` (m), discretised at ``dt_s``: memoised per process on exactly these
-    numbers (runs that differ in seed or controller share it). Its arrays are read-only."""
-    key = (float(vehicle_mass_kg), float(payload_mass_kg), float(cable_length_m),
-           float(g_m_s2), *(float(v) for v in np.ravel(gamma_bar_m)), float(dt_s))
-    hit = _LINEAR_MEMO.get(key)
-    if hit is None:
-        hit = linearize(PointMassParams(vehicle_mass_kg=vehicle_mass_kg,
-                                        payload_mass_kg=payload_mass_kg,
-                                        cable_length_m=cable_length_m, g_m_s2=g_m_s2),
-                        Formation(gamma_bar_m=tuple(float(v) for v in np.ravel(gamma_bar_m))),
-                        dt_s)  # fmt: skip
-        for value in vars(hit).values():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-        if len(_LINEAR_MEMO) >= _LINEAR_MEMO_SIZE:
-            _LINEAR_MEMO.clear()
-        _LINEAR_MEMO[key] = hit
-    return hit
-
-
 def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
                 gains: CascadeGains | None = None, seed=None, duration_s=None,
                 pc_law: str = "paper", smoother=None,
@@ -184,11 +172,9 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     run uses it, at the flight computer's tick."""
     pc = check_run_options(scenario, payload_control, pc_law, smoother)
     sysp = scenario.system
-    est = scenario.estimation
     seed = scenario.seed if seed is None else seed
     dt = scenario.sensors.dt_s
     n = round((scenario.duration_s if duration_s is None else duration_s) / dt)
-    m = sysp.vehicle.mass_kg
     gamma_bar = scenario.formation.gamma_bar
     wind = np.asarray(sysp.environment.wind_ned_m_s, float)
     p = plant_parameters(sysp)
@@ -200,27 +186,20 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     x = initial_state(plant, trimmed, zeta_rad=zeta0, eta_rad=eta0)
     for i, v0 in ((1, ini.v1_ned_m_s), (2, ini.v2_ned_m_s)):
         x[vehicle_slices(i)["v"]] = v0
-    y0 = plant.output_dict(np.array(plant.outputs(x, trimmed.u, wind, p)).ravel())
-    g_fc = float(y0["gravity_1"][0])  # the flight computer knows the local gravity
     noise = draw_sensor_noise(scenario.sensors, n, seed)
     winds = wind_series(sysp.environment, n, dt, airspeed_m_s=float(np.linalg.norm(wind)),
                         altitude_m=-float(ini.r1_ned_m[2]))  # fmt: skip
-    m_filter = est.payload_mass_kg
-    if m_filter is None:
-        m_filter = est.payload_mass_prior_kg
+    onboard = onboard_model(scenario)
+    m_filter = onboard.payload_mass_kg
     m_ff = feedforward_payload_kg
     if m_ff is None:
         m_ff = m_filter if m_filter is not None else 0.0
     if not (math.isfinite(m_ff) and m_ff >= 0):
         raise ParameterError(f"feedforward_payload_kg = {m_ff!r}: must be a finite mass >= 0")
-    length = scenario.onboard_cable_length_m  # the on-board models' (nominal) length
-    onboard = PointMassParams(vehicle_mass_kg=m, cable_length_m=length, g_m_s2=g_fc)
-    u_ff = (equilibrium_force(onboard.model_copy(update={"payload_mass_kg": m_ff}), gamma_bar)
-            if m_ff > 0 else equilibrium_force_affine(onboard, gamma_bar)[0])
-    lin = None
-    if m_filter is not None and m_filter > 0:
-        lin = onboard_linearization(m, m_filter, length, g_fc, gamma_bar, dt)
+    u_ff = (equilibrium_force(onboard.point_mass(m_ff), gamma_bar) if m_ff > 0
+            else equilibrium_force_affine(onboard.point_mass(), gamma_bar)[0])
+    lin = onboard.linearization() if m_filter is not None and m_filter > 0 else None
     return RunContext(scenario, gains or CascadeGains(), smoother_settings(smoother, dt), pc,
                       pc_law, seed, n, dt, scenario.sensors.delay_samples, x, trimmed, yaw,
-                      g_fc, noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin,
-                      length, None if trajectory is None else replace(trajectory, dt_s=dt))
+                      noise, np.ascontiguousarray(winds, dtype=float), m_ff, u_ff, lin,
+                      onboard, None if trajectory is None else replace(trajectory, dt_s=dt))

@@ -200,16 +200,48 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     if ctx.has_estimator:
         parts["eq38"] = swing_measurement_parameters(ctx.linear)
         if "est" in fs.components:
-            parts["est"] = fs.estimator.parameters(ctx)
+            parts["est"] = _plugin_values(fs, "est", fs.estimator.parameters(ctx), "parameters")
+    else:  # the estimator's stage is switched off (has_estimator 0): harmless numbers
+        parts |= {n: switched_off(fs.components[n].params, 1.0) for n in ("eq38", "est")
+                  if n in fs.components}  # fmt: skip
     if "pc" in fs.components:
-        parts["pc"] = fs.payload_controller.parameters(ctx)
+        parts["pc"] = _plugin_values(fs, "pc", fs.payload_controller.parameters(ctx),
+                                     "parameters")  # fmt: skip
     shaping = fs.payload_controller.reference_shaping
     parts["ref"] |= (shaping(ctx) if ctx.pc and shaping is not None
                      else shaping_parameters(ctx.smoother))  # fmt: skip
     for prefix, d in parts.items():
         values |= {f"{prefix}.{k}": v for k, v in d.items()}
-    # an estimator that does not run gets harmless numbers (its stage is switched off)
-    return fs.params.pack(values, default=1.0)
+    return _pack(fs.params, values, "parameter")
+
+
+def switched_off(layout, value: float) -> dict[str, np.ndarray]:
+    """Every field of ``layout`` at ``value``: the parameters or state of a block that a run
+    switches off (its stage's outputs are not used), never of one that runs."""
+    return {name: np.full(layout.width(name), value) for name in layout.names}
+
+
+def _plugin_values(fs: FlightSoftware, prefix: str, values: dict, what: str) -> dict:
+    """A plug-in's ``parameters(ctx)`` or ``initial_state(ctx)``, every entry of its
+    component given: a missing (or unknown) one is an error naming the entry."""
+    layout = getattr(fs.components[prefix], "params" if what == "parameters" else "state")
+    plugin = fs.estimator if prefix == "est" else fs.payload_controller
+    missing = [n for n in layout.names if n not in values and layout.width(n)]
+    unknown = sorted(set(values) - set(layout.names))
+    if missing or unknown:
+        problem = (f"gives no value for {', '.join(map(repr, missing))}" if missing
+                   else f"gives {', '.join(map(repr, unknown))}, not in its component")
+        raise ValueError(f"plug-in {plugin.name!r}: its {what}(context) {problem} "
+                         f"(its component has {', '.join(layout.names) or 'none'})")
+    return values
+
+
+def _pack(layout, values: dict, what: str) -> np.ndarray:
+    """``layout.pack(values)`` with every entry given; a missing one is an error naming it."""
+    missing = [n for n in layout.names if n not in values and layout.width(n)]
+    if missing:
+        raise ValueError(f"no {what} value for {', '.join(map(repr, missing))}")
+    return layout.pack(values)
 
 
 def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
@@ -264,17 +296,23 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
         values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), x0[vehicle_slices(i)["v"]],
                                                        np.zeros(len(CASCADE_STATE_NAMES) - 6)])
     values["mass.mass_lp_kg"] = math.nan
+    values |= {f"{n}.buffer": np.zeros(fs.state.width(f"{n}.buffer"))
+               for n in ("dl_to_agent1", "dl_own1", "dl_to_agent2")}  # empty delay lines
+    values["mguard.rate_kg_s"] = 0.0
     for k in range(MAX_IMPULSES):  # the shaped reference's generator copies
         values[f"ref.r_{k}"], values[f"ref.v_{k}"] = r_mid0, v_mid0
     values["pair.mass_kg"] = ctx.m_ff
     values["pair.var_kg2"] = prior_variance_kg2(ctx.scenario.estimation.mass_bounds_kg)
     values["mguard.used_kg"], values["mguard.previous_kg"] = ctx.m_ff, math.nan
     values["u_hat_1"], values["u_hat_2"] = ctx.u_ff[0:3], ctx.u_ff[3:6]
-    if "est" in fs.components and ctx.has_estimator:
-        values |= {f"est.{k}": v for k, v in fs.estimator.initial_state(ctx).items()}
+    if "est" in fs.components:
+        est = (_plugin_values(fs, "est", fs.estimator.initial_state(ctx), "initial_state")
+               if ctx.has_estimator else switched_off(fs.components["est"].state, 0.0))
+        values |= {f"est.{k}": v for k, v in est.items()}
     if "pc" in fs.components:
-        values |= {f"pc.{k}": v for k, v in fs.payload_controller.initial_state(ctx).items()}
-    s0 = fs.state.pack(values, default=0.0)
+        pc = _plugin_values(fs, "pc", fs.payload_controller.initial_state(ctx), "initial_state")
+        values |= {f"pc.{k}": v for k, v in pc.items()}
+    s0 = _pack(fs.state, values, "initial-state")
     return np.concatenate([xp, s0])
 
 

@@ -16,9 +16,10 @@ or runs on at its present velocity (``paper``). The MPC reads the generators' ac
 state each tick, and in transport mode cancels the generator's own pull towards the
 reference (:mod:`slungload.control.swing_mpc`), so the model's generator is the one flown.
 
-The model is built on board knowledge: the filter's payload mass (the true one when the
-scenario does not give it), the scenario's cable, the mass fed forward; it is memoised per
-process (building it costs a few seconds: the tick and its Jacobians).
+The model is built on board knowledge (:mod:`slungload.sim.onboard_model`): the on-board
+payload mass (known, or the prior; never the true one), the nominal cable length, the
+mass fed forward; it is memoised per process (building it costs a few seconds: the tick
+and its Jacobians).
 """
 
 from __future__ import annotations
@@ -29,17 +30,19 @@ import casadi as ca
 import numpy as np
 
 from slungload.control.swing_mpc import PredictionModel
+from slungload.core.cache import BoundedCache
 from slungload.model.plant import PAYLOAD_V, vehicle_slices
 from slungload.model.rotation import quat_to_dcm
 from slungload.params import ParameterError
 from slungload.sim.linear_tick import build_closed_loop, equilibrium, law_parameters
+from slungload.sim.onboard_model import OnboardModel
 
 __all__ = ["prediction_for", "GENERATOR_BANDWIDTH_RAD_S"]
 
 GENERATOR_BANDWIDTH_RAD_S = 1e-6
 """Bandwidth of the set-point generators in the linearised tick (a double integrator)."""
 
-_CACHE: dict[str, PredictionModel] = {}
+_MODELS: BoundedCache[PredictionModel] = BoundedCache("swing-MPC prediction models", 8)
 
 
 def _rows(loop, x_eq: np.ndarray) -> dict[str, np.ndarray]:
@@ -66,38 +69,29 @@ def _rows(loop, x_eq: np.ndarray) -> dict[str, np.ndarray]:
     return rows, values
 
 
-def prediction_for(scenario, gains, law: str) -> PredictionModel:
-    """The prediction model for ``scenario`` (its system with the on-board payload mass,
-    the known one or else the prior, and the on-board cable length; formation, hover
-    altitude, link delay, tick), cascade ``gains`` and PC ``law`` (``"paper"`` or
-    ``"feedforward"``), memoised."""
+def prediction_for(onboard: OnboardModel, gains, law: str) -> PredictionModel:
+    """The prediction model at the :class:`~slungload.sim.onboard_model.OnboardModel`
+    ``onboard`` (its system with the on-board payload mass, the known one or else the
+    prior, and the on-board cable length; formation, hover altitude, link delay, tick),
+    cascade ``gains`` and PC ``law`` (``"paper"`` or ``"feedforward"``), memoised."""
     if law not in ("paper", "feedforward"):
         raise ParameterError(f"pc_law = {law!r}: the swing MPC predicts 'paper' or "
                              "'feedforward'")  # fmt: skip
-    sysp = scenario.system
-    est = scenario.estimation
-    m_onboard = (est.payload_mass_kg if est.payload_mass_kg is not None
-                 else est.payload_mass_prior_kg)  # never the true mass (system.payload)
-    if m_onboard is None:
-        raise ParameterError("the swing MPC needs estimation.payload_mass_kg or "
-                             "estimation.payload_mass_prior_kg (its prediction model needs a "
-                             "payload mass)")  # fmt: skip
-    system = sysp.model_copy(update={
-        "payload": sysp.payload.model_copy(update={"mass_kg": float(m_onboard)}),
-        "cable": sysp.cable.model_copy(update={"length_m": scenario.onboard_cable_length_m})})
-    ini = scenario.initial
-    r_mid = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
+    m_onboard = onboard.require_payload_mass("the swing MPC's prediction model")
+    system = onboard.system
+    r_mid = np.array(onboard.hover_ned_m, float)
     r_mid[:2] = 0.0  # horizontal position does not enter the (windless) linearisation
-    gamma_bar = np.asarray(scenario.formation.gamma_bar, float)
-    d = scenario.sensors.delay_samples
-    dt = scenario.sensors.dt_s
+    gamma_bar = np.asarray(onboard.gamma_bar_m, float)
+    d, dt = onboard.delay_ticks, onboard.dt_s
     key = json.dumps([system.model_dump(mode="json"), gains.model_dump(mode="json"), law,
                       r_mid.tolist(), gamma_bar.tolist(), d, dt, float(m_onboard)])
-    hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
+    return _MODELS.get_or_make(key, lambda: _build(system, gains, law, r_mid, gamma_bar, d,
+                                                   dt, float(m_onboard)))
+
+
+def _build(system, gains, law, r_mid, gamma_bar, d, dt, m_onboard) -> PredictionModel:
     loop = build_closed_loop(gamma_bar, gains, d, GENERATOR_BANDWIDTH_RAD_S, system, r_mid,
-                             feedforward_payload_kg=float(m_onboard), dt_s=dt)  # fmt: skip
+                             feedforward_payload_kg=m_onboard, dt_s=dt)  # fmt: skip
     theta = law_parameters(law, 0.0, 0.0)
     x_eq, res = equilibrium(loop, theta)
     if not res < 1e-8:
@@ -108,12 +102,7 @@ def prediction_for(scenario, gains, law: str) -> PredictionModel:
     b6 = np.array(loop.input_jacobian(x_eq, theta))[act]
     b = b6[:, [0, 1, 3, 4]]
     rows, values = _rows(loop, x_eq)
-    offsets = {i: scenario.formation.offset_m(i) for i in (1, 2)}
-    model = PredictionModel(A=a, B=b, rows=rows, values=values, dt_s=dt, delay_ticks=d,
-                            law=law, origin_ned_m=r_mid.copy(),
-                            offsets_ned_m=offsets,
-                            gamma_bar_m=gamma_bar.copy())  # fmt: skip
-    if len(_CACHE) >= 8:
-        _CACHE.clear()
-    _CACHE[key] = model
-    return model
+    offsets = {1: 0.5 * gamma_bar, 2: -0.5 * gamma_bar}  # d_bar_i (FormationSpec.offset_m)
+    return PredictionModel(A=a, B=b, rows=rows, values=values, dt_s=dt, delay_ticks=d,
+                           law=law, origin_ned_m=r_mid.copy(), offsets_ned_m=offsets,
+                           gamma_bar_m=gamma_bar.copy())  # fmt: skip

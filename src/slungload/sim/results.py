@@ -54,7 +54,7 @@ def write_results(runs: list[RunResult], out: str | Path, figures=None, *,
 
 
 def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
-                 duration_s=None, pc_law="paper", out=None, progress=False,
+                 duration_s=None, pc_law=None, out=None, progress=False,
                  figures=None, overwrite=False, run_options=None) -> list[RunResult]:  # fmt: skip
     """Run the scenario once per entry of ``payload_control``; write ``out`` if given
     (checked before running). ``progress``: show a tqdm bar of simulated time.

@@ -44,7 +44,7 @@ from slungload.sim.indicators import (
     measurement_noise_variance,
     rms_error_deg,
 )
-from slungload.sim.mpc_prediction import prediction_for
+from slungload.sim.loop_modes import OnboardLoop
 from slungload.sim.scenario import Scenario
 
 __all__ = ["RunResult", "run_scenario", "finish_run", "mass_figures", "final_indicators_watch",
@@ -274,7 +274,7 @@ def run_scenario(
     seed: int | None = None,
     gains: CascadeGains | None = None,
     smoother: SetpointSmoother | None = None,
-    pc_law: str = "paper",
+    pc_law: str | None = None,
     estimator=None,
     payload_controller=None,
     engine: str | None = None,
@@ -301,13 +301,21 @@ def run_scenario(
     compiled unless a plug-in is plain Python. ``pc_law``: ``"paper"`` adds a_PC to Eq. 43
     (the position and velocity loops see it as a disturbance to reject);
     ``"feedforward"`` feeds it through each agent's set-point generator, so r_sp, v_sp and
-    the acceleration feed-forward carry it consistently. ``smoother``: the set-point
-    generator's settings (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw
-    reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward at
-    the start (default the on-board mass, or with the mass unknown the prior
+    the acceleration feed-forward carry it consistently; None (default): the payload
+    controller's own (its plug-in's ``pc_law``: ``"feedforward"`` for the MPC in
+    ``transport`` mode), ``"paper"`` otherwise and with payload control off.
+
+    Each active plug-in prepares itself before the first tick (its ``prepare``, e.g. the
+    shaper's tuning to the closed loop's swing mode, the MPC's prediction model), from the
+    run's context and the scenario's on-board model; the scenario is not changed.
+
+    ``smoother``: the set-point generator's settings
+    (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw reference).
+    ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward at the start
+    (default the on-board mass, or with the mass unknown the prior
     ``estimation.payload_mass_prior_kg``, or 0; with adaptation on it then follows the
-    estimate; never the true mass). ``progress``:
-    optional callable(k, n) called every 100 ticks.
+    estimate; never the true mass). ``progress``: optional callable(k, n) called every 100
+    ticks.
 
     ``stop_at_final``: end the run once every indicator is final (:func:`finish_run`):
     the loop looks at its log once per simulated second (:data:`STOP_CHECK_S`) and stops
@@ -330,6 +338,10 @@ def run_scenario(
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
     pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)
+    if pc_law is None:
+        pc_on = scenario.payload_control.enabled if payload_control is None else payload_control
+        pc_law = (pc_plugin.pc_law(scenario) if pc_on and pc_obj is None
+                  and pc_plugin.pc_law is not None else "paper")  # fmt: skip
     if engine is None:
         engine = ("stepped" if est_plugin.component is None or pc_plugin.component is None
                   else "compiled")  # fmt: skip
@@ -358,10 +370,16 @@ def run_scenario(
     if engine == "compiled" and (est_plugin.component is None or pc_plugin.component is None):
         raise ParameterError("a plain-Python plug-in runs in the stepped engine only "
                              "(engine='stepped')")  # fmt: skip
+    ctx = replace(ctx, closed_loop=OnboardLoop(ctx.onboard, gains))
+    ctx = replace(ctx, prepared={
+        kind: plugin.prepare(ctx) for kind, plugin, obj, active in (
+            ("estimator", est_plugin, est_obj, ctx.has_estimator),
+            ("payload_controller", pc_plugin, pc_obj, ctx.pc))
+        if active and obj is None and plugin.prepare is not None})  # fmt: skip
     if est_obj is None and est_plugin.component is None and ctx.has_estimator:
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
-        pc_obj = pc_plugin.python(replace(ctx, closed_loop_model=prediction_for))
+        pc_obj = pc_plugin.python(ctx)
     watch = None
     if stop_at_final and scenario.estimation.payload_mass_kg is not None:
         watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))

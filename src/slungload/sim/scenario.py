@@ -308,8 +308,8 @@ class PayloadControlSpec(Record):
         impulses over half a swing period) or ``"zvd"`` (three over one period: robust to
         a wrong swing frequency); :mod:`slungload.control.input_shaper`.
     shaper_frequency_rad_s : natural frequency of the swing mode it cancels, rad/s (None:
-        the closed loop's, from its linearisation at the on-board model; the command line,
-        comparisons and campaigns fill it in: :mod:`slungload.analysis.input_shaping`).
+        the closed loop's, from its linearisation at the on-board model, which the shaper
+        takes itself at the start of each run: :mod:`slungload.analysis.input_shaping`).
     shaper_damping_ratio : damping ratio of that mode, 0 <= zeta < 1 (None: as above).
     """
 
@@ -798,13 +798,6 @@ class Scenario(Record):
         return Scenario(**d)
 
     # --- conveniences for the runner ----------------------------------------------------
-
-    @property
-    def onboard_cable_length_m(self) -> float:
-        """The cable length the on-board models use, m: ``estimation.cable_length_m``, or
-        the true ``system.cable.length_m`` when that is not set."""
-        nominal = self.estimation.cable_length_m
-        return self.system.cable.length_m if nominal is None else float(nominal)
 
     def setpoint_ned_m(self, agent: int, t: Any) -> np.ndarray:
         """r_sp,i(t) = r_r(t) + d_bar_i, NED, m; shape t.shape + (3,)."""

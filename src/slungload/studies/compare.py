@@ -8,12 +8,13 @@ plots per scenario (seed 0): swing angle, formation error and agent 1's shaft po
 
 Controllers: ``"off"`` (no payload control) and every payload controller of the registry
 (:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
-(:mod:`slungload.control.swing_mpc`, plain Python, in its ``transport`` mode: it plans
-the set points through the ``feedforward`` law), ``"shaper"``
-(a ZV / ZVD input shaper on the reference, :mod:`slungload.control.input_shaper`, tuned
-from the linearised closed loop at the on-board model where the scenario does not give
-its mode: :func:`slungload.analysis.input_shaping.tune_shaper`), ``"damper"`` and any you
-registered. The others use the paper's law of where a_PC enters (Eq. 43). Each row also
+(:mod:`slungload.control.swing_mpc`, plain Python, in the scenario's ``mpc.mode``, by
+default ``transport``: it plans the set points through the ``feedforward`` law),
+``"shaper"`` (a ZV / ZVD input shaper on the reference,
+:mod:`slungload.control.input_shaper`, which tunes itself to the linearised closed loop
+at the on-board model where the scenario does not give its mode), ``"damper"`` and any
+you registered. Each sets itself up and flies its own PC law (its plug-in's ``prepare``
+and ``pc_law``; the paper's Eq. 43 unless it says otherwise). Each row also
 holds ``max_zeta_deg``, the largest |zeta| over the samples the indicators judge (up to
 t_m when the maneuver completed), deg.
 """
@@ -54,28 +55,16 @@ def controller_names() -> tuple[str, ...]:
 
 
 def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
-                        estimator=None, mpc_mode: str | None = "transport"):  # fmt: skip
-    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``.
-    ``mpc_mode``: the ``"mpc"`` controller's ``mpc.mode`` (default ``"transport"``, flown
-    with the ``feedforward`` PC law it needs; None: the scenario's own)."""
+                        estimator=None):  # fmt: skip
+    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller`` (``"off"``
+    or a registered payload controller, which sets itself up and picks its PC law:
+    :func:`~slungload.sim.runner.run_scenario`)."""
     from slungload.sim.runner import run_scenario
 
-    if controller not in controller_names():
-        raise ParameterError(f"controller = {controller!r}: must be one of "
-                             f"{', '.join(controller_names())}")  # fmt: skip
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
                             estimator=estimator), None
-    if controller == "shaper":
-        from slungload.analysis.input_shaping import tune_shaper
-
-        scenario = tune_shaper(scenario)
-    pc_law = "paper"
-    if controller == "mpc":
-        if mpc_mode is not None:
-            scenario = scenario.updated({"mpc.mode": mpc_mode})
-        pc_law = "feedforward" if scenario.mpc.mode == "transport" else "paper"
-    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s, pc_law=pc_law,
+    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
                           payload_controller=controller, estimator=estimator)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
 
@@ -152,12 +141,10 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
-            duration_s=None, overwrite: bool = False, estimator=None,
-            mpc_mode: str | None = "transport") -> Comparison:  # fmt: skip
+            duration_s=None, overwrite: bool = False, estimator=None) -> Comparison:
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
-    atomically; ``overwrite`` replaces earlier slungload results there. ``mpc_mode``: the
-    ``"mpc"`` controller's mode (:func:`run_with_controller`)."""
+    atomically; ``overwrite`` replaces earlier slungload results there."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -178,8 +165,7 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                 continue  # no filter model (Case 1): no payload control
             for seed in range(seeds):
                 result, stats = run_with_controller(sc, controller, seed, duration_s,
-                                                    estimator=estimator,
-                                                    mpc_mode=mpc_mode)  # fmt: skip
+                                                    estimator=estimator)  # fmt: skip
                 ind = result.indicators.to_dict()
                 rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
                              **{k: ind[k] for k in INDICATOR_KEYS},

@@ -4,8 +4,8 @@ A campaign's ``controllers`` are names: the campaign's own (:data:`CONTROLLERS`:
 ``feedforward``, ``scenario``, ``mpc-transport`` and any a user registers with
 :func:`register_controller`) or a payload controller of :mod:`slungload.sim.registry`
 (``pd``, ``mpc``, ``shaper``, ``damper``, ...), which :func:`controller` turns into a
-:class:`Controller` by its name (a ``shaper`` run whose scenario gives no swing mode is
-tuned on the worker: :func:`slungload.analysis.input_shaping.tune_shaper`).
+:class:`Controller` by its name (each sets itself up on the worker at the start of its
+run: its plug-in's ``prepare``).
 """
 
 from __future__ import annotations
@@ -24,8 +24,10 @@ __all__ = ["CONTROLLERS", "Controller", "controller", "controller_names", "regis
 class Controller:
     """One value of the controller axis: how a run's payload control is set up.
 
-    ``payload_control`` (None: as the scenario says), ``pc_law`` and ``payload_controller``
-    (a name in :mod:`slungload.sim.registry`; None: the scenario's) go to
+    ``payload_control`` (None: as the scenario says), ``pc_law`` (None: the payload
+    controller's own, :func:`~slungload.sim.runner.run_scenario`) and
+    ``payload_controller`` (a name in :mod:`slungload.sim.registry`; None: the
+    scenario's) go to
     :func:`~slungload.sim.runner.run_scenario`; ``options``, if given, is called with the
     run's scenario and returns further keywords for it (e.g. ``{"payload_controller":
     MyPlugin(scenario)}`` for an unregistered plug-in object). A controller is sent to the
@@ -35,7 +37,7 @@ class Controller:
 
     name: str
     payload_control: bool | None
-    pc_law: str = "paper"
+    pc_law: str | None = None
     description: str = ""
     options: Callable[[Scenario], Mapping[str, Any]] | None = None
     payload_controller: str | None = None
@@ -94,7 +96,7 @@ def controller(name: str) -> Controller:
     if name in CONTROLLERS:
         return CONTROLLERS[name]
     if name in names("payload_controller"):
-        return Controller(name, True, "paper", description=lookup("payload_controller",
+        return Controller(name, True, None, description=lookup("payload_controller",
                           name).description, payload_controller=name)  # fmt: skip
     raise ParameterError(f"controller = {name!r}: must be one of {', '.join(controller_names())}")
 

@@ -78,14 +78,6 @@ def _float(value: Any) -> float:
     return math.nan if value is None else float(value)
 
 
-def _runs_shaper(scenario: Scenario, kwargs: dict[str, Any]) -> bool:
-    """Whether these run_scenario keywords run the ``shaper`` payload controller."""
-    on = kwargs.get("payload_control")
-    on = scenario.payload_control.enabled if on is None else on
-    return bool(on) and (kwargs.get("payload_controller")
-                         or scenario.payload_control.controller) == "shaper"  # fmt: skip
-
-
 def _tilt_max_deg(series: dict, n: int) -> float:
     """The largest tilt of either vehicle (angle of its body z axis from the vertical,
     from the true ZYX attitude) over the first ``n`` samples, deg."""
@@ -113,10 +105,6 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
         _remember_system(scenario)
         kwargs = task.controller.run_kwargs(scenario) | dict(task.run_options)
         kwargs.setdefault("stop_at_final", True)  # the same row, sooner
-        if _runs_shaper(scenario, kwargs):  # its swing mode from the on-board model
-            from slungload.analysis.input_shaping import tune_shaper
-
-            scenario = tune_shaper(scenario, kwargs.get("gains"))
         result = run_scenario(scenario, seed=task.seed, **kwargs)
         ind = result.indicators.to_dict()
         for k in INDICATOR_COLUMNS:

@@ -218,8 +218,7 @@ def _check_controllers(spec: CampaignSpec) -> None:
     except (ParameterError, IndexError, TypeError, ValueError):
         return  # a random draw the scenario rejects: that run fails, recorded
     for k, c in enumerate(spec.controllers):
-        kwargs = {"payload_control": c.payload_control, "pc_law": c.pc_law}
-        try:
-            check_run_options(scenario, kwargs["payload_control"], kwargs["pc_law"], None)
+        try:  # a controller without a law flies its plug-in's (paper or feedforward)
+            check_run_options(scenario, c.payload_control, c.pc_law or "paper", None)
         except ParameterError as exc:
             raise field_error(f"campaign.controllers.{k}", c.name, str(exc)) from None
