@@ -71,7 +71,7 @@ def test_linearize_options(capsys):
          "--mpc-zeta-max = 0: must be a finite number in (0, 45] deg"),
         (["run", "case2", "--mpc-mode", "fast"], "invalid choice: 'fast'"),
         (["run", "case2", "--payload-controller", "mpc", "--mpc-mode", "transport",
-          "--duration", "6"], "pc_law 'feedforward'"),
+          "--pc-law", "paper", "--duration", "6"], "pc_law 'feedforward'"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):

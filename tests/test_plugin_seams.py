@@ -72,3 +72,47 @@ def test_prepare_runs_once_per_run_and_its_result_reaches_the_parameters(registe
     # with payload control off the plug-in is not active: not prepared
     run_scenario(sc, False, payload_controller=None, duration_s=0.5)
     assert len(calls) == 1
+
+
+def test_a_scenario_may_name_a_plugin_registered_after_it_was_loaded(tmp_path, registered,
+                                                                     capsys):
+    """The file names ``pd_late``, unknown when it is written and loaded: it is valid (its
+    validation does not read the registry); the run refuses it in one line, the command
+    line with exit 2; once registered, the same loaded scenario runs."""
+    from slungload.cli import main
+
+    path = tmp_path / "late.toml"
+    load_scenario("case2").updated({"payload_control.controller": "pd_late"}).to_toml(path)
+    sc = load_scenario(path)
+    assert sc.payload_control.controller == "pd_late"
+    assert "pd_late" not in registry.names("payload_controller")
+    with pytest.raises(ValueError, match=r"Scenario.payload_control.controller = 'pd_late': "
+                                         r"must be one of pd, "):
+        run_scenario(sc, True, duration_s=0.5)
+    assert main(["run", str(path), "--pc", "on", "--duration", "6", "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "payload_control.controller = 'pd_late'" in err[0]
+    registered(replace(PD_PLUGIN, name="pd_late"))
+    assert "pd_late" in registry.names("payload_controller")  # the list is read live
+    late = run_scenario(sc, True, duration_s=5.0)
+    pd = run_scenario(load_scenario("case2"), True, duration_s=5.0)
+    assert late.summary["payload_controller"] == "pd_late"
+    np.testing.assert_array_equal(late.series["zeta_rad"], pd.series["zeta_rad"])
+
+
+def test_scenario_validation_does_not_read_the_machine(monkeypatch):
+    """A scenario is valid whatever memory is free; the run's start checks the memory,
+    with the same one-line error."""
+    from slungload import limits
+
+    monkeypatch.setattr(limits, "memory_budget_bytes", lambda: 1024.0)
+    sc = load_scenario("case2")  # 15,000 ticks: far more than 1 KiB
+    assert sc.updated({"duration_s": 200.0}).duration_s == 200.0
+    with pytest.raises(ValueError, match=r"^Scenario.duration_s = 150.0: a run of 1.5e\+04 "
+                                         r"ticks needs about .* more than the 1 KiB allowed"):
+        run_scenario(sc, False)
+
+
+def test_only_the_plant_tick_rate_is_accepted():
+    with pytest.raises(ValueError, match=r"sensors.rate_hz = 50.0: must be 100"):
+        load_scenario("case2").updated({"sensors.rate_hz": 50.0, "sensors.delay_s": 0.04})

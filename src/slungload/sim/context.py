@@ -150,10 +150,6 @@ def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: 
             smoother.bandwidth_rad_s):
         raise ParameterError("pc_law = 'feedforward' feeds a_PC through the set-point "
                              "generator: it needs a finite smoother bandwidth_rad_s")
-    rate = scenario.sensors.rate_hz
-    if abs(rate * TICK_S - 1.0) > 1e-9:
-        raise ParameterError(f"Scenario.sensors.rate_hz = {rate!r}: the plant's tick is "
-                             f"{TICK_S} s, so the flight computer must run at 100 Hz")
     return pc
 
 

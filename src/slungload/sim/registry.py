@@ -28,7 +28,7 @@ from slungload.estimation.ideal import IDEAL_PLUGIN
 from slungload.estimation.kalman import KALMAN_PLUGIN
 from slungload.params import ParameterError
 
-__all__ = ["register", "lookup", "names", "ESTIMATORS", "PAYLOAD_CONTROLLERS"]
+__all__ = ["register", "lookup", "names"]
 
 _REGISTRY: dict[PluginKind, dict[str, Plugin]] = {"estimator": {}, "payload_controller": {}}
 
@@ -45,7 +45,8 @@ def register(plugin: Plugin, *, replace: bool = False) -> Plugin:
 
 
 def names(kind: PluginKind) -> tuple[str, ...]:
-    """The registered names of ``kind``, in registration order."""
+    """The names of ``kind`` registered now, in registration order (read at each call: a
+    plug-in registered later is listed from then on)."""
     return tuple(_REGISTRY[kind])
 
 
@@ -62,6 +63,3 @@ def lookup(kind: PluginKind, name: str) -> Plugin:
 for _p in (FGDF_PLUGIN, KALMAN_PLUGIN, IDEAL_PLUGIN, PD_PLUGIN, MPC_PLUGIN, DAMPER_PLUGIN,
            SHAPER_PLUGIN):
     register(_p)
-
-ESTIMATORS = names("estimator")
-PAYLOAD_CONTROLLERS = names("payload_controller")

@@ -17,7 +17,7 @@ import numpy as np
 
 from slungload.jsonout import json_text
 from slungload.output_dir import check_dir, results_dir
-from slungload.sim.runner import RunResult, run_scenario
+from slungload.sim.runner import RunResult, check_run_start, run_scenario
 from slungload.sim.scenario import Scenario
 
 __all__ = ["run_and_save", "write_results"]
@@ -64,6 +64,10 @@ def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
     options = {k: v for k, v in (run_options or {}).items() if v is not None}
     if out is not None:
         check_dir(out, "run", overwrite=overwrite)
+    # names and memory checked once, before the first run computes anything
+    check_run_start(scenario, duration_s, estimator=options.get("estimator"),
+                    payload_controller=options.get("payload_controller") if any(
+                        payload_control) else None)  # fmt: skip
     runs = []
     for pc in payload_control:
         bar = None

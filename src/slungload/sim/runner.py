@@ -47,8 +47,8 @@ from slungload.sim.indicators import (
 from slungload.sim.loop_modes import OnboardLoop
 from slungload.sim.scenario import Scenario
 
-__all__ = ["RunResult", "run_scenario", "finish_run", "mass_figures", "final_indicators_watch",
-           "resolve_plugin", "warm_build"]
+__all__ = ["RunResult", "run_scenario", "check_run_start", "finish_run", "mass_figures",
+           "final_indicators_watch", "resolve_plugin", "warm_build"]
 
 TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
 STOP_CHECK_S = 1.0  # how often (simulated time) stop_at_final looks at the log
@@ -267,6 +267,29 @@ def resolve_plugin(kind: PluginKind, choice) -> tuple[Plugin, object | None]:
                          "Plugin or an object with step(inputs)")
 
 
+def check_run_start(scenario: Scenario, duration_s: float | None = None, *, estimator=None,
+                    payload_controller=None) -> None:  # fmt: skip
+    """What a scenario's validation leaves to the start of a run (a scenario file is valid
+    on every machine and in every process): the run must fit in the memory free now, and
+    the plug-ins it names (the scenario's ``estimation.estimator`` and
+    ``payload_control.controller``, or the names given instead) must be registered now.
+    One-line ParameterErrors naming the field, the value and the choices."""
+    d = scenario.duration_s if duration_s is None else duration_s
+    problem = scenario.run_length_problem(d)
+    if problem is not None:
+        label = "Scenario.duration_s" if duration_s is None else "duration_s"
+        raise ParameterError(f"{label} = {d!r}: {problem}")
+    for kind, path, name, given in (
+            ("estimator", "estimation.estimator", scenario.estimation.estimator, estimator),
+            ("payload_controller", "payload_control.controller",
+             scenario.payload_control.controller, payload_controller)):  # fmt: skip
+        if isinstance(given, str):
+            registry.lookup(kind, given)
+        if given is None and name not in registry.names(kind):
+            raise ParameterError(f"Scenario.{path} = {name!r}: must be one of "
+                                 f"{', '.join(registry.names(kind))}")  # fmt: skip
+
+
 def run_scenario(
     scenario: Scenario,
     payload_control: bool | None = None,
@@ -335,6 +358,8 @@ def run_scenario(
     over the profile (``trajectory``: PX4's generator with these settings; ``smoother``:
     the smoother).
     """
+    check_run_start(scenario, duration_s, estimator=estimator,
+                    payload_controller=payload_controller)  # fmt: skip
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
     pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)

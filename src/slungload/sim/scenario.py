@@ -81,6 +81,8 @@ _DERIVED_SYSTEM_SECTIONS = ("formation", "sampling")
 MAX_DELAY_S = 1.0
 """Longest sensor and link delay, s."""
 MIN_RUN_SAMPLES = 10
+FLIGHT_COMPUTER_RATE_HZ = 100.0
+"""The only flight-computer rate that runs: once per 0.01 s tick of the plant."""
 """Fewest flight-computer samples a run may have (the indicators need data)."""
 
 
@@ -321,17 +323,6 @@ class PayloadControlSpec(Record):
     shaper_frequency_rad_s: Positive | None = None
     shaper_damping_ratio: Annotated[float, Field(ge=0.0, lt=1.0)] | None = None
 
-    @model_validator(mode="after")
-    def _registered(self) -> PayloadControlSpec:
-        _check_registered("payload_controller", "controller", self.controller)
-        return self
-
-
-def _check_registered(kind: str, field: str, name: str) -> None:
-    from slungload.sim.registry import names
-
-    if name not in names(kind):
-        _raise([_issue(field, name, f"must be one of {', '.join(names(kind))}")])
 
 
 class EstimationSpec(Record):
@@ -412,8 +403,7 @@ class EstimationSpec(Record):
     mass_process_noise_kg2_s: Positive = 0.16
 
     @model_validator(mode="after")
-    def _registered(self) -> EstimationSpec:
-        _check_registered("estimator", "estimator", self.estimator)
+    def _bounds(self) -> EstimationSpec:
         lo, hi = self.mass_bounds_kg
         if not hi > lo:
             _raise([_issue("mass_bounds_kg", self.mass_bounds_kg, "high must exceed low")])
@@ -437,7 +427,8 @@ class SensorSpec(Record):
         m and m/s (paper 0.074, 0.009).
     sigma_pos_z_m, sigma_vel_z_m_s : on the NED z position / velocity estimate, m and m/s
         (paper 0.034, 0.005).
-    rate_hz : flight-computer rate, Hz (paper 100; sample time 1/rate_hz).
+    rate_hz : flight-computer rate, Hz (paper 100; sample time 1/rate_hz). Only 100 Hz
+        is accepted (:data:`FLIGHT_COMPUTER_RATE_HZ`: one step per tick of the plant).
     delay_s : fixed delay t_d for local processing and the exchange between agents, s; a
         whole number of samples, at most :data:`MAX_DELAY_S` (its buffers are compiled into
         the closed loop, whose size grows with it) (paper 0.04).
@@ -458,6 +449,11 @@ class SensorSpec(Record):
 
     @model_validator(mode="after")
     def _whole_samples(self) -> SensorSpec:
+        if self.rate_hz != FLIGHT_COMPUTER_RATE_HZ:
+            _raise([_issue("rate_hz", self.rate_hz,
+                           f"must be {FLIGHT_COMPUTER_RATE_HZ:g}: the flight computers run "
+                           "once per tick of the plant, which is 0.01 s (5 RK4 steps at "
+                           "500 Hz)")])  # fmt: skip
         n = self.delay_s * self.rate_hz
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
             _raise(
@@ -736,7 +732,7 @@ class Scenario(Record):
                     "(formation.gamma_bar_m)",
                 )
             )
-        problem = self.run_length_problem(self.duration_s)
+        problem = self._samples_problem(self.duration_s)
         if problem is not None:
             issues.append(_issue("duration_s", self.duration_s, problem))
         if not self.stop.hold_s <= self.duration_s:
@@ -750,14 +746,21 @@ class Scenario(Record):
         _raise(issues)
         return self
 
-    def run_length_problem(self, duration_s: float) -> str | None:
-        """Why a run of ``duration_s`` (s) cannot run at all (too few samples for the
-        indicators, or more memory than there is), or None."""
+    def _samples_problem(self, duration_s: float) -> str | None:
         samples = duration_s * self.sensors.rate_hz
         if not samples >= MIN_RUN_SAMPLES:
             return (f"must be at least {MIN_RUN_SAMPLES} samples "
                     f"({MIN_RUN_SAMPLES / self.sensors.rate_hz:g} s at sensors.rate_hz)")
-        return memory_problem(samples * RUN_BYTES_PER_TICK, f"a run of {samples:.3g} ticks")
+        return None
+
+    def run_length_problem(self, duration_s: float) -> str | None:
+        """Why a run of ``duration_s`` (s) cannot run at all on this machine now (too few
+        samples for the indicators, or more memory than is free), or None. Not part of
+        the scenario's validation (a scenario is valid on every machine): the runner asks
+        at the start of a run, a campaign when it is planned."""
+        samples = duration_s * self.sensors.rate_hz
+        return self._samples_problem(duration_s) or memory_problem(
+            samples * RUN_BYTES_PER_TICK, f"a run of {samples:.3g} ticks")
 
     # --- output -------------------------------------------------------------------------
 

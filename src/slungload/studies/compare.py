@@ -157,9 +157,13 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
         if c not in controller_names():
             raise ParameterError(f"controller = {c!r}: must be one of "
                                  f"{', '.join(controller_names())}")  # fmt: skip
+    from slungload.sim.runner import check_run_start
+
+    loaded = [spec if isinstance(spec, Scenario) else load_scenario(spec) for spec in scenarios]
+    for sc in loaded:  # names and memory, once, before anything runs
+        check_run_start(sc, duration_s, estimator=estimator)
     rows, solve_ms, first_runs = [], [], {}
-    for spec in scenarios:
-        sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
+    for sc in loaded:
         for controller in controllers:
             if controller != "off" and sc.estimation.payload_mass_kg is None:
                 continue  # no filter model (Case 1): no payload control

@@ -209,14 +209,22 @@ def _check_plan_size(table: CampaignTable, grid: tuple[GridAxis, ...], base: Sce
 
 
 def _check_controllers(spec: CampaignSpec) -> None:
-    """Each controller must be able to run the first point (e.g. PC needs a filter mass)."""
+    """Each controller must be able to run the first point (e.g. PC needs a filter mass),
+    with the plug-ins the scenario names registered now."""
     from slungload.sim.context import check_run_options
+    from slungload.sim.registry import names
 
     first = spec.points()[0][0] if spec.n_points else {}
     try:
         scenario = spec.base.updated({k: v for k, v in first.items() if not k.startswith("run.")})
     except (ParameterError, IndexError, TypeError, ValueError):
         return  # a random draw the scenario rejects: that run fails, recorded
+    for kind, path, name in (("estimator", "estimation.estimator", scenario.estimation.estimator),
+                             ("payload_controller", "payload_control.controller",
+                              scenario.payload_control.controller)):  # fmt: skip
+        if name not in names(kind):
+            raise field_error(path, name,
+                              f"must be one of {', '.join(names(kind))}")
     for k, c in enumerate(spec.controllers):
         try:  # a controller without a law flies its plug-in's (paper or feedforward)
             check_run_options(scenario, c.payload_control, c.pc_law or "paper", None)
