@@ -1,10 +1,9 @@
 """Solve time and closed-loop speed of the payload MPC over a Case 2 run.
 
 Runs Case 2 with the registry's ``"mpc"`` payload controller in ``--mode`` (default
-``transport``: the long-horizon :class:`~slungload.control.swing_mpc.SwingMPC` on the
-``feedforward`` PC law; ``regulate`` on the paper law; ``lq``: the short-horizon
-:class:`~slungload.control.payload_mpc.PayloadMPC`), recording OSQP's own ``solve_time``
-(the ADMM iterations, without the Python around them) of every solve. This machine's
+``transport``: :class:`~slungload.control.swing_mpc.SwingMPC` on the ``feedforward`` PC
+law; ``regulate`` on the paper law: the plug-in's own), recording OSQP's own
+``solve_time`` (the ADMM iterations, without the Python around them) of every solve. This machine's
 scheduler adds occasional multi-millisecond pauses to any single measurement, so the QP
 sequence of the run (the same states, targets and warm starts) is replayed ``--repeats``
 times on a fresh controller and the per-QP minimum over the live run and the replays is
@@ -29,7 +28,6 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from slungload.control.payload_mpc import PayloadMPC, make_mpc
 from slungload.control.swing_mpc import SwingMPC
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
@@ -61,35 +59,30 @@ def recording(cls, record: list):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--mode", choices=("transport", "regulate", "lq"), default="transport")
+    ap.add_argument("--mode", choices=("transport", "regulate"), default="transport")
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
     ap.add_argument("--repeats", type=int, default=3, help="replays of the QP sequence")
     args = ap.parse_args()
     logging.getLogger("slungload.control").setLevel(logging.ERROR)
     scenario = load_scenario("case2").updated({"mpc.mode": args.mode})
-    law = "feedforward" if args.mode == "transport" else "paper"
-    cls = PayloadMPC if args.mode == "lq" else SwingMPC
     t0 = time.perf_counter()
-    run_scenario(scenario, True, payload_controller="mpc", pc_law=law, duration_s=1.0)
+    run_scenario(scenario, True, payload_controller="mpc", duration_s=1.0)
     setup = time.perf_counter() - t0
-    with recording(cls, []) as record:
+    with recording(SwingMPC, []) as record:
         t0 = time.perf_counter()
-        result = run_scenario(scenario, True, payload_controller="mpc", pc_law=law,
+        result = run_scenario(scenario, True, payload_controller="mpc",
                               duration_s=args.duration)  # fmt: skip
         wall = time.perf_counter() - t0
     simulated = result.series["t_s"].size * scenario.sensors.dt_s
     mpc = result.plugins["payload_controller"]
     live = np.asarray(mpc.stats.solve_s) * 1e3
-    record = [a for obj, a in record if obj is mpc][-live.size:]  # lq: pre-flight solves first
+    record = [a for obj, a in record if obj is mpc][-live.size:]
     if len(record) != live.size:
         raise RuntimeError(f"{len(record)} solves recorded for {live.size} solves run")
     best = live.copy()
     for _ in range(args.repeats):
-        if args.mode == "lq":
-            replay = make_mpc(scenario, gains=mpc.gains)
-        else:
-            replay = type(mpc).__new__(type(mpc))
-            replay.__dict__.update(mpc.__dict__)
+        replay = type(mpc).__new__(type(mpc))
+        replay.__dict__.update(mpc.__dict__)
         replay.reset()  # a fresh solver, as the run's
         times = np.empty(len(record))
         for i, a in enumerate(record):

@@ -459,7 +459,8 @@ def test_registry_payload_controllers_are_campaign_controllers():
 
     assert {"off", "feedforward", "scenario", "pd", "mpc", "damper"} <= set(controller_names())
     kwargs = controller("mpc").run_kwargs(load_scenario("case2"))
-    assert kwargs == {"payload_control": True, "pc_law": "paper", "payload_controller": "mpc"}
+    # no law: the run flies the plug-in's own (the MPC's transport: feedforward)
+    assert kwargs == {"payload_control": True, "pc_law": None, "payload_controller": "mpc"}
     assert controller("feedforward").run_kwargs(load_scenario("case2"))["pc_law"] == "feedforward"
     with pytest.raises(ParameterError, match="controller = 'nope'"):
         controller("nope")

@@ -25,7 +25,7 @@ def test_compare_rows_table_and_solve_times(tmp_path):
                                        "I_zeta_deg_s", "zeta_av_deg", "E_prop_kJ", "completed"}
     assert (tmp_path / "compare-case2.png").stat().st_size > 1000
     md = (tmp_path / "comparison.md").read_text()
-    assert "| case2 | mpc | 2 |" in md and "| case2 | lq |" in md
+    assert "| case2 | mpc | 2 |" in md and "| case2 | pd |" in md and "| case2 | lq |" not in md
     assert (tmp_path / "poles-case2.png").is_file()
 
 
@@ -46,23 +46,26 @@ def test_cli_compare_tune_and_mpc_run(capsys):
                  "--json"]) == 0  # fmt: skip
     d = json.loads(capsys.readouterr().out)["runs"]["on"]
     assert d["payload_controller"] == "mpc" and d["engine"] == "stepped"
-    assert d["solver"]["ticks"] == 500 and d["solver"]["solve_ms"]["median"] > 0
+    # transport by default: one solve per mpc.solve_every_ticks (20) of the 500 ticks
+    assert d["solver"]["ticks"] == 500 // 20 and d["solver"]["solve_ms"]["median"] > 0
     assert main(["tune-fgdf", "case2", "--betas", "0.99", "0.998", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert "beta_star" in d and d["beta_paper"] == 0.998
     assert main(["tune-fgdf", "case1"]) == 2
     assert "no filter model" in capsys.readouterr().err
     assert main(["run", "case2", "--payload-controller", "mpc", "--pc-law",
-                 "feedforward"]) == 2  # fmt: skip
+                 "paper"]) == 2  # transport plans through the feedforward law  # fmt: skip
 
 
-def test_linear_swing_damping_off_pd_lq():
+def test_linear_swing_damping_off_pd():
     from slungload.analysis.linear_analysis import payload_control_modes
-    from slungload.control.payload_mpc import linear_model_for
+    from slungload.sim.onboard_model import onboard_model
     from slungload.sim.scenario import load_scenario
 
-    modes = {m.law: m for m in payload_control_modes(linear_model_for(load_scenario("case2")))}
-    assert 0 < modes["off"].damping < modes["pd"].damping < modes["lq"].damping
+    lin = onboard_model(load_scenario("case2")).linearization()
+    modes = {m.law: m for m in payload_control_modes(lin)}
+    assert set(modes) == {"off", "pd"}
+    assert 0 < modes["off"].damping < modes["pd"].damping
     # the cascade-held swing near 0.73 rad/s (slungload.analysis.closed_loop: 0.739)
     assert modes["off"].frequency_rad_s == pytest.approx(0.739, rel=0.03)
 

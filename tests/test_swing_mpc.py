@@ -280,3 +280,20 @@ def test_long_horizon_modes_refuse_the_px4_generator():
     ctx = SimpleNamespace(scenario=sc, trajectory=object())
     with pytest.raises(ParameterError, match="'smoother' set-point generator"):
         MPC_PLUGIN.prepare(ctx)
+
+
+def test_the_retired_lq_mode_points_to_its_replacement(capsys):
+    """``mpc.mode = 'lq'`` and its own settings are one-line errors naming what replaces
+    them; ``mpc`` means the transport mode everywhere by default."""
+    from slungload.cli import main
+
+    sc = load_scenario("case2")
+    with pytest.raises(ParameterError, match=r"mpc.*mode = 'lq' is retired.*use 'transport'"):
+        sc.updated({"mpc.mode": "lq"})
+    with pytest.raises(ParameterError, match=r"horizon_steps, rho: settings of the retired "
+                                             r"mode 'lq'"):
+        sc.updated({"mpc.horizon_steps": 15, "mpc.rho": 1.0})
+    assert sc.mpc.mode == MPCSpec().mode == "transport"
+    assert main(["run", "case2", "--payload-controller", "mpc", "--mpc-mode", "lq"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'lq' is retired" in err[0]

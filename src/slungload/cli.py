@@ -112,7 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "mpc in transport mode, else paper)")
     run.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"), default=None,
                      help="the mpc payload controller's mode (default: the scenario's "
-                     "mpc.mode; transport needs the feedforward PC law)")
+                     "mpc.mode, transport unless it says; transport needs the feedforward "
+                     "PC law; 'lq' is retired)")
     run.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                      metavar="DEG", help="the long-horizon MPC's swing limit (default: the "
                      "scenario's mpc.zeta_max_deg)")
@@ -183,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1,
                       help="seeds 0..N-1 (default 1)")
     cmp_.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"),
-                      default="transport", help="the mpc controller's mode (default "
-                      "transport, flown with the feedforward PC law)")
+                      default=None, help="the mpc controller's mode (default: the "
+                      "scenario's mpc.mode, transport unless it says; 'lq' is retired)")
     cmp_.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                       metavar="DEG", help="the MPC's swing limit (default: the scenario's "
                       "mpc.zeta_max_deg)")

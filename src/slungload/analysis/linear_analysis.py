@@ -15,7 +15,7 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from slungload.model.linear import LinearModel
+from slungload.model.linear import LinearModel, discretize
 from slungload.model.pointmass import INPUT_NAMES, STATE_NAMES
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "analyse",
     "ControlledSwing",
     "payload_control_modes",
+    "cascade_model",
     "plot_payload_control_poles",
 ]
 
@@ -182,12 +183,12 @@ def analyse(lin: LinearModel) -> LinearAnalysis:
 
 @dataclass(frozen=True)
 class ControlledSwing:
-    """The swing mode of the MPC's prediction model (linearised point mass, cascade loops,
-    force lag) closed by a payload-control law.
+    """The swing mode of :func:`cascade_model` (linearised point mass, cascade loops, force
+    lag) closed by a payload-control law.
 
-    law : "off", "pd" (Eq. 47 on the true swing) or "lq" (the MPC's unconstrained
-    equivalent, u = -K x); poles : all closed-loop poles, continuous (1/s); swing_pole :
-    the one whose eigenvector moves zeta most; damping, frequency_rad_s : of it.
+    law : "off" or "pd" (Eq. 47 on the true swing); poles : all closed-loop poles,
+    continuous (1/s); swing_pole : the one whose eigenvector moves zeta most; damping,
+    frequency_rad_s : of it.
     """
 
     law: str
@@ -197,21 +198,48 @@ class ControlledSwing:
     frequency_rad_s: float
 
 
-def payload_control_modes(lin: LinearModel, k_p: float = 9.0, k_d: float = 2.0,
-                          spec=None, gains=None) -> list[ControlledSwing]:  # fmt: skip
-    """Closed-loop poles of the linear model under no payload control, the PD law of
-    Eq. 47 and the MPC's LQ gain (:mod:`slungload.control.payload_mpc`), and the damping
-    each gives the swing mode."""
-    from slungload.control.payload_mpc import (
-        MPCSpec,
-        prediction_model,
-        stage_weights,
-        terminal_weight,
-    )
+def cascade_model(lin: LinearModel, gains=None, tau_xy_s: float = 0.3,
+                  tau_z_s: float = 0.05) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(A, B) discretised at ``lin.dt_s``: the point-mass model ``lin`` in deviation
+    coordinates about the cascade's set points, closed by the cascade's outer loops
+    (position P, velocity P, velocity derivative on the measurement; ``CascadeGains``, the
+    slow velocity integral left out) with the thrust vector following its command through
+    a first-order lag (``tau_xy_s``, ``tau_z_s``, s). States (20): y - y_sp (14) and the
+    six force deviations over m (m/s^2); input (4): [a_PC,1x, a_PC,1y, a_PC,2x, a_PC,2y],
+    the commanded force being m (a_VC + a_PC)."""
+    from slungload.control.cascade import CascadeGains
 
-    spec = spec or MPCSpec()
-    model = prediction_model(lin, spec, gains)
-    a, b = model.A, model.B
+    gains = gains or CascadeGains()
+    m = lin.params.vehicle_mass_kg
+    e = np.zeros((6, 4))  # a_PC components into [u1; u2] (horizontal only)
+    e[0, 0] = e[1, 1] = e[3, 2] = e[4, 3] = 1.0
+    kp = np.array([gains.pos_xy_p, gains.pos_xy_p, gains.pos_z_p] * 2)
+    kv = np.array([gains.vel_xy_p, gains.vel_xy_p, gains.vel_z_p] * 2)
+    kd = np.array([gains.vel_xy_d, gains.vel_xy_d, gains.vel_z_d] * 2)
+    kc = np.zeros((6, 14))  # a_VC = Kv (Kp (r_sp - r) + v_sp - v) in deviations
+    kc[np.arange(6), np.arange(6)] = -kv * kp
+    kc[np.arange(6), 7 + np.arange(6)] = -kv
+    sel = np.zeros((6, 14))
+    sel[np.arange(6), 7 + np.arange(6)] = 1.0  # vehicle accelerations = S y_dot
+    tinv = np.diag(1.0 / np.array([tau_xy_s, tau_xy_s, tau_z_s] * 2))
+    dk = np.diag(kd)
+    bm = m * lin.B  # the force states are held as accelerations, f / m (m/s^2)
+    a_c = np.zeros((20, 20))
+    a_c[:14, :14] = lin.A
+    a_c[:14, 14:] = bm
+    # f_cmd / m = Kc y - Kd S (A y + B f) + E a_PC;  f_dot = (f_cmd - f) / tau
+    a_c[14:, :14] = tinv @ (kc - dk @ sel @ lin.A)
+    a_c[14:, 14:] = tinv @ (-dk @ sel @ bm - np.eye(6))
+    b_c = np.zeros((20, 4))
+    b_c[14:] = tinv @ e
+    return discretize(a_c, b_c, lin.dt_s)
+
+
+def payload_control_modes(lin: LinearModel, k_p: float = 9.0, k_d: float = 2.0,
+                          gains=None) -> list[ControlledSwing]:  # fmt: skip
+    """Closed-loop poles of :func:`cascade_model` under no payload control and the PD law
+    of Eq. 47, and the damping each gives the swing mode."""
+    a, b = cascade_model(lin, gains)
     n = a.shape[0]
     k_pd = np.zeros((b.shape[1], n))
     x_h = lin.x_h_bar
@@ -219,10 +247,8 @@ def payload_control_modes(lin: LinearModel, k_p: float = 9.0, k_d: float = 2.0,
         for axis in (0, 1):
             k_pd[2 * agent + axis, 6] = k_p * x_h[axis]
             k_pd[2 * agent + axis, 13] = k_d * x_h[axis]
-    q, r = stage_weights(model, spec)
-    _, k_lq = terminal_weight(a, b, q, r)
     out = []
-    for law, closed in (("off", a), ("pd", a + b @ k_pd), ("lq", a - b @ k_lq)):
+    for law, closed in (("off", a), ("pd", a + b @ k_pd)):
         z, vecs = np.linalg.eig(closed)
         s = np.log(z.astype(complex)) / lin.dt_s
         share = np.abs(vecs[6]) / np.linalg.norm(vecs, axis=0)
@@ -246,7 +272,7 @@ def plot_payload_control_poles(modes: list[ControlledSwing], path) -> None:
     ax.axvline(0, color="k", lw=0.5)
     ax.set_xlabel("Re s (1/s)")
     ax.set_ylabel("Im s (rad/s)")
-    ax.set_title("Closed-loop poles of the linear model: no PC, PD (Eq. 47), MPC's LQ gain")
+    ax.set_title("Closed-loop poles of the linear model with the cascade: no PC, PD (Eq. 47)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -79,7 +79,7 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
-from slungload.control.payload_mpc import MPCSpec, MPCStats, make_mpc
+from slungload.control.payload_mpc import MPCSpec, MPCStats
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
@@ -768,10 +768,9 @@ def _pc_law(mode: str | None, scenario) -> str:
 
 
 def _prepare(mode: str | None, context):
-    """The prediction model of the run (None in ``lq``, which builds its own)."""
+    """The prediction model of the run: the flight software's tick linearised at the
+    on-board model under the run's PC law."""
     spec = _spec(context, mode)
-    if spec.mode == "lq":
-        return None
     if context.trajectory is not None:
         raise ParameterError(f"mpc.mode = {spec.mode!r}: its prediction model has the "
                              "'smoother' set-point generator, the run flies PX4's ('px4'); "
@@ -780,16 +779,13 @@ def _prepare(mode: str | None, context):
 
 
 def _python(mode: str | None, context):
-    spec = _spec(context, mode)
-    if spec.mode == "lq":
-        return make_mpc(context.scenario, spec, gains=context.gains)
-    return SwingMPC(context.preparation("payload_controller"), spec,
+    return SwingMPC(context.preparation("payload_controller"), _spec(context, mode),
                     scenario=context.scenario, smoother=context.smoother)
 
 
 def _plugin(mode: str | None) -> Plugin:
     """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``."""
-    label = "mpc.mode regulate, transport or lq" if mode is None else f"mode {mode!r}"
+    label = "mpc.mode transport or regulate" if mode is None else f"mode {mode!r}"
     return Plugin("mpc", "payload_controller", "model-predictive payload control on OSQP "
                   f"(plain Python; {label})", python=partial(_python, mode),
                   prepare=partial(_prepare, mode), pc_law=partial(_pc_law, mode))  # fmt: skip

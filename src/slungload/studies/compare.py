@@ -196,24 +196,25 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
 
 def _pole_section(names, specs, directory: Path) -> str:
     """Markdown table (and a pole plot per scenario) of the swing mode of the linear model
-    under no PC, PD and the MPC's LQ gain (:func:`payload_control_modes`)."""
+    under no PC and PD (:func:`payload_control_modes`)."""
     from slungload.analysis.linear_analysis import (
         payload_control_modes,
         plot_payload_control_poles,
     )
-    from slungload.control.payload_mpc import linear_model_for
+    from slungload.sim.onboard_model import onboard_model
     from slungload.sim.scenario import Scenario, load_scenario
 
     directory.mkdir(parents=True, exist_ok=True)
-    lines = ["", "Swing mode of the linear model (the MPC's prediction model) closed by each "
-             "law:", "", "| scenario | law | swing pole (1/s) | damping | w_n (rad/s) |",
+    lines = ["", "Swing mode of the linear model with the cascade closed by each law:", "",
+             "| scenario | law | swing pole (1/s) | damping | w_n (rad/s) |",
              "|---|---|---|---|---|"]  # fmt: skip
     for spec in specs:
         sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
         if sc.name not in names or sc.estimation.payload_mass_kg is None:
             continue
-        modes = payload_control_modes(linear_model_for(sc), sc.payload_control.k_p_m_rad_s2,
-                                      sc.payload_control.k_d_m_rad_s, sc.mpc)  # fmt: skip
+        modes = payload_control_modes(onboard_model(sc).linearization(),
+                                      sc.payload_control.k_p_m_rad_s2,
+                                      sc.payload_control.k_d_m_rad_s)  # fmt: skip
         plot_payload_control_poles(modes, directory / f"poles-{sc.name}.png")
         for m in modes:
             p = m.swing_pole

@@ -214,10 +214,10 @@ def tune_fgdf(scenario, betas: Sequence[float] = DEFAULT_BETAS, seed: int | None
     if scenario.estimation.payload_mass_kg is None:
         raise ValueError(f"scenario {scenario.name!r}: the FGDF needs "
                          "estimation.payload_mass_kg (Case 1 has no filter)")
-    from slungload.control.payload_mpc import linear_model_for
+    from slungload.sim.onboard_model import onboard_model
 
     est = scenario.estimation
-    lin = linear_model_for(scenario)
+    lin = onboard_model(scenario).linearization()
     e0 = np.diag(est.e_minus0)
     rec = RecordingFGDF(FGDF.from_linear(lin, beta=est.beta, r_star=est.r_star_rad2,
                                          e_minus0=e0, x0=est.x0))  # fmt: skip
