@@ -116,3 +116,29 @@ def test_scenario_validation_does_not_read_the_machine(monkeypatch):
 def test_only_the_plant_tick_rate_is_accepted():
     with pytest.raises(ValueError, match=r"sensors.rate_hz = 50.0: must be 100"):
         load_scenario("case2").updated({"sensors.rate_hz": 50.0, "sensors.delay_s": 0.04})
+
+
+def test_a_run_saves_as_the_command_line_writes_it(tmp_path):
+    """RunResult.save is write_results: marked, strict JSON, refuses a user's directory,
+    replaces its own only with overwrite."""
+    import json
+
+    from slungload.output_dir import MARKER, OutputPathError
+
+    run = run_scenario(load_scenario("case2"), False, duration_s=6.0)
+    d = run.save(tmp_path / "r")
+    assert (d / MARKER).is_file() and (d / "scenario.toml").is_file()
+    summary = json.loads((d / "summary.json").read_text(),
+                         parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    assert summary["runs"]["off"]["indicators"]["t_m_s"] == run.indicators.t_m_s
+    np.testing.assert_array_equal(np.load(d / "series-pc-off.npz")["zeta_rad"],
+                                  run.series["zeta_rad"])
+    with pytest.raises(OutputPathError):
+        run.save(d)  # exists: not without overwrite
+    assert run.save(d, overwrite=True) == d
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("keep")
+    with pytest.raises(OutputPathError):
+        run.save(user, overwrite=True)
+    assert (user / "notes.txt").read_text() == "keep"

@@ -10,7 +10,7 @@ Names: :func:`load_scenario`, :class:`Scenario`, :func:`run_scenario`, :class:`R
 :func:`build_plant`, :func:`trim`, :class:`SystemParams`, :class:`PointMassParams`,
 :class:`Formation`, :class:`CascadeGains`, :class:`FGDF`, :func:`register`, :func:`lookup`,
 :class:`Plugin`, :class:`Component`, :class:`Layout`, :func:`analyse`, :func:`state_space`,
-:func:`build_closed_loop`, :func:`swing_mode`.
+:func:`build_closed_loop`, :func:`swing_mode`, :func:`clear_caches`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ __all__ = [
     "load_scenario", "Scenario", "run_scenario", "RunResult", "write_results", "linearize",
     "LinearModel", "pointmass_model", "build_plant", "trim", "SystemParams", "PointMassParams",
     "Formation", "CascadeGains", "FGDF", "register", "lookup", "Plugin", "Component", "Layout",
-    "analyse", "state_space", "build_closed_loop", "swing_mode",
+    "analyse", "state_space", "build_closed_loop", "swing_mode", "clear_caches",
 ]  # fmt: skip
 
 _HOMES = {
@@ -38,6 +38,7 @@ _HOMES = {
     "analyse": "slungload.analysis.linear_analysis",
     "state_space": "slungload.analysis.linear_analysis",
     "build_closed_loop": "slungload.analysis.closed_loop",
+    "clear_caches": "slungload.core.cache",
     "swing_mode": "slungload.analysis.closed_loop",
 }  # fmt: skip
 

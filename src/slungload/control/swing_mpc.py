@@ -80,6 +80,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from slungload.control.payload_mpc import MPCSpec, MPCStats
+from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
@@ -88,7 +89,7 @@ __all__ = ["PredictionModel", "SwingMPC", "block_lengths", "with_wind_load", "MP
 
 LOGGER = logging.getLogger(__name__)
 _SOLVED = "solved"
-_STRUCTURES: dict = {}
+_STRUCTURES: BoundedCache = BoundedCache("swing-MPC QP structures", 8)
 """(id(model), spec, speed limit, noise) -> the model, the QP's and observer's matrices:
 runs of one model share them (building them takes about a second)."""
 _USABLE = (_SOLVED, "solved inaccurate", "maximum iterations reached")
@@ -272,10 +273,8 @@ class SwingMPC:
             self._build_qp()
             self._observer()
             self._affine_maps()
-            if len(_STRUCTURES) >= 8:
-                _STRUCTURES.clear()
-            _STRUCTURES[key] = (self.base_model, {k: v for k, v in self.__dict__.items()
-                                        if k not in before})  # fmt: skip
+            _STRUCTURES.put(key, (self.base_model, {k: v for k, v in self.__dict__.items()
+                                                    if k not in before}))  # fmt: skip
         self.reset()
 
     # ---- construction

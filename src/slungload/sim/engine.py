@@ -7,7 +7,8 @@ functions, each compiled on its own, called one after the other from Python, wit
 plain-Python estimator or payload controller in place of its stage where one is given.
 Both run the same arithmetic, so they agree to round-off.
 
-A build (:func:`get_build`) is made once per process for a system (less what the tick
+A build (:func:`get_build`) is made once per process (the last :data:`MAX_BUILDS` kept) for
+a system (less what the tick
 takes as parameters or inputs: payload mass, cable constants, wind), cascade tuning, tick,
 delay and pair of plug-ins; its C libraries are kept in the disk cache of
 :mod:`slungload.core.codegen`. Divergence: the tick raises an alarm flag when a check of
@@ -31,6 +32,7 @@ from slungload.control.input_shaper import MAX_IMPULSES, shaping_parameters
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.control.px4_trajectory import px4_trajectory_parameters
 from slungload.control.setpoint import reference_parameters, smoother_parameters
+from slungload.core.cache import BoundedCache
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
 from slungload.core.plugin import Plugin
 from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
@@ -115,11 +117,15 @@ class Build:
         return hit
 
 
-_BUILDS: dict[tuple, Build] = {}
+MAX_BUILDS = 32
+"""Builds kept in a process (least recently used dropped; ~2.5 MB each): a campaign that
+varies the physics on one worker stays bounded."""
+_BUILDS: BoundedCache[Build] = BoundedCache("flight-software builds", MAX_BUILDS)
 
 
 def clear_build_cache() -> None:
-    """Forget the builds of this process (the compiled libraries stay on disk)."""
+    """Forget the builds of this process (the compiled libraries stay on disk); every
+    cache at once: :func:`slungload.core.cache.clear_caches`."""
     _BUILDS.clear()
 
 
@@ -157,7 +163,7 @@ def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
         fs = build_flight_software(build_plant(scenario.system), keyed if tunable else gains,
                                    dt, delay, estimator, payload_controller, generator,
                                    tunable, adapts)  # fmt: skip
-        hit = _BUILDS[key] = Build(fs, tuple(flags))
+        hit = _BUILDS.put(key, Build(fs, tuple(flags)))
     return hit
 
 

@@ -1,56 +1,13 @@
-"""Run scenarios and write results directories.
-
-A results directory holds ``summary.json`` (indicators, versions, seed, scenario hash),
-``scenario.toml`` as run, one ``series-pc-on.npz`` / ``series-pc-off.npz`` per run, and
-the figures, and the manifest of :mod:`slungload.output_dir`. It is written into a
-temporary directory beside the target and renamed into place when complete, so an
-interrupted run never leaves half-written results; an existing directory is replaced only
-if slungload wrote it and ``overwrite`` is given.
-"""
+"""Run scenarios and write their results directories (:mod:`slungload.sim.run_files`)."""
 
 from __future__ import annotations
 
-from importlib import metadata
-from pathlib import Path
-
-import numpy as np
-
-from slungload.jsonout import json_text
-from slungload.output_dir import check_dir, results_dir
+from slungload.output_dir import check_dir
+from slungload.sim.run_files import write_results
 from slungload.sim.runner import RunResult, check_run_start, run_scenario
 from slungload.sim.scenario import Scenario
 
 __all__ = ["run_and_save", "write_results"]
-
-
-def _versions() -> dict[str, str]:
-    out = {}
-    for pkg in ("slungload", "casadi", "numpy", "scipy", "control"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
-
-
-def write_results(runs: list[RunResult], out: str | Path, figures=None, *,
-                  overwrite: bool = False) -> Path:  # fmt: skip
-    """Write ``runs`` (of one scenario) to ``out`` atomically; ``figures`` is an optional
-    callable(runs, directory) that draws PNGs into the directory. ``overwrite``: replace
-    earlier slungload results there (never a directory slungload did not write)."""
-    with results_dir(out, "run", overwrite=overwrite) as tmp:
-        scenario = runs[0].scenario
-        scenario.to_toml(tmp / "scenario.toml")
-        summary = {"scenario": scenario.name, "scenario_hash": scenario.scenario_hash(),
-                   "versions": _versions(), "runs": {}}  # fmt: skip
-        for r in runs:
-            key = "on" if r.payload_control else "off"
-            np.savez_compressed(tmp / f"series-pc-{key}.npz", **r.series)
-            summary["runs"][key] = {**r.summary, "mass_estimate_kg": r.mass_estimate_kg}
-        (tmp / "summary.json").write_text(json_text(summary, indent=2))
-        if figures is not None:
-            figures(runs, tmp)
-    return Path(out)
 
 
 def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,

@@ -45,6 +45,7 @@ from slungload.sim.indicators import (
     rms_error_deg,
 )
 from slungload.sim.loop_modes import OnboardLoop
+from slungload.sim.run_files import write_results
 from slungload.sim.scenario import Scenario
 
 __all__ = ["RunResult", "run_scenario", "check_run_start", "finish_run", "mass_figures",
@@ -105,15 +106,12 @@ class RunResult:
                     cols[f"{k}_{j}"] = v[:, j]
         return pd.DataFrame(cols).set_index("t_s")
 
-    def save(self, directory: str | Path) -> Path:
-        """Write ``series.npz`` and ``summary.json`` into ``directory``."""
-        import json
-
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(d / "series.npz", **self.series)
-        (d / "summary.json").write_text(json.dumps(self.summary, indent=2))
-        return d
+    def save(self, directory: str | Path, *, overwrite: bool = False) -> Path:
+        """Write this run as a results directory (``summary.json``, ``scenario.toml``,
+        ``series-pc-on.npz`` or ``-off``), atomically and marked as slungload's, through
+        :func:`~slungload.sim.run_files.write_results` like the command line; ``overwrite``
+        replaces earlier slungload results there."""
+        return write_results([self], directory, overwrite=overwrite)
 
 
 def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dict,

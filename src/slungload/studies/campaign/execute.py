@@ -35,32 +35,6 @@ from slungload.studies.campaign.spec import CampaignSpec
 __all__ = ["batch_size", "check_address", "dask_client", "execute_run", "execute_runs",
            "local_cores", "run_dask", "warm_worker", "warm_workers"]
 
-# The per-worker memo: the only module-level mutable state of a campaign's execution.
-# Each Dask worker is its own process and runs many runs; the engine keeps every closed
-# loop it builds in that process (slungload.sim.engine, ~2.5 MB each), so a campaign that
-# varies the physics would grow a worker without bound. _SYSTEMS_SEEN holds the systems
-# (``scenario.system`` as JSON) this process has run; a new one beyond _MAX_SYSTEMS first
-# clears it and the engine's builds (the compiled libraries stay in the disk cache).
-# Nothing is shared between workers; the client process uses it only with the inline
-# scheduler.
-_SYSTEMS_SEEN: set[str] = set()
-_MAX_SYSTEMS = 32  # closed loops kept in a worker before the memo is cleared
-
-
-def _remember_system(scenario: Scenario, *, evict: bool = True) -> None:
-    """Add ``scenario``'s system to this worker's memo; with ``evict``, a new system
-    beyond :data:`_MAX_SYSTEMS` first clears the memo and the engine's builds."""
-    key = scenario.system.model_dump_json()
-    if key in _SYSTEMS_SEEN:
-        return
-    if evict and len(_SYSTEMS_SEEN) >= _MAX_SYSTEMS:
-        from slungload.sim.engine import clear_build_cache
-
-        clear_build_cache()
-        _SYSTEMS_SEEN.clear()
-    _SYSTEMS_SEEN.add(key)
-
-
 def warm_worker(base: Scenario) -> dict:
     """Build (compile, or load from the disk cache) the base scenario's closed loop."""
     from slungload.core.codegen import cache_dir
@@ -68,7 +42,6 @@ def warm_worker(base: Scenario) -> dict:
 
     t0 = time.perf_counter()
     info = warm_build(base)
-    _remember_system(base, evict=False)
     return {"seconds": time.perf_counter() - t0, "compiled": info.compiled,
             "from_cache": info.from_cache, "cache_dir": str(cache_dir()),
             "pid": os.getpid()}  # fmt: skip
@@ -102,7 +75,6 @@ def execute_run(base: Scenario, task: RunTask) -> dict[str, Any]:
     scenario = None
     try:
         scenario = base.updated(task.changes) if task.changes else base
-        _remember_system(scenario)
         kwargs = task.controller.run_kwargs(scenario) | dict(task.run_options)
         kwargs.setdefault("stop_at_final", True)  # the same row, sooner
         result = run_scenario(scenario, seed=task.seed, **kwargs)
