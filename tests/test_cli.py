@@ -158,3 +158,49 @@ def test_payload_control_needs_a_mass_or_a_prior(capsys, tmp_path):
     code = main(["run", str(path), "--pc", "on", "--duration", "10"])
     err = capsys.readouterr().err
     assert code == 2 and "payload control needs" in err and len(err.strip().splitlines()) == 1
+
+
+def _options(parser, path=()):
+    """(command path, action) for every option of every (sub)command."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options(sub, (*path, name))
+        else:
+            yield path, action
+
+
+def test_every_option_has_help_and_states_its_default():
+    import argparse
+
+    from slungload.cli import build_parser
+
+    options = list(_options(build_parser()))
+    assert len(options) > 60
+    for path, action in options:
+        where = f"{' '.join(path)} {action.option_strings or action.dest}"
+        assert action.help and action.help != argparse.SUPPRESS, where
+        flag = action.nargs == 0  # store_true, --help, --version: nothing to default
+        positional = not action.option_strings
+        if not (flag or positional):
+            assert "default" in action.help or "required" in action.help, where
+            if action.required:
+                assert "required" in action.help, where
+
+
+def test_version_prints_the_installed_version(capsys):
+    from importlib.metadata import version
+
+    code, out, _ = run(capsys, "--version")
+    assert code == 0
+    assert out.strip() == f"slungload {version('slungload')}"
+
+
+def test_one_parser_function_per_command():
+    from slungload.cli import COMMAND_PARSERS, build_parser
+
+    commands = next(a for a in build_parser()._actions if a.dest == "command").choices
+    assert len(COMMAND_PARSERS) == len(commands)
+    assert "compare" in commands and "reproduce" in commands

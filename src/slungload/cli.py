@@ -50,12 +50,22 @@ def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | Non
                    help="gravity g, m/s^2 (default 9.80665)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="slungload", description="Cooperative transport of a slung "
-                     "payload by two rotorcraft: model, linear analysis, estimation, "
-                     "closed-loop simulation and the paper's reproduction.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def _add_json(p: argparse.ArgumentParser, what: str = "print one JSON object") -> None:
+    p.add_argument("--json", action="store_true", help=what)
 
+
+def _add_overwrite(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace earlier slungload results at --out (never other files)")
+
+
+def _add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar on stderr (it is shown only when stderr is a "
+                   "terminal)")
+
+
+def _linearize_parser(sub) -> None:
     lin = sub.add_parser("linearize", help="linearise the point-mass model about hover",
                          description="Exact linearisation about hover (Sec. 3.1, Eqs. 50-53). "
                          "Defaults are the paper's Case 2.")
@@ -64,36 +74,45 @@ def build_parser() -> argparse.ArgumentParser:
     _add_pointmass_args(lin, PAPER_CASE2_PAYLOAD_KG)
     lin.add_argument("--drag", type=LIMITS["--drag"], default=0.0, metavar="D",
                      help="payload swing damping d, N m s/rad (default 0)")
-    lin.add_argument("--dt", type=LIMITS["--dt"], default=0.01, help="sample time of Phi, Psi, s")
-    lin.add_argument("--json", action="store_true", help="print one JSON object")
+    lin.add_argument("--dt", type=LIMITS["--dt"], default=0.01, metavar="S",
+                     help="sample time of Phi, Psi, s (default 0.01)")
+    _add_json(lin)
 
+
+def _mass_parser(sub) -> None:
     mass = sub.add_parser("mass", help="payload mass from hover attitudes (Theorem 1)",
                           description="Payload mass from the hover attitude and disturbance "
                           "force of one vehicle, or of both (then the physical root is "
                           "picked by agreement).")
     mass.add_argument("--gamma-bar", type=LIMITS["--gamma-bar"], nargs=3, required=True,
-                      metavar=("GX", "GY", "GZ"), help="r1 - r2 at hover, NED m")
+                      metavar=("GX", "GY", "GZ"), help="r1 - r2 at hover, NED m (required)")
     mass.add_argument("--attitude", type=LIMITS["--attitude"], nargs=2, required=True,
-                      metavar=("PHI_DEG", "THETA_DEG"), help="hover roll and pitch, deg")
+                      metavar=("PHI_DEG", "THETA_DEG"), help="hover roll and pitch, deg "
+                      "(required)")
     mass.add_argument("--disturbance", type=LIMITS["--disturbance"], nargs=3, required=True,
-                      metavar=("FX", "FY", "FZ"), help="disturbance force f_d, NED N")
+                      metavar=("FX", "FY", "FZ"), help="disturbance force f_d, NED N (required)")
     mass.add_argument("--vehicle", type=int, choices=(1, 2), default=None,
                       help="which vehicle --attitude/--disturbance belong to (default 1)")
     mass.add_argument("--attitude2", type=LIMITS["--attitude2"], nargs=2,
                       metavar=("PHI_DEG", "THETA_DEG"),
-                      help="vehicle 2's hover roll and pitch, deg (two-vehicle form)")
+                      help="vehicle 2's hover roll and pitch, deg (two-vehicle form; default: "
+                      "one vehicle only)")
     mass.add_argument("--disturbance2", type=LIMITS["--disturbance2"], nargs=3,
                       metavar=("FX", "FY", "FZ"),
-                      help="vehicle 2's disturbance force, NED N (two-vehicle form)")
-    mass.add_argument("--rel-tol", type=LIMITS["--rel-tol"], default=0.02,
+                      help="vehicle 2's disturbance force, NED N (two-vehicle form; default: "
+                      "one vehicle only)")
+    mass.add_argument("--rel-tol", type=LIMITS["--rel-tol"], default=0.02, metavar="TOL",
                       help="relative agreement the two vehicles' roots need (default 0.02)")
     _add_pointmass_args(mass, None)
-    mass.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_json(mass)
 
+
+def _run_parser(sub) -> None:
     run = sub.add_parser("run", help="run a scenario in closed loop (Sec. 4)",
                          description="Closed-loop run of a scenario: a case name (case1, "
                          "case2, case3) or a scenario TOML file.")
-    run.add_argument("scenario", metavar="SCENARIO")
+    run.add_argument("scenario", metavar="SCENARIO",
+                     help="case1, case2, case3 or a scenario TOML file")
     run.add_argument("--pc", choices=("on", "off", "both"), default=None,
                      help="payload control (Eq. 47); default: as the scenario says")
     run.add_argument("--payload-controller", default=None, metavar="NAME",
@@ -115,32 +134,36 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                      metavar="DEG", help="the long-horizon MPC's swing limit (default: the "
                      "scenario's mpc.zeta_max_deg)")
-    run.add_argument("--seed", type=LIMITS["--seed"], default=None,
-                     help="noise seed (default: scenario's)")
+    run.add_argument("--seed", type=LIMITS["--seed"], default=None, metavar="N",
+                     help="noise seed (default: the scenario's)")
     run.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                      help="simulated seconds (default: the scenario's)")
-    run.add_argument("--out", metavar="DIR", help="write the results directory here")
-    run.add_argument("--overwrite", action="store_true",
-                     help="replace earlier slungload results at --out (never other files)")
+    run.add_argument("--out", metavar="DIR", default=None,
+                     help="write the results directory here (default: nothing written)")
+    _add_overwrite(run)
     run.add_argument("--animate", nargs="?", const="animation.gif", default=None,
                      metavar="NAME", help="also write a 3D animation of the runs into the "
-                     "results directory as NAME, .gif or .mp4 (default animation.gif; 10 "
-                     "frames/s in real time; needs --out; 'slungload animate' has the "
-                     "options)")
+                     "results directory as NAME, .gif or .mp4 (NAME defaults to "
+                     "animation.gif; 10 frames/s in real time; needs --out; 'slungload "
+                     "animate' has the options; default: no animation)")
     run.add_argument("--profile", default=None, metavar="NAME",
                      help="PX4 parameter profile: slungload (default), px4-default, "
                      "paper-calibrated, or a profile TOML file (docs/px4.md)")
     run.add_argument("--px4-params", default=None, metavar="FILE",
                      help="a QGroundControl parameter file (tab-separated) overriding the "
-                     "profile and the scenario's [px4] table")
-    run.add_argument("--json", action="store_true", help="print one JSON object")
+                     "profile and the scenario's [px4] table (default: none)")
+    _add_quiet(run)
+    _add_json(run)
 
+
+def _animate_parser(sub) -> None:
     anim = sub.add_parser("animate", help="3D animation of a run (GIF or MP4)",
                           description="A 3D view of both vehicles, the cables (coloured by "
                           "tension, dashed when slack), the payload, the reference point "
                           "and trails, beside the swing angle and its estimate, from a "
                           "results directory written by 'slungload run --out'.")
-    anim.add_argument("results", metavar="RESULTS_DIR")
+    anim.add_argument("results", metavar="RESULTS_DIR",
+                      help="a results directory written by 'slungload run --out'")
     anim.add_argument("--out", metavar="FILE", default=None,
                       help="FILE.gif (Pillow) or FILE.mp4 (ffmpeg on the PATH or the "
                       "imageio-ffmpeg package); default RESULTS_DIR/animation-pc-RUN.gif")
@@ -153,33 +176,42 @@ def build_parser() -> argparse.ArgumentParser:
                       "side (default: every run the directory holds)")
     anim.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --out")
-    anim.add_argument("--json", action="store_true",
-                      help="print one JSON object (frames, render_s, out, ...)")
+    _add_quiet(anim)
+    _add_json(anim, "print one JSON object (frames, render_s, out, ...)")
 
+
+def _tune_fgdf_parser(sub) -> None:
     tune = sub.add_parser("tune-fgdf", help="tune the FGDF's fading factor",
                           description="Runs the scenario without payload control, sweeps "
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")
-    tune.add_argument("scenario", metavar="SCENARIO")
+    tune.add_argument("scenario", metavar="SCENARIO",
+                      help="case1, case2, case3 or a scenario TOML file")
     tune.add_argument("--betas", type=LIMITS["--betas"], nargs="+", default=None,
-                      metavar="BETA", help="fading factors to sweep, each in (0, 1]")
-    tune.add_argument("--seed", type=LIMITS["--seed"], default=None, help="noise seed")
-    tune.add_argument("--plot", metavar="PNG", help="write the R~(beta) plot here")
+                      metavar="BETA", help="fading factors to sweep, each in (0, 1] (default: "
+                      "17 values from 0.9 to 0.9999)")
+    tune.add_argument("--seed", type=LIMITS["--seed"], default=None, metavar="N",
+                      help="noise seed (default: the scenario's)")
+    tune.add_argument("--plot", metavar="PNG", default=None,
+                      help="write the R~(beta) plot here (default: no plot)")
     tune.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --plot")
-    tune.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_json(tune)
 
+
+def _compare_parser(sub) -> None:
     cmp_ = sub.add_parser("compare", help="compare payload controllers over seeds",
                           description="Indicators (mean and spread over seeds) per "
                           "controller and scenario, overlay plots, MPC solve times.")
-    cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    cmp_.add_argument("--controllers", default=None,
+    cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                      help="case names or scenario TOML files")
+    cmp_.add_argument("--controllers", default=None, metavar="LIST",
                       help="comma-separated: off and registered payload controllers (pd, "
                       "mpc, damper, ...; default off,pd,mpc, or off where the scenario "
                       "has no estimation.payload_mass_kg)")
     cmp_.add_argument("--estimator", default=None, metavar="NAME",
                       help="a registered swing estimator (default: the scenario's)")
-    cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1,
+    cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1, metavar="N",
                       help="seeds 0..N-1 (default 1)")
     cmp_.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"),
                       default="transport", help="the mpc controller's mode (default "
@@ -187,17 +219,22 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                       metavar="DEG", help="the MPC's swing limit (default: the scenario's "
                       "mpc.zeta_max_deg)")
-    cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S")
-    cmp_.add_argument("--out", metavar="DIR", help="write comparison.json/.md and plots")
-    cmp_.add_argument("--overwrite", action="store_true",
-                      help="replace earlier slungload results at --out (never other files)")
-    cmp_.add_argument("--json", action="store_true", help="print one JSON object")
+    cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
+                      help="simulated seconds of every run (default: each scenario's)")
+    cmp_.add_argument("--out", metavar="DIR", default=None,
+                      help="write comparison.json/.md and plots (default: nothing written)")
+    _add_overwrite(cmp_)
+    _add_json(cmp_)
 
+
+def _campaign_parser(sub) -> None:
     add_campaign_arguments(sub.add_parser(
         "campaign", help="run a campaign of closed-loop runs on Dask",
         description="Monte Carlo runs and parameter sweeps of a scenario on Dask "
         "(docs/campaigns.md)."))  # fmt: skip
 
+
+def _reproduce_parser(sub) -> None:
     rep = sub.add_parser("reproduce", help="run the paper's three cases and write report.md",
                          description="Runs Cases 1-3 with and without payload control, "
                          "writes each case's results directory and report.md comparing "
@@ -205,15 +242,16 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="reproduction", metavar="DIR",
                      help="output directory (default ./reproduction)")
     rep.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
-                     help="where a_PC enters (default: Eq. 43 as printed)")
-    rep.add_argument("--overwrite", action="store_true",
-                     help="replace earlier slungload results at --out (never other files)")
+                     help="where a_PC enters (default paper: Eq. 43 as printed)")
+    _add_overwrite(rep)
     rep.add_argument("--profile", default=None, metavar="NAME",
                      help="the PX4 parameter profile of the report's runs (default slungload)")
     rep.add_argument("--profiles", nargs="*", default=None, metavar="NAME",
                      help="profiles shown side by side at the end of the report (default: "
                      "every packaged profile; none to leave the section out)")
 
+
+def _calibrate_parser(sub) -> None:
     cal = sub.add_parser("calibrate", help="fit unpublished parameters to the paper's Table 2",
                          description="Fits PX4 parameters (trajectory generator and "
                          "horizontal position/velocity gains, each in a stated range) to "
@@ -221,15 +259,16 @@ def build_parser() -> argparse.ArgumentParser:
                          "differential evolution and a Nelder-Mead refinement on the "
                          "campaign engine, then predicts Table 3 and Case 1 with no refit "
                          "(docs/px4.md).")
-    cal.add_argument("--maxiter", type=LIMITS["--maxiter"], default=8,
+    cal.add_argument("--maxiter", type=LIMITS["--maxiter"], default=8, metavar="N",
                      help="differential evolution's generations (default 8)")
-    cal.add_argument("--popsize", type=LIMITS["--popsize"], default=5,
+    cal.add_argument("--popsize", type=LIMITS["--popsize"], default=5, metavar="N",
                      help="population per parameter (default 5)")
     cal.add_argument("--refine", type=LIMITS["--refine"], default=40, metavar="N",
                      help="Nelder-Mead evaluations after the global search (default 40)")
     cal.add_argument("--sweep-points", type=LIMITS["--sweep-points"], default=5, metavar="N",
                      help="points per parameter of the sweeps through the optimum (default 5)")
-    cal.add_argument("--seed", type=LIMITS["--seed"], default=0, help="search seed (default 0)")
+    cal.add_argument("--seed", type=LIMITS["--seed"], default=0, metavar="N",
+                     help="search seed (default 0)")
     cal.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="Dask scheduler address, or inline (default: a local cluster)")
     cal.add_argument("--workers", type=LIMITS["--workers"], default=None, metavar="N",
@@ -237,20 +276,30 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--base-profile", default="slungload", metavar="NAME",
                      help="the profile whose other parameters stay fixed (default slungload)")
     cal.add_argument("--write-profile", default=None, metavar="FILE",
-                     help="write the fitted profile (TOML) to FILE (not overwritten)")
+                     help="write the fitted profile (TOML) to FILE, never overwritten "
+                     "(default: not written)")
     cal.add_argument("--no-predict", action="store_true",
                      help="skip the predictions of Case 3 and Case 1")
-    cal.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_json(cal)
 
-    model = sub.add_parser("model", help="the symbolic model")
+
+def _model_parser(sub) -> None:
+    model = sub.add_parser("model", help="the symbolic model",
+                           description="The point-mass model's symbolic matrices.")
     model_sub = model.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
-    export = model_sub.add_parser("export", help="write M, C*mu and G as LaTeX, C or CasADi")
-    export.add_argument("--format", required=True, choices=("latex", "c", "casadi"))
-    export.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    export.add_argument("--overwrite", action="store_true",
-                        help="replace earlier slungload results at --out (never other files)")
+    export = model_sub.add_parser("export", help="write M, C*mu and G as LaTeX, C or CasADi",
+                                  description="Writes the point-mass model's mass matrix M, "
+                                  "Coriolis term C*mu and gravity G.")
+    export.add_argument("--format", required=True, choices=("latex", "c", "casadi"),
+                        help="LaTeX, C source or CasADi (required)")
+    export.add_argument("--out", required=True, metavar="DIR",
+                        help="output directory (required)")
+    _add_overwrite(export)
 
-    exp = sub.add_parser("export", help="export on-board code")
+
+def _export_parser(sub) -> None:
+    exp = sub.add_parser("export", help="export on-board code",
+                         description="Code for the vehicles' on-board computers.")
     exp_sub = exp.add_subparsers(dest="export_command", required=True, parser_class=_Parser)
     onboard = exp_sub.add_parser(
         "onboard", help="agent 1's estimation and payload control as dependency-free C99",
@@ -259,13 +308,47 @@ def build_parser() -> argparse.ArgumentParser:
         "generated from the simulation's components, with a C API, a replay harness and a "
         "README; with a C compiler ($CC, default gcc) it compiles both precisions, replays "
         "the scenario's run against the simulation and measures the step.")
-    onboard.add_argument("scenario", metavar="SCENARIO")
-    onboard.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    onboard.add_argument("scenario", metavar="SCENARIO",
+                         help="case1, case2, case3 or a scenario TOML file")
+    onboard.add_argument("--out", required=True, metavar="DIR",
+                         help="output directory (required)")
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                          help="length of the run it is tested on (default: the scenario's)")
-    onboard.add_argument("--overwrite", action="store_true",
-                         help="replace earlier slungload results at --out (never other files)")
-    onboard.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_overwrite(onboard)
+    _add_json(onboard)
+
+
+# One function per command, in the order `slungload --help` lists them. A new command adds
+# its own function here (and its handler to main()'s table).
+COMMAND_PARSERS = (
+    _linearize_parser, _mass_parser, _run_parser, _animate_parser, _tune_fgdf_parser,
+    _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser, _model_parser,
+    _export_parser,
+)  # fmt: skip
+
+
+def version() -> str:
+    """The installed package's version (``slungload --version``)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("slungload")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``slungload`` argument parser: every command's from :data:`COMMAND_PARSERS`."""
+    parser = _Parser(prog="slungload", description="Cooperative transport of a slung "
+                     "payload by two rotorcraft: model, linear analysis, estimation, "
+                     "closed-loop simulation and the paper's reproduction.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                                metavar="COMMAND")
+    for add in COMMAND_PARSERS:
+        add(sub)
     return parser
 
 
@@ -437,7 +520,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options |= _px4_options(args, scenario)
     runs = run_and_save(scenario, pcs, seed=args.seed,
                         pc_law=args.pc_law, out=args.out, figures=figures,
-                        progress=sys.stderr.isatty() and not args.json,
+                        progress=_progress(args),
                         overwrite=args.overwrite, run_options=options)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
     if args.json:
@@ -530,7 +613,7 @@ def _animated_figures(args: argparse.Namespace):
         raise ParameterError(f"--animate = {name!r}: must be a file name (NAME.gif or "
                              "NAME.mp4) without a directory")  # fmt: skip
     check_animation_format(name, what="--animate")
-    progress = sys.stderr.isatty() and not args.json
+    progress = _progress(args)
 
     def figures(runs, directory):
         case_figures(runs, directory)
@@ -560,7 +643,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         out = str(Path(args.results) / f"animation-pc-{key}.gif")
     result = render_animation(recs, out, fps=args.fps, speed=args.speed,
                               overwrite=args.overwrite,
-                              progress=sys.stderr.isatty() and not args.json)  # fmt: skip
+                              progress=_progress(args))  # fmt: skip
     if args.json:
         print(json_text(result.to_dict()))
         return 0
@@ -759,6 +842,12 @@ def _require_finite(values) -> None:
     if not finite(values):
         raise ParameterError("the result is not finite for these inputs (outside the "
                              "model's numeric range)")
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Whether to show a progress bar: stderr is a terminal, and no --json or --quiet."""
+    return (sys.stderr.isatty() and not getattr(args, "json", False)
+            and not getattr(args, "quiet", False))
 
 
 def _one_line(text: str) -> str:
