@@ -1,6 +1,6 @@
 """Full-length runs of the paper's cases (slow: run with `pytest -m slow`).
 
-They check what issue 4 asks of the reproduction with the default (tuned) cascade and the
+They check what is asked of the reproduction with the default (tuned) cascade and the
 paper's payload-control law as printed: Case 1's mass estimate and attitude, the swing
 estimate's accuracy, the effect of payload control in Cases 2 and 3, and that collision
 avoidance keeps Case 3's close formation outside R_sph during the disturbance.

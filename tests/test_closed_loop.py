@@ -2,7 +2,8 @@
 which mode the swing criterion picks.
 
 Measured with the default gains (vel_xy_i 0.1) at gamma_bar = [0, 10, 0]: with PC off the
-swing mode is at 0.739 rad/s (period 8.52 s), damping ratio 0.058. That is neither the
+swing mode is at 0.739 rad/s (period 8.52 s), damping ratio 0.058 (measured on the
+nonlinear tick: tests/swing_reference.py). That is neither the
 free-vehicle swing (1.09 rad/s, 5.78 s) nor the pinned pendulum (0.833 rad/s, 7.55 s):
 the cascade holds each vehicle like a spring, so the hooks follow the payload and the
 pendulum is effectively longer. The damping is the cascade's, not drag's: with the
@@ -25,6 +26,7 @@ from slungload.analysis.closed_loop import (
 )
 from slungload.control.cascade import CascadeGains
 from slungload.model.plant import PlantOptions, vehicle_slices
+from swing_reference import CASE2_SWING_DECAY_1_S, CASE2_SWING_PERIOD_S, CASE2_SWING_RAD_S
 
 GAMMA = (0.0, 10.0, 0.0)
 
@@ -82,8 +84,8 @@ def test_swing_mode_with_pc_off(modes_off):
     assert set(top) == {"rl_x", "vl_x"}
     # slower than the pinned pendulum (the cascade is compliant), far from free vehicles
     assert 0.65 < sw.frequency_rad_s < 0.97 * ref["pinned"]
-    assert sw.frequency_rad_s == pytest.approx(0.739, rel=0.02)
-    assert sw.period_s == pytest.approx(8.52, rel=0.02)
+    assert sw.frequency_rad_s == pytest.approx(CASE2_SWING_RAD_S, rel=0.02)
+    assert sw.period_s == pytest.approx(CASE2_SWING_PERIOD_S, rel=0.02)
     # lightly damped, by the cascade
     assert 0.02 < sw.damping_ratio < 0.12
     assert sw.participation > 2 * sw.runner_up_participation
@@ -102,7 +104,7 @@ def test_swing_criterion_finds_the_pinned_pendulum():
 def test_linear_swing_matches_the_nonlinear_tick(loop, modes_off):
     """Iterate the nonlinear tick from a 1 deg swing: zeta's peaks come one linear period
     apart and decay at Re s."""
-    from slungload.analysis.closed_loop import _swing_direction
+    from slungload.sim.loop_modes import _swing_direction
 
     theta = law_parameters("off")
     x_eq = modes_off.x_eq
@@ -126,6 +128,9 @@ def test_linear_swing_matches_the_nonlinear_tick(loop, modes_off):
     assert np.diff(t).mean() == pytest.approx(sw.period_s, rel=0.01)
     rate = np.log(zs[peaks[-1]] / zs[peaks[0]]) / (t[-1] - t[0])
     assert rate == pytest.approx(sw.real_part_1_s, rel=0.05)
+    # the reference values the other tests use are these nonlinear measurements
+    assert np.diff(t).mean() == pytest.approx(CASE2_SWING_PERIOD_S, rel=0.01)
+    assert rate == pytest.approx(CASE2_SWING_DECAY_1_S, rel=0.05)
 
 
 def test_the_loop_is_the_flight_softwares_own_tick(loop):

@@ -7,6 +7,7 @@ import pytest
 from slungload.cli import main
 from slungload.params import ParameterError
 from slungload.studies.compare import compare
+from swing_reference import CASE2_SWING_RAD_S
 
 
 def test_compare_rows_table_and_solve_times(tmp_path):
@@ -66,8 +67,8 @@ def test_linear_swing_damping_off_pd():
     modes = {m.law: m for m in payload_control_modes(lin)}
     assert set(modes) == {"off", "pd"}
     assert 0 < modes["off"].damping < modes["pd"].damping
-    # the cascade-held swing near 0.73 rad/s (slungload.analysis.closed_loop: 0.739)
-    assert modes["off"].frequency_rad_s == pytest.approx(0.739, rel=0.03)
+    # the cascade-held swing of the nonlinear tick (swing_reference), to this model's 3 %
+    assert modes["off"].frequency_rad_s == pytest.approx(CASE2_SWING_RAD_S, rel=0.03)
 
 
 def test_scenario_selects_the_mpc(tmp_path, capsys):

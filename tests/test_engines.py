@@ -2,7 +2,7 @@
 (the same stage functions called one by one, plain-Python plug-ins in between).
 
 Both run the same stage functions, so they agree to round-off; measured on the full
-Case 1 and Case 3 runs: bit for bit. The tolerance below (1e-9, the issue's bound) leaves
+Case 1 and Case 3 runs: bit for bit. The tolerance below (1e-9, the promised bound) leaves
 that margin. Plug-ins are checked against what they must compute: the plain-Python FGDF
 against the compiled one, the ideal estimator against the true swing t_d earlier.
 """

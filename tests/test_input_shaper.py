@@ -22,8 +22,10 @@ from slungload.control.input_shaper import (
 from slungload.control.setpoint import SetpointSmoother, reference_parameters
 from slungload.params import ParameterError
 from slungload.sim.scenario import load_scenario
+from swing_reference import CASE2_SWING_DAMPING, CASE2_SWING_RAD_S
 
-MODES = [(0.739, 0.058), (0.7246, 0.0541), (1.09, 0.0), (2.0, 0.3), (0.3, 0.9)]
+MODES = [(CASE2_SWING_RAD_S, CASE2_SWING_DAMPING), (0.7246, 0.0541), (1.09, 0.0), (2.0, 0.3),
+         (0.3, 0.9)]
 
 
 @pytest.mark.parametrize("kind", SHAPERS)
@@ -74,8 +76,8 @@ def test_shaper_cancels_the_linearised_closed_loop_swing_mode():
     from slungload.analysis.input_shaping import shaper_mode
 
     mode = shaper_mode(load_scenario("case2"))
-    assert mode.frequency_rad_s == pytest.approx(0.739, abs=0.005)
-    assert mode.damping_ratio == pytest.approx(0.058, abs=0.003)
+    assert mode.frequency_rad_s == pytest.approx(CASE2_SWING_RAD_S, abs=0.005)
+    assert mode.damping_ratio == pytest.approx(CASE2_SWING_DAMPING, abs=0.003)
     s = mode.eigenvalue
     for kind in SHAPERS:
         amp, t = shaper_impulses(kind, mode.frequency_rad_s, mode.damping_ratio)

@@ -57,7 +57,11 @@ def test_hover_without_noise_estimates_the_fed_forward_mass():
 def test_pc_law_and_smoother_options():
     sc = load_scenario("case2")
     r = run_scenario(sc, payload_control=True, pc_law="feedforward", duration_s=1.0)
-    assert np.all(np.isfinite(r.series["zeta_hat_rad"]))
+    paper = run_scenario(sc, payload_control=True, duration_s=1.0)
+    assert r.summary["pc_law"] == "feedforward" and paper.summary["pc_law"] == "paper"
+    # the same a_PC enters elsewhere: the flights part (a_PC is not zero from the start)
+    assert np.abs(paper.series["a_pc_1_ned_m_s2"]).max() > 0.01
+    assert not np.array_equal(r.series["r1_ned_m"], paper.series["r1_ned_m"])
     raw = run_scenario(sc, payload_control=True, duration_s=1.0,
                        smoother=SetpointSmoother(bandwidth_rad_s=math.inf))  # fmt: skip
     assert not np.array_equal(raw.series["r1_ned_m"], r.series["r1_ned_m"])

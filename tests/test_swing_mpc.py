@@ -20,6 +20,7 @@ from slungload.sim.mpc_prediction import prediction_for
 from slungload.sim.onboard_model import onboard_model
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
+from swing_reference import CASE2_SWING_PERIOD_S
 
 EXACT = {"swing_max_iter": 50000, "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": True}
 
@@ -211,7 +212,7 @@ def test_prediction_model_has_the_analysis_swing_mode(case2, model):
     z_swing = modes.z[modes.swing_index]
     z = np.linalg.eigvals(pm.A)
     assert np.min(np.abs(z - z_swing)) < 1e-6
-    assert abs(modes.swing.period_s - 8.52) < 0.05
+    assert abs(modes.swing.period_s - CASE2_SWING_PERIOD_S) < 0.05
 
 
 def test_transport_needs_the_feedforward_law(case2):
