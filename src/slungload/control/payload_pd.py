@@ -17,7 +17,7 @@ from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 
-__all__ = ["x_h", "payload_pd", "pd_component", "PD_PLUGIN"]
+__all__ = ["x_h", "payload_pd", "both_agents", "pd_component", "PD_PLUGIN"]
 
 
 def x_h(r1_ned_m, r2_ned_m):
@@ -35,11 +35,16 @@ def payload_pd(zeta_rad, zeta_dot_rad_s, r1_ned_m, r2_ned_m, k_p: float = 9.0,
     return (k_p * zeta_rad + k_d * zeta_dot_rad_s) * x_h(r1_ned_m, r2_ned_m)
 
 
-def _body(_s, u, p):
-    kp, kd = p["k_p"], p["k_d"]
+def both_agents(u, k_p, k_d) -> dict:
+    """Eq. 47 for both agents from the payload-controller protocol's inputs ``u``, each on
+    its own swing estimate and positions: ``{"a_pc_1": ..., "a_pc_2": ...}`` (CasADi)."""
     x1, x2 = u["x_hat_1"], u["x_hat_2"]
-    return {}, {"a_pc_1": (kp * x1[0] + kd * x1[1]) * x_h(u["r1_1"], u["r2_1"]),
-                "a_pc_2": (kp * x2[0] + kd * x2[1]) * x_h(u["r1_2"], u["r2_2"])}
+    return {"a_pc_1": payload_pd(x1[0], x1[1], u["r1_1"], u["r2_1"], k_p, k_d),
+            "a_pc_2": payload_pd(x2[0], x2[1], u["r1_2"], u["r2_2"], k_p, k_d)}
+
+
+def _body(_s, u, p):
+    return {}, both_agents(u, p["k_p"], p["k_d"])
 
 
 def pd_component() -> Component:

@@ -64,7 +64,7 @@ from slungload.sim.flight_software import (
     FlightSoftware,
     build_flight_software,
 )
-from slungload.sim.scenario import Scenario
+from slungload.sim.scenario import MAX_PAYLOAD_CHANGES, Scenario
 from slungload.sim.sensors import NOISE_LAYOUT, noise_vectors
 
 __all__ = ["ENGINES", "Build", "get_build", "clear_build_cache", "flight_parameters",
@@ -256,7 +256,7 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
     over the mass bounds for the tick to interpolate at the adapted mass."""
     sc = ctx.scenario
     est = sc.estimation
-    times, masses = np.full(4, np.inf), np.zeros(4)
+    times, masses = np.full(MAX_PAYLOAD_CHANGES, np.inf), np.zeros(MAX_PAYLOAD_CHANGES)
     for j, change in enumerate(sc.payload_changes):
         times[j], masses[j] = change.t_s, change.mass_kg
     u_base, u_per_kg = ctx.u_ff_affine()

@@ -63,6 +63,7 @@ from slungload.model.multirotor import N_ROTORS
 from slungload.model.plant import PAYLOAD_R, STATE_SIZE, Plant, vehicle_slices
 from slungload.model.rotation import euler_to_dcm, quat_to_dcm
 from slungload.sim.disturbance import disturbance_component
+from slungload.sim.scenario import MAX_PAYLOAD_CHANGES
 from slungload.sim.sensors import (
     MEASUREMENT_LAYOUT,
     NOISE_LAYOUT,
@@ -123,7 +124,8 @@ bounds); the tick interpolates the table linearly at the adapted mass (within 0.
 the model built at that mass, 5-400 kg). Only a build with ``adapts_model`` has it."""
 
 _MASS_PARAMS = Layout.of(
-    ("change_t_s", 4), ("change_kg", 4), ("mass_adapt", 1), ("mass_pair", 1),
+    ("change_t_s", MAX_PAYLOAD_CHANGES), ("change_kg", MAX_PAYLOAD_CHANGES), ("mass_adapt", 1),
+    ("mass_pair", 1),
     ("u_ff_base", 6), ("u_ff_per_kg", 6))
 """The payload-mass parameters: the plant's payload changes (times s, masses kg; unused
 slots at t = inf), whether the flight software adapts to its mass estimate (mass unknown

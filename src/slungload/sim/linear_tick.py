@@ -35,7 +35,7 @@ import numpy as np
 
 from slungload.control.cascade import CASCADE_STATE_NAMES, CascadeGains
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
-from slungload.control.payload_pd import x_h
+from slungload.control.payload_pd import both_agents
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
@@ -57,10 +57,9 @@ LAWS = ("off", "paper", "feedforward")
 
 
 def _input_body(_s, u, p):
-    kp, kd, a_in = p["k_p"], p["k_d"], p["a_in"]
-    x1, x2 = u["x_hat_1"], u["x_hat_2"]
-    return {}, {"a_pc_1": (kp * x1[0] + kd * x1[1]) * x_h(u["r1_1"], u["r2_1"]) + a_in[0:3],
-                "a_pc_2": (kp * x2[0] + kd * x2[1]) * x_h(u["r1_2"], u["r2_2"]) + a_in[3:6]}
+    a_in = p["a_in"]
+    eq47 = both_agents(u, p["k_p"], p["k_d"])
+    return {}, {"a_pc_1": eq47["a_pc_1"] + a_in[0:3], "a_pc_2": eq47["a_pc_2"] + a_in[3:6]}
 
 
 def _input_component() -> Component:
