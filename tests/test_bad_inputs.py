@@ -34,6 +34,13 @@ BAD_SCENARIO_FILES = {
     "prior_zero.toml": None,  # ... = 0
     "prior_nan.toml": None,  # ... = nan
     "mass_method.toml": None,  # case1 with mass_method = "magic"
+    "typo_px4.toml": None,  # case2 with [px4] MPC_XY_CRUSE = 5.0
+    "typo.params": b"1\t1\tMPC_XY_CRUSE\t5.0\t9\n",
+    "oneline.params": b"1\t1\tMPC_XY_P\t" + b"9" * 10_000_000 + b"\t9\n",  # 10 MB, one line
+    "long_line.params": b"1\t1\tMPC_XY_P\t0.9\t9 " + b"x" * 5000 + b"\n",
+    "latin1_profile.toml": 'description = "caf\xe9"\n'.encode("latin-1"),
+    "number_px4_profile.toml": b"px4 = 5\n",
+    "number_description_profile.toml": b"description = 5\n",
 }
 CAMPAIGNS = {
     "short.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.run]\n'
@@ -107,6 +114,34 @@ CASES = [
     (["run", "prior_zero.toml"], 2, "estimation.payload_mass_prior_kg = 0.0"),
     (["run", "prior_nan.toml"], 2, "estimation.payload_mass_prior_kg = nan"),
     (["run", "mass_method.toml"], 2, "estimation.mass_method = 'magic'"),
+    # input files: regular, at most 1 MiB, UTF-8, typed; PX4 names checked
+    (["run", "case2", "--px4-params", "/dev/zero"], 2,
+     "--px4-params = '/dev/zero': is not a regular file"),
+    (["run", "case2", "--px4-params", "proj"], 2, "--px4-params = 'proj': is a directory"),
+    (["run", "case2", "--px4-params", "nosuch.params"], 2,
+     "--px4-params = 'nosuch.params': cannot be read"),
+    (["run", "case2", "--px4-params", "oneline.params"], 2,
+     "--px4-params = 'oneline.params': 10000016 bytes, more than the 1048576 B limit"),
+    (["run", "case2", "--px4-params", "long_line.params"], 2,
+     "line 1: '1\\t1\\tMPC_XY_P\\t0.9\\t9 xxxx"),
+    (["run", "case2", "--px4-params", "binary.toml"], 2,
+     "--px4-params = 'binary.toml': not UTF-8"),
+    (["run", "case2", "--px4-params", "typo.params"], 2,
+     "--px4-params.MPC_XY_CRUSE = 5.0: did you mean MPC_XY_CRUISE?"),
+    (["run", "typo_px4.toml"], 2, "Scenario.px4.MPC_XY_CRUSE = 5.0: did you mean MPC_XY_CRUISE?"),
+    (["run", "case2", "--profile", "latin1_profile.toml"], 2,
+     "--profile = 'latin1_profile.toml': not UTF-8"),
+    (["run", "case2", "--profile", "number_px4_profile.toml"], 2,
+     "profile 'number_px4_profile'.px4 = 5: must be a table"),
+    (["run", "case2", "--profile", "number_description_profile.toml"], 2,
+     "profile 'number_description_profile'.description = 5: must be a string"),
+    (["run", "case2", "--profile", "/dev/zero"], 2, "--profile = '/dev/zero': is not a regular"),
+    (["run", "case2", "--profile", ""], 2,
+     "--profile = '': neither a packaged profile (paper-calibrated, px4-default, slungload)"),
+    (["reproduce", "--out", "rep", "--profile", ""], 2,
+     "--profile = '': neither a packaged profile (paper-calibrated, px4-default, slungload)"),
+    (["run", "/dev/zero"], 2, "neither a packaged case"),
+    (["campaign", "/dev/zero"], 2, "neither a file nor a packaged campaign"),
     # output paths: checked before any work, never a file slungload did not write
     (["run", "case2", "--duration", "6", "--out", "."], 2, "--out = '.'"),
     (["run", "case2", "--duration", "6", "--out", ".."], 2, "--out = '..'"),
@@ -180,6 +215,7 @@ def tree(tmp_path_factory):
             "payload_mass_prior_kg = 80.0", f"payload_mass_prior_kg = {value}"))
     (work / "mass_method.toml").write_text(case1.replace('mass_method = "pair"',
                                                          'mass_method = "magic"'))
+    (work / "typo_px4.toml").write_text(case2.to_toml() + "\n[px4]\nMPC_XY_CRUSE = 5.0\n")
     for name, text in CAMPAIGNS.items():
         (work / name).write_text(text)
     from slungload.output_dir import results_dir
@@ -312,3 +348,43 @@ def test_readme_states_every_limit():
         assert f"`{option}" in section, option
     for status in ("**0**", "**1**", "**2**", "**130**", "--overwrite"):
         assert status in section
+
+
+def test_a_real_px4_dump_loads():
+    """A real QGroundControl dump of a PX4 quadrotor (tests/data/README.md): every name
+    loads; the modelled ones are applied with the file's values, every other name is
+    listed once as not modelled."""
+    from slungload.control.px4_params import (
+        SUPPORTED,
+        flight_settings,
+        px4_parameter_names,
+        read_parameter_file,
+    )
+
+    path = Path(__file__).parent / "data" / "px4_quadrotor.params"
+    lines = [ln.split("\t") for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    dump = read_parameter_file(path)
+    assert len(dump) == len(lines) > 800
+    settings = flight_settings(extra=dump)
+    modelled = {n for n in dump if n in SUPPORTED}
+    assert set(settings.params) >= modelled and len(modelled) >= 20
+    for name in modelled:
+        assert settings.params[name] == dump[name]
+    assert set(settings.ignored) == set(dump) - modelled  # each other name listed once
+    assert settings.gains.pos_xy_p == dump["MPC_XY_P"]
+    known = px4_parameter_names()
+    assert len(known) > 2000
+    assert set(SUPPORTED) - known == {"MPC_Z_ERR_MAX"}  # modelled, but not a v1.16 name
+
+
+def test_misspelt_names_are_caught_with_a_suggestion():
+    from slungload.control.px4_params import check_parameters
+    from slungload.params import ParameterError
+
+    for source, kw in (("scenario.px4", {}), ("--px4-params", {"from_file": True})):
+        with pytest.raises(ParameterError, match="MPC_XY_CRUSE = 5.0: did you mean "
+                           "MPC_XY_CRUISE\\?"):  # fmt: skip
+            check_parameters({"MPC_XY_CRUSE": 5.0}, source, **kw)
+    with pytest.raises(ParameterError, match="not a PX4 v1.16 parameter"):
+        check_parameters({"FOO_BAR": 1.0}, "scenario.px4")
+    assert check_parameters({"BAT_LOW_THR": 0.1}, "scenario.px4")[0] == {}

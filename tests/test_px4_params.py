@@ -58,7 +58,7 @@ def test_unknown_and_out_of_range_names_are_errors_naming_them():
         flight_settings("slungload", {"MPC_ACC_HOR": 1.0})
     with pytest.raises(ParameterError, match="MC_PITCHRATE_MAX"):
         flight_settings("slungload", {"MC_PITCHRATE_MAX": 100.0})
-    with pytest.raises(ParameterError, match="profile 'nope'"):
+    with pytest.raises(ParameterError, match="--profile = 'nope'"):
         flight_settings("nope")
 
 
@@ -80,13 +80,13 @@ def test_qgc_parameter_file(tmp_path):
     assert s.trajectory.MPC_JERK_AUTO == 6.0 and list(s.ignored) == ["MC_ROLLRATE_P"]
     bad = tmp_path / "bad.params"
     bad.write_text("1\t1\tMPC_XY_P\n")
-    with pytest.raises(ParameterError, match="bad.params:1"):
+    with pytest.raises(ParameterError, match="'.*bad.params', line 1"):
         read_parameter_file(bad)
     bad.write_text("1\t1\tMPC_XY_P\tabc\t9\n")
     with pytest.raises(ParameterError, match="not a number"):
         read_parameter_file(bad)
     # a vehicle's full dump: groups the flight software does not model are listed, not
-    # errors; in the modelled groups (MPC_*, MC_*) a name it does not know is a typo
+    # errors; a name close to a modelled one is a typo
     dump = tmp_path / "dump.params"
     dump.write_text("1\t1\tEKF2_AID_MASK\t1\t6\n1\t1\tBAT1_N_CELLS\t12\t6\n"
                     "1\t1\tMPC_XY_P\t0.8\t9\n")
@@ -123,7 +123,7 @@ def test_slungload_profile_reproduces_the_default_run_bit_for_bit():
 
 
 @pytest.mark.parametrize("args, text", [
-    (["--profile", "nope"], "profile 'nope'"),
+    (["--profile", "nope"], "--profile = 'nope'"),
     (["--px4-params", "BAD"], "MPC_NOPE"),
     (["--px4-params", "MISSING"], "cannot read"),
 ])  # fmt: skip

@@ -119,15 +119,13 @@ class Record(BaseModel):
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The tables of a TOML file; an unreadable, non-UTF-8 or invalid file is a
     ParameterError naming the path."""
+    from slungload.inputs import read_text
+
+    text = read_text(path, None)
     try:
-        text = Path(path).read_bytes().decode("utf-8")
         return tomllib.loads(text)
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot be read ({exc.strerror or exc})") from None
 
 
 class VehicleParams(Record):

@@ -25,6 +25,7 @@ physical units (``CascadeGains.rate_p`` ...); they are listed as unsupported.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -34,11 +35,13 @@ from pathlib import Path
 
 from slungload.control.cascade import CascadeGains
 from slungload.control.px4_trajectory import Px4Trajectory
+from slungload.inputs import read_text, shorten
 from slungload.params import ParameterError
 
 __all__ = ["SUPPORTED", "UNSUPPORTED", "GENERATORS", "DEFAULT_PROFILE", "Px4Profile",
            "FlightSettings", "list_profiles", "load_profile", "read_parameter_file",
-           "check_parameters", "flight_settings", "MODELLED_GROUPS"]
+           "PX4_VERSION", "px4_parameter_names", "suggestion",
+           "check_parameters", "flight_settings"]
 
 GENERATORS = ("smoother", "px4")
 DEFAULT_PROFILE = "slungload"
@@ -134,11 +137,28 @@ UNSUPPORTED: dict[str, str] = {
 }
 """PX4 names known but not modelled, with the reason: reported, not applied."""
 
-MODELLED_GROUPS = ("MPC", "MC")
-"""PX4 parameter groups (the name's text before its first ``_``) the flight software
-models: in a parameter file, names of any other group (``BAT_*``, ``SENS_*``, ...; a
-vehicle's full dump holds hundreds) are listed as not modelled; names of these groups
-that are neither supported nor known are errors (a typo must not pass silently)."""
+PX4_VERSION = "1.16"
+"""The PX4 release whose parameter names :func:`px4_parameter_names` lists."""
+
+_NOT_MODELLED = f"PX4 v{PX4_VERSION} parameters the flight software does not model"
+_NOT_PX4 = (f"not PX4 v{PX4_VERSION} parameters (a newer PX4 or the vehicle's own modules); "
+            "not modelled")  # fmt: skip
+_SIMILAR = 0.8
+"""difflib ratio above which an unknown name is taken as a misspelt modelled name."""
+
+
+def px4_parameter_names() -> frozenset[str]:
+    """Every parameter name PX4 :data:`PX4_VERSION` defines (packaged list, see
+    ``slungload/data/px4/README.md``)."""
+    text = resources.files("slungload").joinpath("data", "px4",
+                                                 "parameter_names.txt").read_text("utf-8")
+    return frozenset(line.strip() for line in text.splitlines() if line.strip())
+
+
+def suggestion(name: str) -> str | None:
+    """The modelled name (:data:`SUPPORTED`) ``name`` most likely misspells, or None."""
+    close = difflib.get_close_matches(name.upper(), list(SUPPORTED), n=1, cutoff=_SIMILAR)
+    return close[0] if close else None
 
 
 @dataclass(frozen=True)
@@ -167,70 +187,83 @@ class FlightSettings:
 
 
 def check_parameters(params: Mapping[str, object], source: str, *,
-                     other_groups_ignored: bool = False) -> tuple[dict[str, float],
-                                                                  dict[str, str]]:  # fmt: skip
-    """Split ``params`` into (supported values, unsupported name -> reason); raise
-    :class:`ParameterError` for an unknown name, a non-number or a value out of range,
-    naming ``source`` and the parameter. With ``other_groups_ignored`` (a parameter file),
-    names outside :data:`MODELLED_GROUPS` are unsupported, not unknown."""
+                     from_file: bool = False,
+                     known: frozenset[str] | None = None) -> tuple[dict[str, float],
+                                                                   dict[str, str]]:  # fmt: skip
+    """Split ``params`` into (modelled values, not-modelled name -> reason).
+
+    A name of :data:`SUPPORTED` is applied (a finite number in PX4's range); a name of
+    :data:`UNSUPPORTED` or of PX4's list (:func:`px4_parameter_names`, ``known``) is
+    listed as not modelled. Any other name is a :class:`ParameterError` with a "did you
+    mean" from the modelled names when one is close; in a parameter file (``from_file``,
+    a vehicle's dump) such a name with no close modelled name is listed as not a PX4
+    name instead (newer PX4 releases and a vehicle's own modules add names). Errors name
+    ``source`` and the parameter; values are cut in messages."""
+    known = px4_parameter_names() if known is None else known
     values, ignored, issues = {}, {}, []
     for name, raw in params.items():
-        if name in UNSUPPORTED:
-            ignored[name] = UNSUPPORTED[name]
-            continue
-        group = name.split("_", 1)[0]
-        if other_groups_ignored and name not in SUPPORTED and group not in MODELLED_GROUPS:
-            ignored[name] = (f"parameter groups other than {', '.join(MODELLED_GROUPS)} are not "
-                             "modelled")
-            continue
+        shown = shorten(raw)
         spec = SUPPORTED.get(name)
         if spec is None:
-            issues.append((f"{source}.{name}", f" = {raw!r}: unknown PX4 parameter (the flight "
-                           "software reads " + ", ".join(sorted(SUPPORTED)) + ")"))
+            if name in UNSUPPORTED:
+                ignored[name] = UNSUPPORTED[name]
+                continue
+            if name in known:
+                ignored[name] = _NOT_MODELLED
+                continue
+            close = suggestion(name)
+            if close is None and from_file:
+                ignored[name] = _NOT_PX4
+                continue
+            hint = (f"did you mean {close}?" if close is not None else
+                    f"not a PX4 v{PX4_VERSION} parameter")  # fmt: skip
+            issues.append((f"{source}.{shorten(name).strip(chr(39))}", f" = {shown}: {hint}"))
             continue
         if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-            issues.append((f"{source}.{name}", f" = {raw!r}: must be a finite number"))
+            issues.append((f"{source}.{name}", f" = {shown}: must be a finite number"))
             continue
         value = float(raw)
         low_ok = value > spec.lo if spec.lo_open else value >= spec.lo
         if not (low_ok and value <= spec.hi):
             br = "(" if spec.lo_open else "["
-            issues.append((f"{source}.{name}", f" = {raw!r}: must be in {br}{spec.lo:g}, "
+            issues.append((f"{source}.{name}", f" = {shown}: must be in {br}{spec.lo:g}, "
                            f"{spec.hi:g}] {spec.unit} (PX4's range)"))
             continue
         values[name] = value
     if issues:
-        raise ParameterError("; ".join(p + t for p, t in issues), issues)
+        text = "; ".join(p + t for p, t in issues[:3])
+        if len(issues) > 3:
+            text += f"; and {len(issues) - 3} more"
+        raise ParameterError(text, issues)
     return values, ignored
 
 
-def read_parameter_file(path: str | Path) -> dict[str, float]:
+def read_parameter_file(path: str | Path, what: str = "--px4-params") -> dict[str, float]:
     """The parameters of a QGroundControl parameter file: one parameter a line, tab- (or
     blank-) separated ``vehicle-id component-id name value type``; ``#`` starts a comment.
-    Raises :class:`ParameterError` naming the file and line for a malformed line (names are
-    checked by :func:`check_parameters`)."""
+    The file is read as :func:`~slungload.inputs.read_text` does (a regular UTF-8 file
+    under the size limit); a malformed line is a :class:`ParameterError` naming the file
+    and line (names are checked by :func:`check_parameters`)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"--px4-params {str(path)!r}: cannot read it ({exc})") from None
+    text = read_text(p, what)
     out: dict[str, float] = {}
     for k, line in enumerate(text.splitlines(), 1):
         body = line.split("#", 1)[0].strip()
         if not body:
             continue
         parts = body.split()
-        where = f"{p.name}:{k}"
+        where = f"{what} = {shorten(str(path))}, line {k}"
         if len(parts) != 5:
-            raise ParameterError(f"{where}: {line.strip()!r}: expected 5 fields (vehicle-id, "
-                                 "component-id, name, value, type)")  # fmt: skip
+            raise ParameterError(f"{where}: {shorten(line.strip())}: expected 5 fields "
+                                 "(vehicle-id, component-id, name, value, type)")  # fmt: skip
         name, value = parts[2], parts[3]
         try:
             number = float(value)
         except ValueError:
-            raise ParameterError(f"{where}: {name} = {value!r}: not a number") from None
+            raise ParameterError(f"{where}: {shorten(name)} = {shorten(value)}: not a "
+                                 "number") from None  # fmt: skip
         if name in out:
-            raise ParameterError(f"{where}: {name} given twice")
+            raise ParameterError(f"{where}: {shorten(name)} given twice")
         out[name] = number
     return out
 
@@ -246,31 +279,42 @@ def list_profiles() -> list[str]:
 
 
 def load_profile(name_or_path: str | Path) -> Px4Profile:
-    """A packaged profile by name (:func:`list_profiles`) or a profile TOML file by path."""
+    """A packaged profile by name (:func:`list_profiles`) or a profile TOML file by path
+    (read as :func:`~slungload.inputs.read_text` does). An empty name, a missing or bad
+    file and a badly typed field are :class:`ParameterError` naming the profile."""
     if isinstance(name_or_path, str) and name_or_path in list_profiles():
         text = _profile_dir().joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
         name = name_or_path
     else:
         path = Path(name_or_path)
-        if not path.is_file():
-            raise ParameterError(f"profile {str(name_or_path)!r}: neither a packaged profile "
-                                 f"({', '.join(list_profiles())}) nor a file")  # fmt: skip
-        text, name = path.read_text(encoding="utf-8"), path.stem
+        if str(name_or_path).strip() == "" or not path.exists():
+            raise ParameterError(f"--profile = {shorten(str(name_or_path))}: neither a "
+                                 f"packaged profile ({', '.join(list_profiles())}) nor a "
+                                 "file")  # fmt: skip
+        text, name = read_text(path, "--profile"), path.stem
+    where = f"profile {shorten(name)}"
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"profile {name!r}: not valid TOML ({exc})") from None
+        raise ParameterError(f"{where}: not valid TOML ({exc})") from None
     unknown = sorted(set(data) - {"description", "setpoint_generator", "px4"})
     if unknown:
-        raise ParameterError(f"profile {name!r}: unknown keys {unknown} (description, "
+        raise ParameterError(f"{where}: unknown keys {shorten(unknown)} (description, "
                              "setpoint_generator, [px4])")  # fmt: skip
     gen = data.get("setpoint_generator", "px4")
     if gen not in GENERATORS:
-        raise ParameterError(f"profile {name!r}.setpoint_generator = {gen!r}: must be one of "
+        raise ParameterError(f"{where}.setpoint_generator = {shorten(gen)}: must be one of "
                              f"{', '.join(GENERATORS)}")  # fmt: skip
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ParameterError(f"{where}.description = {shorten(description)}: must be a "
+                             "string")  # fmt: skip
     params = data.get("px4", {})
-    check_parameters(params, f"profile {name!r}.px4")
-    return Px4Profile(name, str(data.get("description", "")), gen, dict(params))
+    if not isinstance(params, dict):
+        raise ParameterError(f"{where}.px4 = {shorten(params)}: must be a table of PX4 "
+                             "parameters (name = number)")  # fmt: skip
+    check_parameters(params, f"{where}.px4")
+    return Px4Profile(name, description, gen, dict(params))
 
 
 def flight_settings(profile: str | Path | Px4Profile | None = None,
@@ -283,15 +327,14 @@ def flight_settings(profile: str | Path | Px4Profile | None = None,
     parameter file's values; names of groups not modelled are listed in ``ignored``).
     Unknown names and values out of range raise
     :class:`ParameterError`; MC_ROLLRATE_MAX and MC_PITCHRATE_MAX must agree."""
-    prof = profile if isinstance(profile, Px4Profile) else load_profile(profile or
-                                                                         DEFAULT_PROFILE)
+    prof = profile if isinstance(profile, Px4Profile) else load_profile(
+        DEFAULT_PROFILE if profile is None else profile)
     merged: dict[str, float] = {}
     ignored: dict[str, str] = {}
     for source, params in ((f"profile {prof.name!r}.px4", prof.params),
                            ("scenario.px4", scenario_px4 or {}),
                            (extra_source, extra or {})):  # fmt: skip
-        values, skipped = check_parameters(params, source,
-                                           other_groups_ignored=source == extra_source)
+        values, skipped = check_parameters(params, source, from_file=source == extra_source)
         merged |= values
         ignored |= skipped
     roll, pitch = merged.get("MC_ROLLRATE_MAX"), merged.get("MC_PITCHRATE_MAX")
