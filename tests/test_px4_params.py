@@ -124,14 +124,14 @@ def test_slungload_profile_reproduces_the_default_run_bit_for_bit():
 
 @pytest.mark.parametrize("args, text", [
     (["--profile", "nope"], "--profile = 'nope'"),
-    (["--px4-params", "BAD"], "MPC_NOPE"),
-    (["--px4-params", "MISSING"], "cannot read"),
+    (["--px4-params", "BAD"], "MPC_XY_PP = 1.0: did you mean MPC_XY_P?"),
+    (["--px4-params", "MISSING"], "cannot be read"),
 ])  # fmt: skip
 def test_cli_bad_px4_inputs_one_line_exit_2_nothing_written(args, text, tmp_path, capsys):
     from slungload.cli import main
 
     bad = tmp_path / "bad.params"
-    bad.write_text("1\t1\tMPC_NOPE\t1.0\t9\n")
+    bad.write_text("1\t1\tMPC_XY_PP\t1.0\t9\n")
     args = [str(bad) if a == "BAD" else str(tmp_path / "none.params") if a == "MISSING" else a
             for a in args]
     out = tmp_path / "out"
