@@ -142,6 +142,10 @@ CASES = [
      "--profile = '': neither a packaged profile (paper-calibrated, px4-default, slungload)"),
     (["run", "/dev/zero"], 2, "neither a packaged case"),
     (["campaign", "/dev/zero"], 2, "neither a file nor a packaged campaign"),
+    # damaged results directories: the damaged file named, never loaded through pickle
+    *[(["animate", f"damaged_{k}", "--out", "a.gif"], 2,
+       f"damaged_{k}': series-pc-off.npz: damaged series file") for k in
+      ("truncated", "random", "pickled")],
     # output paths: checked before any work, never a file slungload did not write
     (["run", "case2", "--duration", "6", "--out", "."], 2, "--out = '.'"),
     (["run", "case2", "--duration", "6", "--out", ".."], 2, "--out = '..'"),
@@ -222,6 +226,21 @@ def tree(tmp_path_factory):
 
     with results_dir(work / "results", "run") as tmp:  # earlier results of ours
         (tmp / "summary.json").write_text("{}")
+    import io
+
+    import numpy as np
+
+    good = io.BytesIO()
+    np.savez_compressed(good, t_s=np.arange(1000.0))
+    damaged = {"truncated": good.getvalue()[: len(good.getvalue()) // 2],
+               "random": np.random.default_rng(0).bytes(4096)}
+    pickled = io.BytesIO()
+    np.savez(pickled, t_s=np.array([{"a": 1}], dtype=object))  # needs pickle to load
+    damaged["pickled"] = pickled.getvalue()
+    for name, data in damaged.items():  # results directories with a damaged series file
+        with results_dir(work / f"damaged_{name}", "run") as tmp:
+            case2.to_toml(tmp / "scenario.toml")
+            (tmp / "series-pc-off.npz").write_bytes(data)
     return root
 
 

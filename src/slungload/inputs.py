@@ -16,13 +16,16 @@ from pathlib import Path
 from slungload.params import ParameterError
 
 __all__ = ["MAX_TEXT_BYTES", "MAX_QUOTED_CHARS", "InputFileError", "check_regular_file",
-           "read_text", "shorten"]  # fmt: skip
+           "load_series", "read_text", "shorten"]  # fmt: skip
 
 MAX_TEXT_BYTES = 1024 * 1024
 """Largest text input accepted, B (1 MiB: a full PX4 parameter dump is about 30 KiB, the
 largest scenario or campaign file a few KiB; 30x headroom, and small enough to read whole)."""
 MAX_QUOTED_CHARS = 80
 """Longest value quoted in an error message before it is cut (``...`` appended)."""
+
+
+_ZIP_MAGIC = b"PK\x03\x04"
 
 
 class InputFileError(ParameterError):
@@ -77,3 +80,31 @@ def read_text(path: str | Path, what: str | None, limit: int = MAX_TEXT_BYTES) -
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputFileError(f"{shown}: not UTF-8 text (byte {exc.start})") from None
+
+
+def load_series(path: str | Path, what: str | None = None) -> dict:
+    """The arrays of a series file (``series-pc-*.npz``) of a results directory, never
+    through pickle. A missing, non-regular, too large (beyond the memory budget),
+    truncated or otherwise damaged file is a ParameterError naming it (``what``: how to
+    name it, default the path)."""
+    import numpy as np
+
+    from slungload.limits import memory_budget_bytes
+
+    shown = what or str(path)
+    p = check_regular_file(path, None, limit=memory_budget_bytes())
+    try:
+        with open(p, "rb") as f:
+            magic = f.read(4)
+        if magic != _ZIP_MAGIC:
+            raise ValueError("not a NumPy .npz archive")
+        with np.load(p, allow_pickle=False) as npz:
+            out = {name: npz[name] for name in npz.files}
+    except Exception as exc:  # zipfile.BadZipFile, EOFError, ValueError, zlib.error, ...
+        raise ParameterError(f"{shown}: damaged series file, cannot be read "
+                             f"({type(exc).__name__}: {str(exc)[:80]})") from None
+    for name, arr in out.items():
+        if arr.dtype.kind not in "biuf":
+            raise ParameterError(f"{shown}: damaged series file ({name} holds "
+                                 f"{arr.dtype} data, not numbers)")  # fmt: skip
+    return out

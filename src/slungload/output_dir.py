@@ -44,9 +44,11 @@ def _version() -> str:
 
 def read_marker(directory: str | Path) -> dict | None:
     """The manifest of a results directory, or None if it is not one of ours."""
+    from slungload.inputs import read_text
+
     try:
-        data = json.loads((Path(directory) / MARKER).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(read_text(Path(directory) / MARKER, None))
+    except (ParameterError, ValueError):
         return None
     return data if isinstance(data, dict) and data.get("tool") == TOOL else None
 

@@ -171,12 +171,10 @@ def load_recordings(directory: str | Path, pc: str | None = None, *,
         raise ParameterError(f"{shown}: scenario.toml cannot be read ({exc})") from None
     out = []
     for key in keys:
-        try:
-            with np.load(path / f"series-pc-{key}.npz") as npz:
-                series = {name: npz[name] for name in npz.files}
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"{shown}: series-pc-{key}.npz cannot be read "
-                                 f"({exc})") from None  # fmt: skip
+        from slungload.inputs import load_series
+
+        series = load_series(path / f"series-pc-{key}.npz",
+                             f"{shown}: series-pc-{key}.npz")  # fmt: skip
         out.append(recording_from_series(key, series, scenario,
                                          what=f"{shown}: series-pc-{key}.npz"))  # fmt: skip
     return out

@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from slungload.inputs import load_series
 from slungload.jsonout import json_text
 from slungload.output_dir import check_dir, results_dir
 from slungload.sim.runner import RunResult, run_scenario
 from slungload.sim.scenario import Scenario
 
-__all__ = ["run_and_save", "write_results"]
+__all__ = ["load_series", "run_and_save", "write_results"]
 
 
 def _versions() -> dict[str, str]:
