@@ -35,6 +35,11 @@ BAD_SCENARIO_FILES = {
     "prior_nan.toml": None,  # ... = nan
     "mass_method.toml": None,  # case1 with mass_method = "magic"
     "typo_px4.toml": None,  # case2 with [px4] MPC_XY_CRUSE = 5.0
+    "change_1e9.toml": None,  # case1 whose payload becomes 1e9 kg at 10 s
+    "prior_1e9.toml": None,  # case1 with payload_mass_prior_kg = 1e9
+    "onboard_1e6.toml": None,  # case1 with the on-board cable_length_m = 1e6
+    "payload_1e6.toml": None,  # case2 with a 1e6 kg payload
+    "wind100.toml": None,  # case2 in a 100 m/s wind
     "typo.params": b"1\t1\tMPC_XY_CRUSE\t5.0\t9\n",
     "oneline.params": b"1\t1\tMPC_XY_P\t" + b"9" * 10_000_000 + b"\t9\n",  # 10 MB, one line
     "long_line.params": b"1\t1\tMPC_XY_P\t0.9\t9 " + b"x" * 5000 + b"\n",
@@ -108,8 +113,22 @@ CASES = [
     (["run", "nosuch.toml"], 2, "neither a packaged case"),
     (["run", "delay.toml"], 2, "Scenario.sensors.delay_s = 1000.0"),
     (["run", "long.toml"], 2, "a run of 1e+14 ticks needs about"),
-    (["run", "short_cable.toml"], 2, "cannot hold this hover"),
-    (["run", "wind.toml"], 2, "cannot hold this hover"),
+    (["run", "short_cable.toml"], 2, "no equilibrium found"),
+    (["run", "wind.toml"], 2, "the point-mass estimate in the 30 m/s wind, its drag included "
+     "asks vehicle 1 for"),
+    (["run", "wind100.toml"], 2, "the point-mass estimate in the 100 m/s wind, its drag "
+     "included asks vehicle 1 for"),
+    # plausibility: what the vehicles can lift and hold, checked before anything is built
+    (["run", "change_1e9.toml"], 2, "payload_changes.0.mass_kg = 1e+09: the vehicles cannot "
+     "lift this payload: holding it in the 2.5 m/s wind asks vehicle"),
+    (["compare", "change_1e9.toml"], 2, "payload_changes.0.mass_kg = 1e+09"),
+    (["run", "prior_1e9.toml"], 2, "estimation.payload_mass_prior_kg = 1e+09: outside "
+     "estimation.mass_bounds_kg = [1, 500]"),
+    (["run", "onboard_1e6.toml"], 2, "estimation.cable_length_m = 1e+06: not a plausible "
+     "on-board cable length"),
+    (["run", "payload_1e6.toml"], 2, "system.payload.mass_kg = 1e+06: the vehicles cannot "
+     "lift this payload"),
+    (["compare", "payload_1e6.toml", "--controllers", "off"], 2, "system.payload.mass_kg"),
     (["run", "prior_neg.toml"], 2, "estimation.payload_mass_prior_kg = -5.0"),
     (["run", "prior_zero.toml"], 2, "estimation.payload_mass_prior_kg = 0.0"),
     (["run", "prior_nan.toml"], 2, "estimation.payload_mass_prior_kg = nan"),
@@ -219,6 +238,14 @@ def tree(tmp_path_factory):
             "payload_mass_prior_kg = 80.0", f"payload_mass_prior_kg = {value}"))
     (work / "mass_method.toml").write_text(case1.replace('mass_method = "pair"',
                                                          'mass_method = "magic"'))
+    c1 = load_scenario("case1")
+    c1.updated({"payload_changes": [{"t_s": 10.0, "mass_kg": 1e9}]}).to_toml(
+        work / "change_1e9.toml")
+    c1.updated({"estimation.payload_mass_prior_kg": 1e9}).to_toml(work / "prior_1e9.toml")
+    c1.updated({"estimation.cable_length_m": 1e6}).to_toml(work / "onboard_1e6.toml")
+    case2.updated({"system.payload.mass_kg": 1e6}).to_toml(work / "payload_1e6.toml")
+    case2.updated({"system.environment.wind_ned_m_s": [100.0, 0.0, 0.0]}).to_toml(
+        work / "wind100.toml")
     (work / "typo_px4.toml").write_text(case2.to_toml() + "\n[px4]\nMPC_XY_CRUSE = 5.0\n")
     for name, text in CAMPAIGNS.items():
         (work / name).write_text(text)

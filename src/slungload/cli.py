@@ -410,6 +410,7 @@ def _with_mpc(scenario, args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     from slungload.analysis.plots import case_figures
     from slungload.output_dir import check_dir
+    from slungload.sim.plausibility import check_plausible, estimate_problem
     from slungload.sim.results import run_and_save
     from slungload.sim.scenario import load_scenario
 
@@ -419,6 +420,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    check_plausible(scenario)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
         pcs = [False]
@@ -444,6 +446,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
+                "mass_estimate_problem": estimate_problem(
+                    r.mass_estimate_kg, scenario.estimation.mass_bounds_kg),
                 "mass_estimate_sd_kg": r.mass_estimate_sd_kg, "mass_method": r.mass_method,
                 **{key: r.summary[key] for key in ("mass_paper_kg", "mass_pair_kg")},
                 **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine",
@@ -473,10 +477,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for c in cols:
         r = table[c]
         done = "completed" if r.indicators.completed else "stop criterion never met"
+        problem = estimate_problem(r.mass_estimate_kg, scenario.estimation.mass_bounds_kg)
         mass = "" if r.mass_estimate_kg is None else (
             f", mass estimate {r.mass_estimate_kg:.2f} kg ({r.mass_method}"
             + ("" if r.mass_estimate_sd_kg is None else f", sd {r.mass_estimate_sd_kg:.2f} kg")
-            + ")")
+            + ")") if problem is None else f", mass estimate NOT PHYSICAL: {problem}"
         print(f"{'with PC' if c == 'on' else 'without PC'}: {done}{mass}")
         stats = _solver_stats(r).get("solver")
         if stats:
@@ -603,6 +608,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
+    from slungload.sim.plausibility import check_plausible
     from slungload.sim.scenario import load_scenario
     from slungload.studies.compare import CONTROLLERS, compare, controller_names
 
@@ -610,6 +616,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         check_dir(args.out, "compare", overwrite=args.overwrite)
     scenarios = [_with_mpc(_with_duration(load_scenario(s), args.duration), args)
                  for s in args.scenarios]  # fmt: skip
+    for sc in scenarios:
+        check_plausible(sc)
     if args.controllers is None:
         filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
         controllers = CONTROLLERS if filtered else ("off",)

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from slungload.model.linear import equilibrium_force
-from slungload.model.multirotor import effectiveness_matrix
+from slungload.model.multirotor import N_ROTORS, effectiveness_matrix
 from slungload.model.plant import (
     PAYLOAD_R,
     PAYLOAD_V,
@@ -36,7 +36,8 @@ from slungload.model.rotation import euler_to_quat, quat_to_dcm
 from slungload.model.rotor import hover_solution
 from slungload.params import ParameterError, PointMassParams
 
-__all__ = ["TrimError", "TrimResult", "trim", "initial_state", "hover_effectiveness"]
+__all__ = ["TrimError", "TrimResult", "trim", "initial_state", "hover_effectiveness",
+           "wind_thrust_demand", "tilt_from_vertical_deg"]
 
 
 class TrimError(RuntimeError):
@@ -70,6 +71,31 @@ def hover_effectiveness(plant: Plant, rho_kg_m3: float) -> np.ndarray:
     """E (4x8) with the hover thrust and torque coefficients of the plant's rotor at rho."""
     sol = hover_solution(200.0, rho_kg_m3, plant.system.propeller, plant.system.rotor)
     return effectiveness_matrix(plant.geometry, sol.thrust / 200.0**2, sol.torque / 200.0**2)
+
+
+def _drag_n(area_m2: float, rho: float, air_ned_m_s) -> np.ndarray:
+    """Quadratic drag of air moving at ``air_ned_m_s`` on ``area_m2`` (m^2), N, NED."""
+    w = np.asarray(air_ned_m_s, float)
+    return 0.5 * rho * area_m2 * float(np.linalg.norm(w)) * w
+
+
+def wind_thrust_demand(system, u_bar_n, wind_ned_m_s, rho_kg_m3: float) -> np.ndarray:
+    """The thrust vectors (2, 3), NED, N, that hold a hover whose still-air forces are
+    ``u_bar_n`` (Eq. 22, 6 or (2, 3)) in the constant wind ``wind_ned_m_s``: each vehicle
+    also balances its own drag (its drag areas) and half of the payload's."""
+    w = np.asarray(wind_ned_m_s, float)
+    veh, pay = system.vehicle, system.payload
+    area_h = veh.drag_area_x_m2 if abs(w[0]) >= abs(w[1]) else veh.drag_area_y_m2
+    vehicle = (_drag_n(area_h, rho_kg_m3, [w[0], w[1], 0.0])
+               + _drag_n(veh.drag_area_z_m2, rho_kg_m3, [0.0, 0.0, w[2]]))  # fmt: skip
+    payload = _drag_n(pay.reference_area_m2 * pay.drag_coefficient, rho_kg_m3, w)
+    return np.asarray(u_bar_n, float).reshape(2, 3) - vehicle - payload / 2.0
+
+
+def tilt_from_vertical_deg(f_ned) -> float:
+    """Angle between the thrust vector ``f_ned`` (NED) and straight up, deg."""
+    f = np.asarray(f_ned, float)
+    return float(np.degrees(np.arccos(np.clip(-f[2] / np.linalg.norm(f), -1.0, 1.0))))
 
 
 def _acceleration_rows() -> np.ndarray:
@@ -165,16 +191,25 @@ def trim(
     z_sol = solver(ca.DM(guess))
     res = np.abs(np.array(fn(z_sol))).max()
     if not np.isfinite(res) or res > 1e-8:
-        f_c = u_bar[0:3]
-        tilt = np.degrees(np.arccos(min(1.0, f_c[2] / np.linalg.norm(f_c))))
+        demand = wind_thrust_demand(sysp, u_bar, wind, 1.2)
+        i = int(np.argmax(np.linalg.norm(demand, axis=1)))
+        f_c = demand[i]
+        tilt = tilt_from_vertical_deg(f_c)
         cable = np.degrees(np.arcsin(min(1.0, span / 2 / p[1])))
+        in_wind = "in still air" if not np.any(wind) else (
+            f"in the {np.linalg.norm(wind):.3g} m/s wind, its drag included")
+        capacity = N_ROTORS * hover_solution(sysp.rotor.max_speed_rad_s, 1.2, sysp.propeller,
+                                             sysp.rotor).thrust  # fmt: skip
+        verdict = ("more than" if np.linalg.norm(f_c) > capacity else "less than")  # fmt: skip
         raise TrimError(
             f"no equilibrium found for r1 = {r1.tolist()} m, r2 = {r2.tolist()} m, wind = "
             f"{wind.tolist()} m/s, cable L = {p[1]:g} m (largest residual acceleration "
-            f"{res:.3g}): the vehicles' rotors cannot hold this hover (the still-air "
-            f"point-mass estimate asks each for {np.linalg.norm(f_c):.0f} N at {tilt:.1f} deg "
-            f"tilt, the cables {cable:.1f} deg from vertical); use a longer cable, a "
-            "narrower formation or less wind"
+            f"{res:.3g}): the point-mass estimate {in_wind} asks vehicle {i + 1} for "
+            f"{np.linalg.norm(f_c):.0f} N at {tilt:.1f} deg from vertical ({verdict} the "
+            f"{capacity:.0f} N its rotors give in hover at full speed), the cables "
+            f"{cable:.1f} deg from vertical, and the full model (rotor inflow, cable "
+            "stretch, drag) has no equilibrium there; use a longer cable, a narrower "
+            "formation or less wind"
         )
     state = ca.Function("trim_state", [z], [x, u, ca.horzcat(*eta).T])
     x_num, u_num, eta_num = (np.array(v) for v in state(z_sol))

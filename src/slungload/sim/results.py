@@ -18,6 +18,7 @@ import numpy as np
 from slungload.inputs import load_series
 from slungload.jsonout import json_text
 from slungload.output_dir import check_dir, results_dir
+from slungload.sim.plausibility import estimate_problem
 from slungload.sim.runner import RunResult, run_scenario
 from slungload.sim.scenario import Scenario
 
@@ -47,7 +48,10 @@ def write_results(runs: list[RunResult], out: str | Path, figures=None, *,
         for r in runs:
             key = "on" if r.payload_control else "off"
             np.savez_compressed(tmp / f"series-pc-{key}.npz", **r.series)
-            summary["runs"][key] = {**r.summary, "mass_estimate_kg": r.mass_estimate_kg}
+            summary["runs"][key] = {**r.summary, "mass_estimate_kg": r.mass_estimate_kg,
+                                    "mass_estimate_problem": estimate_problem(
+                                        r.mass_estimate_kg,
+                                        scenario.estimation.mass_bounds_kg)}
         (tmp / "summary.json").write_text(json_text(summary, indent=2))
         if figures is not None:
             figures(runs, tmp)

@@ -327,6 +327,10 @@ def run_scenario(
     over the profile (``trajectory``: PX4's generator with these settings; ``smoother``:
     the smoother).
     """
+    from slungload.model.simulator import SimulationDiverged
+    from slungload.sim.plausibility import check_plausible, envelope, series_envelope_violation
+
+    check_plausible(scenario)  # what the vehicles can lift and hold, before any build
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
     pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)
@@ -371,6 +375,9 @@ def run_scenario(
     for name, sl in LOG_LAYOUT.slices.items():
         col = log[:, sl]
         series[name] = np.ascontiguousarray(col[:, 0] if sl.stop - sl.start == 1 else col)
+    why = series_envelope_violation(envelope(scenario), series)
+    if why is not None:
+        raise SimulationDiverged(why)
     result = finish_run(scenario, ctx.pc, ctx.seed, ctx.m_ff, series, ctx.has_estimator)
     result.summary |= {"estimator": est_plugin.name, "payload_controller": pc_plugin.name,
                        "engine": engine, "pc_law": pc_law, "profile": settings.profile,

@@ -32,11 +32,13 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
 
 def campaign_command(args: argparse.Namespace) -> int:
     """The ``slungload campaign`` command: run, then print the result (or its JSON)."""
+    from slungload.sim.plausibility import check_plausible
     from slungload.studies.campaign.run import run_campaign
     from slungload.studies.campaign.spec import load_campaign
     from slungload.studies.campaign.store import read_runs
 
     spec = load_campaign(args.file)
+    check_plausible(spec.base)  # the base scenario; each grid point at its run's start
     out = Path(args.out) if args.out is not None else Path("campaigns") / spec.name
     try:
         result = run_campaign(spec, scheduler=args.scheduler, workers=args.workers, out=out,
