@@ -434,3 +434,39 @@ def test_misspelt_names_are_caught_with_a_suggestion():
     with pytest.raises(ParameterError, match="not a PX4 v1.16 parameter"):
         check_parameters({"FOO_BAR": 1.0}, "scenario.px4")
     assert check_parameters({"BAT_LOW_THR": 0.1}, "scenario.px4")[0] == {}
+
+
+def _interrupted_run(cwd: Path, delay_s: float) -> tuple[int, list[str]]:
+    proc = subprocess.Popen([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
+                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    time.sleep(delay_s)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    return proc.returncode, err.strip().splitlines()
+
+
+@pytest.mark.slow
+def test_interrupts_at_random_moments_end_cleanly(tmp_path):
+    """50 Ctrl-Cs of `run case2 --out D` at moments drawn over a whole run (start-up,
+    imports, build, the compiled loop, writing, shutdown): every one exits 130 with one
+    line and leaves the directory as it was (no D, no temporary beside it). The first
+    0.15 s are left out: the interpreter's own start, before any slungload code runs,
+    is Python's (its KeyboardInterrupt traceback), out of any program's reach."""
+    import random
+
+    t0 = time.monotonic()
+    whole = subprocess.run([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    span = time.monotonic() - t0
+    assert whole.returncode == 0, whole.stderr
+    import shutil
+
+    shutil.rmtree(tmp_path / "D")
+    rng = random.Random(24)
+    for k in range(50):
+        delay = rng.uniform(0.15, 0.98 * span)
+        code, lines = _interrupted_run(tmp_path, delay)
+        assert code == 130 and lines == ["slungload: interrupted"], (k, delay, code, lines)
+        assert list(tmp_path.iterdir()) == [], (k, delay)

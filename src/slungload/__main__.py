@@ -1,7 +1,5 @@
 """``python -m slungload``: the command line."""
 
-import sys
+from slungload.console import main
 
-from slungload.cli import main
-
-sys.exit(main())
+main()

@@ -796,9 +796,30 @@ def _failure(exc: Exception) -> tuple[str, int]:
     return f"error: {type(exc).__name__}: {exc}", 1  # a failed run: a line, not a traceback
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, _guard=None, _exiting: bool = False) -> int:
     """Run the command line: exit 0 on success, 1 for a run that failed, 2 for bad input,
-    130 when interrupted; every failure is one line on stderr, never a traceback."""
+    130 when interrupted; every failure is one line on stderr, never a traceback
+    (``SLUNGLOAD_DEBUG=1``: a failure re-raises, with its traceback). Ctrl-C at any
+    moment is one line and 130, with whatever the command committed rolled back
+    (:mod:`slungload.interrupts`)."""
+    from slungload.interrupts import finish, install
+
+    guard = _guard or install()
+    try:
+        code = _run_command(argv)
+    except KeyboardInterrupt as exc:
+        guard.disarm()
+        _report(f"interrupted{f': {exc}' if str(exc) else ''}")
+        code = 130
+    return finish(guard, code, _report, exiting=_exiting)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the command; failures become their one line and status."""
+    import os
+
+    from slungload.interrupts import current
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -809,17 +830,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
                 "calibrate": _cmd_calibrate,
                 "animate": _cmd_animate}
+    debug = os.environ.get("SLUNGLOAD_DEBUG", "") == "1"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
             code = commands[args.command](args)
-        except KeyboardInterrupt as exc:
-            _report(f"interrupted{f': {exc}' if str(exc) else ''}")
-            return 130
+        except KeyboardInterrupt:
+            raise
         except BrokenPipeError:  # output piped into e.g. `head`
             sys.stderr.close()
             return 0
         except Exception as exc:
+            guard = current()
+            if guard is not None and guard.count:  # an interrupt turned into an error
+                raise KeyboardInterrupt from None
+            if debug:
+                raise
             message, code = _failure(exc)
             _report(message)
             return code
@@ -827,5 +853,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _report(f"warning: {w.message}")
     return code
 
+
 if __name__ == "__main__":
-    sys.exit(main())
+    from slungload.interrupts import exit_now, install
+
+    exit_now(main(_guard=install(), _exiting=True))

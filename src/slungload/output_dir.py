@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
 
+from slungload import interrupts
 from slungload.params import ParameterError
 
 __all__ = ["MARKER", "OutputPathError", "check_dir", "check_file", "is_marked",
@@ -155,10 +156,15 @@ def results_dir(path: str | Path, kind: str, *, overwrite: bool = False,
         yield tmp
         mark(tmp, kind)
         check_dir(out, kind, overwrite=overwrite, what=what)  # unchanged meanwhile
+        guard = interrupts.current()
+        if guard is not None and guard.count:  # an interrupt a library swallowed
+            raise KeyboardInterrupt
         if out.exists():
             old = out.with_name(f".{out.name}.{uuid.uuid4().hex}.old")
             os.replace(out, old)
         os.replace(tmp, out)
+        if interrupts.committed(out, old):  # the command's end removes or restores it
+            old = None
     except BaseException:
         if old is not None and not out.exists():
             os.replace(old, out)
