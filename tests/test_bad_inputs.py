@@ -174,6 +174,16 @@ CASES = [
     (["run", "case2", "--duration", "6", "--out", "sentinel.txt/x"], 2, "not a directory"),
     (["run", "case2", "--duration", "6", "--out", ""], 2, "--out = ''"),
     (["run", "case2", "--duration", "6", "--out", "results"], 2, "pass --overwrite"),
+    (["run", "case2", "--duration", "6", "--out", "/proc/slungload-out"], 2,
+     "--out = '/proc/slungload-out': cannot create a directory in '/proc'"),
+    (["run", "case2", "--duration", "6", "--out", "/proc/self/x/y"], 2,
+     "--out = '/proc/self/x/y': '/proc/self' is not writable"),
+    (["run", "case2", "--duration", "6", "--out", "link", "--overwrite"], 2,
+     "--out = 'link': is a symbolic link (to 'results'); name the directory itself"),
+    (["run", "case2", "--duration", "6", "--out", "newlink"], 2,
+     "--out = 'newlink': is a symbolic link"),
+    (["tune-fgdf", "case2", "--plot", "plotlink.png", "--overwrite"], 2,
+     "--plot = 'plotlink.png': is a symbolic link"),
     (["compare", "case2", "--out", "proj"], 2, "did not write"),
     (["compare", "case2", "--out", "."], 2, "--out = '.'"),
     (["reproduce", "--out", "proj"], 2, "did not write"),
@@ -253,6 +263,9 @@ def tree(tmp_path_factory):
 
     with results_dir(work / "results", "run") as tmp:  # earlier results of ours
         (tmp / "summary.json").write_text("{}")
+    (work / "link").symlink_to("results")  # a link to them
+    (work / "newlink").symlink_to("nothing-yet")  # a dangling link
+    (work / "plotlink.png").symlink_to("sentinel.txt")
     import io
 
     import numpy as np

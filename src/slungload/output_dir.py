@@ -73,12 +73,34 @@ def _nearest_existing(path: Path) -> Path:
 
 
 def _writable_place(path: Path, what: str) -> None:
-    """Raise unless the directory that will hold ``path`` can be created and written."""
+    """Raise unless the directory that will hold ``path`` can be created and written:
+    checked by trying (a probe directory created and removed in the nearest existing
+    ancestor, where the results' temporary directory or its parents will be made), since
+    permissions alone do not tell (a virtual file system such as /proc, a read-only
+    mount, a full disk)."""
     base = _nearest_existing(path.parent)
     if not base.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: {str(base)!r} is not a directory")
     if not os.access(base, os.W_OK | os.X_OK):
         raise OutputPathError(f"{what} = {str(path)!r}: {str(base)!r} is not writable")
+    try:
+        probe = tempfile.mkdtemp(prefix=".slungload-probe.", dir=base)
+    except OSError as exc:
+        raise OutputPathError(f"{what} = {str(path)!r}: cannot create a directory in "
+                              f"{str(base)!r} ({exc.strerror or exc})") from None
+    try:
+        os.rmdir(probe)
+    except OSError as exc:  # pragma: no cover - a file system that keeps what it makes
+        raise OutputPathError(f"{what} = {str(path)!r}: cannot remove a directory in "
+                              f"{str(base)!r} ({exc.strerror or exc})") from None
+
+
+def _refuse_link(path: Path, shown: str, what: str) -> None:
+    """Refuse a target that is a symbolic link: results are renamed into place, which
+    would replace the link itself, not write where it points."""
+    if path.is_symlink():
+        raise OutputPathError(f"{what} = {shown!r}: is a symbolic link (to "
+                              f"{os.readlink(path)!r}); name the directory itself")
 
 
 def check_dir(path: str | Path, kind: str, *, overwrite: bool = False, resume: bool = False,
@@ -90,6 +112,7 @@ def check_dir(path: str | Path, kind: str, *, overwrite: bool = False, resume: b
     if str(path).strip() == "":
         raise OutputPathError(f"{what} = {str(path)!r}: must name a directory")
     out = Path(os.path.abspath(Path(path).expanduser()))
+    _refuse_link(out, str(path), what)
     if out.exists() and not out.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: exists and is not a directory")
     cwd = Path.cwd().resolve()
@@ -206,6 +229,7 @@ def check_file(path: str | Path, *, suffixes: tuple[str, ...] = PLOT_SUFFIXES,
     if str(path).strip() == "":
         raise OutputPathError(f"{what} = {str(path)!r}: must name a file")
     out = Path(os.path.abspath(Path(path).expanduser()))
+    _refuse_link(out, str(path), what)
     if out.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: is a directory; name a file")
     if out.suffix.lower() not in suffixes:
