@@ -449,15 +449,18 @@ def test_misspelt_names_are_caught_with_a_suggestion():
     assert check_parameters({"BAT_LOW_THR": 0.1}, "scenario.px4")[0] == {}
 
 
-def _interrupted_run(cwd: Path, delay_s: float) -> tuple[int, list[str]]:
+def _interrupted_run(cwd: Path, delay_s: float) -> tuple[int, list[str]] | None:
+    """Exit status and stderr lines of `run case2 --out D` sent SIGINT after ``delay_s``;
+    None when the run ended before (no interrupt delivered)."""
     proc = subprocess.Popen([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
                             cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
     time.sleep(delay_s)
-    if proc.poll() is None:
+    sent = proc.poll() is None
+    if sent:
         proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=300)
-    return proc.returncode, err.strip().splitlines()
+    return (proc.returncode, err.strip().splitlines()) if sent else None
 
 
 @pytest.mark.slow
@@ -478,8 +481,14 @@ def test_interrupts_at_random_moments_end_cleanly(tmp_path):
 
     shutil.rmtree(tmp_path / "D")
     rng = random.Random(24)
-    for k in range(50):
-        delay = rng.uniform(0.15, 0.98 * span)
-        code, lines = _interrupted_run(tmp_path, delay)
-        assert code == 130 and lines == ["slungload: interrupted"], (k, delay, code, lines)
-        assert list(tmp_path.iterdir()) == [], (k, delay)
+    delivered = 0
+    while delivered < 50:
+        delay = rng.uniform(0.15, span)
+        got = _interrupted_run(tmp_path, delay)
+        if got is None:  # this run was faster than the first: it ended, remove it
+            shutil.rmtree(tmp_path / "D")
+            continue
+        delivered += 1
+        code, lines = got
+        assert code == 130 and lines == ["slungload: interrupted"], (delay, code, lines)
+        assert list(tmp_path.iterdir()) == [], delay
