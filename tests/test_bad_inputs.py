@@ -40,6 +40,7 @@ BAD_SCENARIO_FILES = {
     "onboard_1e6.toml": None,  # case1 with the on-board cable_length_m = 1e6
     "payload_1e6.toml": None,  # case2 with a 1e6 kg payload
     "wind100.toml": None,  # case2 in a 100 m/s wind
+    "noprior.toml": None,  # case1 without a prior: no swing model, so no payload control
     "typo.params": b"1\t1\tMPC_XY_CRUSE\t5.0\t9\n",
     "oneline.params": b"1\t1\tMPC_XY_P\t" + b"9" * 10_000_000 + b"\t9\n",  # 10 MB, one line
     "long_line.params": b"1\t1\tMPC_XY_P\t0.9\t9 " + b"x" * 5000 + b"\n",
@@ -92,7 +93,11 @@ CASES = [
     (["compare", "case2", "--duration", "nan"], 2, "--duration = nan"),
     (["compare", "case2", "--duration", "0.001"], 2, "Scenario.duration_s = 0.001"),
     (["compare", "case2", "--seeds", "0"], 2, "--seeds = 0"),
-    (["compare", "case1", "--controllers", "pd"], 2, "only 'off' can run"),
+    (["compare", "noprior.toml", "--controllers", "pd"], 2,
+     "scenario 'case1': payload control needs the filter's payload mass"),
+    (["compare", "noprior.toml", "--controllers", "shaper"], 2, "so only 'off' can run"),
+    (["run", "noprior.toml", "--pc", "on"], 2, "payload control needs the filter's payload "
+     "mass"),
     (["compare", "case2", "--controllers", ""], 2, "--controllers = ''"),
     (["compare", "case2", "--controllers", "off,off"], 2, "twice"),
     (["compare", "case2", "--controllers", "pid"], 2, "'pid' is not one of"),
@@ -252,6 +257,7 @@ def tree(tmp_path_factory):
     c1.updated({"payload_changes": [{"t_s": 10.0, "mass_kg": 1e9}]}).to_toml(
         work / "change_1e9.toml")
     c1.updated({"estimation.payload_mass_prior_kg": 1e9}).to_toml(work / "prior_1e9.toml")
+    c1.updated({"estimation.payload_mass_prior_kg": None}).to_toml(work / "noprior.toml")
     c1.updated({"estimation.cable_length_m": 1e6}).to_toml(work / "onboard_1e6.toml")
     case2.updated({"system.payload.mass_kg": 1e6}).to_toml(work / "payload_1e6.toml")
     case2.updated({"system.environment.wind_ned_m_s": [100.0, 0.0, 0.0]}).to_toml(

@@ -608,6 +608,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
+    from slungload.sim.context import check_run_options
     from slungload.sim.plausibility import check_plausible
     from slungload.sim.scenario import load_scenario
     from slungload.studies.compare import CONTROLLERS, compare, controller_names
@@ -618,9 +619,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                  for s in args.scenarios]  # fmt: skip
     for sc in scenarios:
         check_plausible(sc)
+    def pc_problem(sc) -> str | None:  # the one rule run and campaign apply too
+        try:
+            check_run_options(sc, True, "paper", None)
+        except ParameterError as exc:
+            return str(exc)
+        return None
+
     if args.controllers is None:
-        filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
-        controllers = CONTROLLERS if filtered else ("off",)
+        controllers = (CONTROLLERS if all(pc_problem(s) is None for s in scenarios)
+                       else ("off",))  # fmt: skip
     else:
         controllers = tuple(c.strip() for c in args.controllers.split(","))
         for c in controllers:
@@ -631,10 +639,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             raise ParameterError(f"--controllers = {args.controllers!r}: lists a controller "
                                  "twice")  # fmt: skip
         for sc in scenarios:
-            if sc.estimation.payload_mass_kg is None and set(controllers) - {"off"}:
+            problem = pc_problem(sc) if set(controllers) - {"off"} else None
+            if problem is not None:
                 raise ParameterError(f"--controllers = {args.controllers!r}: scenario "
-                                     f"{sc.name!r} has no filter model (estimation."
-                                     "payload_mass_kg is not set), so only 'off' can run")
+                                     f"{sc.name!r}: {problem}, so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
                      mpc_mode=args.mpc_mode)  # fmt: skip
