@@ -413,6 +413,13 @@ def test_readme_states_every_limit():
         assert f"`{option}" in section, option
     for status in ("**0**", "**1**", "**2**", "**130**", "--overwrite"):
         assert status in section
+    from slungload.inputs import MAX_TEXT_BYTES
+
+    assert MAX_TEXT_BYTES == 1024 * 1024 and "**1 MiB**" in section  # the stated limit
+    for rule in ("rotor.max_speed_rad_s", "mass_bounds_kg", "flight envelope",
+                 "mass_estimate_problem", "probe directory", "symbolic link",
+                 "SLUNGLOAD_DEBUG"):  # fmt: skip
+        assert rule in section, rule
 
 
 def test_a_real_px4_dump_loads():
