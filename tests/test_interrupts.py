@@ -1,0 +1,69 @@
+"""slungload.interrupts: the SIGINT guard, rollback of committed results, the debug switch."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from slungload import interrupts
+from slungload.output_dir import results_dir
+
+
+@pytest.fixture
+def guard():
+    previous = signal.getsignal(signal.SIGINT)
+    g = interrupts.install()
+    yield g
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_a_commit_is_rolled_back_when_an_interrupt_came_after_it(guard, tmp_path):
+    with results_dir(tmp_path / "old", "run") as tmp:
+        (tmp / "a.txt").write_text("earlier results")
+    guard.settle(False)  # that command ended normally
+    with results_dir(tmp_path / "old", "run", overwrite=True) as tmp:
+        (tmp / "a.txt").write_text("new results")
+    assert (tmp_path / "old" / "a.txt").read_text() == "new results"
+    guard.count = 1  # a Ctrl-C after the rename (or one a library swallowed)
+    said = []
+    assert interrupts.finish(guard, 0, said.append) == 130 and said == ["interrupted"]
+    assert (tmp_path / "old" / "a.txt").read_text() == "earlier results"  # restored
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]  # nothing beside it
+
+
+def test_a_normal_end_confirms_and_removes_the_replaced_directory(guard, tmp_path):
+    for text in ("first", "second"):
+        with results_dir(tmp_path / "d", "run", overwrite=True) as tmp:
+            (tmp / "a.txt").write_text(text)
+    assert interrupts.finish(guard, 0, print) == 0
+    assert (tmp_path / "d" / "a.txt").read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+    assert signal.getsignal(signal.SIGINT) is not guard  # the previous handler is back
+
+
+def test_a_swallowed_interrupt_stops_the_commit(guard, tmp_path):
+    guard.count = 1
+    with pytest.raises(KeyboardInterrupt), results_dir(tmp_path / "d", "run") as tmp:
+        (tmp / "a.txt").write_text("x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_guard_raises_once_then_counts(guard):
+    with pytest.raises(KeyboardInterrupt):
+        guard(signal.SIGINT, None)
+    guard(signal.SIGINT, None)  # a second Ctrl-C while cleaning up: counted only
+    assert guard.count == 2
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    args = [sys.executable, "-m", "slungload", "run", "nosuch.toml"]
+    plain = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True)
+    assert plain.returncode == 2 and len(plain.stderr.strip().splitlines()) == 1
+    debug = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True,
+                           env=dict(os.environ, SLUNGLOAD_DEBUG="1"))  # fmt: skip
+    assert debug.returncode == 1
+    assert "Traceback" in debug.stderr and "ParameterError" in debug.stderr
