@@ -159,8 +159,10 @@ def envelope(scenario) -> Envelope:
     the ceiling reaches plus the wind, the fastest a body of this scenario can honestly
     move (far above any speed its flight software commands)."""
     points = [float(scenario.initial.r1_ned_m[2]), float(scenario.initial.r2_ned_m[2])]
-    points += [float(seg.r_ned_m[2]) for seg in getattr(scenario.reference, "segments", ())
-               if hasattr(seg, "r_ned_m")]  # fmt: skip
+    ends = [seg.t_start_s for seg in scenario.reference.segments] + [scenario.duration_s]
+    times = np.concatenate([np.linspace(0.0, scenario.duration_s, 201), ends,
+                            np.nextafter(ends, -np.inf)])  # fmt: skip
+    points += [float(scenario.reference.position(t)[2]) for t in times if t >= 0.0]
     highest = -min(points)
     height = max(highest, scenario.system.cable.length_m)
     ceiling = -(highest + height)
