@@ -495,6 +495,7 @@ def _with_mpc(scenario, args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     from slungload.analysis.plots import case_figures
     from slungload.output_dir import check_dir
+    from slungload.sim.plausibility import check_plausible, estimate_problem
     from slungload.sim.results import run_and_save
     from slungload.sim.scenario import load_scenario
 
@@ -504,6 +505,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    check_plausible(scenario)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
         pcs = [False]
@@ -525,6 +527,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": runs[-1].summary["pc_law"], "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
+                "mass_estimate_problem": estimate_problem(
+                    r.mass_estimate_kg, scenario.estimation.mass_bounds_kg),
                 "mass_estimate_sd_kg": r.mass_estimate_sd_kg, "mass_method": r.mass_method,
                 **{key: r.summary[key] for key in ("mass_paper_kg", "mass_pair_kg")},
                 **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine",
@@ -554,10 +558,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for c in cols:
         r = table[c]
         done = "completed" if r.indicators.completed else "stop criterion never met"
+        problem = estimate_problem(r.mass_estimate_kg, scenario.estimation.mass_bounds_kg)
         mass = "" if r.mass_estimate_kg is None else (
             f", mass estimate {r.mass_estimate_kg:.2f} kg ({r.mass_method}"
             + ("" if r.mass_estimate_sd_kg is None else f", sd {r.mass_estimate_sd_kg:.2f} kg")
-            + ")")
+            + ")") if problem is None else f", mass estimate NOT PHYSICAL: {problem}"
         print(f"{'with PC' if c == 'on' else 'without PC'}: {done}{mass}")
         stats = _solver_stats(r).get("solver")
         if stats:
@@ -684,6 +689,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
+    from slungload.sim.context import check_run_options
+    from slungload.sim.plausibility import check_plausible
     from slungload.sim.scenario import load_scenario
     from slungload.studies.compare import CONTROLLERS, compare, controller_names
 
@@ -691,9 +698,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         check_dir(args.out, "compare", overwrite=args.overwrite)
     scenarios = [_with_mpc(_with_duration(load_scenario(s), args.duration), args)
                  for s in args.scenarios]  # fmt: skip
+    for sc in scenarios:
+        check_plausible(sc)
+    def pc_problem(sc) -> str | None:  # the one rule run and campaign apply too
+        try:
+            check_run_options(sc, True, "paper", None)
+        except ParameterError as exc:
+            return str(exc)
+        return None
+
     if args.controllers is None:
-        filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
-        controllers = CONTROLLERS if filtered else ("off",)
+        controllers = (CONTROLLERS if all(pc_problem(s) is None for s in scenarios)
+                       else ("off",))  # fmt: skip
     else:
         controllers = tuple(c.strip() for c in args.controllers.split(","))
         for c in controllers:
@@ -704,10 +720,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             raise ParameterError(f"--controllers = {args.controllers!r}: lists a controller "
                                  "twice")  # fmt: skip
         for sc in scenarios:
-            if sc.estimation.payload_mass_kg is None and set(controllers) - {"off"}:
+            problem = pc_problem(sc) if set(controllers) - {"off"} else None
+            if problem is not None:
                 raise ParameterError(f"--controllers = {args.controllers!r}: scenario "
-                                     f"{sc.name!r} has no filter model (estimation."
-                                     "payload_mass_kg is not set), so only 'off' can run")
+                                     f"{sc.name!r}: {problem}, so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator)
     if args.json:
@@ -874,9 +890,30 @@ def _failure(exc: Exception) -> tuple[str, int]:
     return f"error: {type(exc).__name__}: {exc}", 1  # a failed run: a line, not a traceback
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, _guard=None, _exiting: bool = False) -> int:
     """Run the command line: exit 0 on success, 1 for a run that failed, 2 for bad input,
-    130 when interrupted; every failure is one line on stderr, never a traceback."""
+    130 when interrupted; every failure is one line on stderr, never a traceback
+    (``SLUNGLOAD_DEBUG=1``: a failure re-raises, with its traceback). Ctrl-C at any
+    moment is one line and 130, with whatever the command committed rolled back
+    (:mod:`slungload.interrupts`)."""
+    from slungload.interrupts import finish, install
+
+    guard = _guard or install()
+    try:
+        code = _run_command(argv)
+    except KeyboardInterrupt as exc:
+        guard.disarm()
+        _report(f"interrupted{f': {exc}' if str(exc) else ''}")
+        code = 130
+    return finish(guard, code, _report, exiting=_exiting)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the command; failures become their one line and status."""
+    import os
+
+    from slungload.interrupts import current
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -887,17 +924,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
                 "calibrate": _cmd_calibrate,
                 "animate": _cmd_animate}
+    debug = os.environ.get("SLUNGLOAD_DEBUG", "") == "1"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
             code = commands[args.command](args)
-        except KeyboardInterrupt as exc:
-            _report(f"interrupted{f': {exc}' if str(exc) else ''}")
-            return 130
+        except KeyboardInterrupt:
+            raise
         except BrokenPipeError:  # output piped into e.g. `head`
             sys.stderr.close()
             return 0
         except Exception as exc:
+            guard = current()
+            if guard is not None and guard.count:  # an interrupt turned into an error
+                raise KeyboardInterrupt from None
+            if debug:
+                raise
             message, code = _failure(exc)
             _report(message)
             return code
@@ -905,5 +947,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _report(f"warning: {w.message}")
     return code
 
+
 if __name__ == "__main__":
-    sys.exit(main())
+    from slungload.interrupts import exit_now, install
+
+    exit_now(main(_guard=install(), _exiting=True))

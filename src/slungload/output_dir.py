@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
 
+from slungload import interrupts
 from slungload.params import ParameterError
 
 __all__ = ["MARKER", "OutputPathError", "check_dir", "check_file", "is_marked",
@@ -44,9 +45,11 @@ def _version() -> str:
 
 def read_marker(directory: str | Path) -> dict | None:
     """The manifest of a results directory, or None if it is not one of ours."""
+    from slungload.inputs import read_text
+
     try:
-        data = json.loads((Path(directory) / MARKER).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(read_text(Path(directory) / MARKER, None))
+    except (ParameterError, ValueError):
         return None
     return data if isinstance(data, dict) and data.get("tool") == TOOL else None
 
@@ -70,12 +73,34 @@ def _nearest_existing(path: Path) -> Path:
 
 
 def _writable_place(path: Path, what: str) -> None:
-    """Raise unless the directory that will hold ``path`` can be created and written."""
+    """Raise unless the directory that will hold ``path`` can be created and written:
+    checked by trying (a probe directory created and removed in the nearest existing
+    ancestor, where the results' temporary directory or its parents will be made), since
+    permissions alone do not tell (a virtual file system such as /proc, a read-only
+    mount, a full disk)."""
     base = _nearest_existing(path.parent)
     if not base.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: {str(base)!r} is not a directory")
     if not os.access(base, os.W_OK | os.X_OK):
         raise OutputPathError(f"{what} = {str(path)!r}: {str(base)!r} is not writable")
+    try:
+        probe = tempfile.mkdtemp(prefix=".slungload-probe.", dir=base)
+    except OSError as exc:
+        raise OutputPathError(f"{what} = {str(path)!r}: cannot create a directory in "
+                              f"{str(base)!r} ({exc.strerror or exc})") from None
+    try:
+        os.rmdir(probe)
+    except OSError as exc:  # pragma: no cover - a file system that keeps what it makes
+        raise OutputPathError(f"{what} = {str(path)!r}: cannot remove a directory in "
+                              f"{str(base)!r} ({exc.strerror or exc})") from None
+
+
+def _refuse_link(path: Path, shown: str, what: str) -> None:
+    """Refuse a target that is a symbolic link: results are renamed into place, which
+    would replace the link itself, not write where it points."""
+    if path.is_symlink():
+        raise OutputPathError(f"{what} = {shown!r}: is a symbolic link (to "
+                              f"{os.readlink(path)!r}); name the directory itself")
 
 
 def check_dir(path: str | Path, kind: str, *, overwrite: bool = False, resume: bool = False,
@@ -87,6 +112,7 @@ def check_dir(path: str | Path, kind: str, *, overwrite: bool = False, resume: b
     if str(path).strip() == "":
         raise OutputPathError(f"{what} = {str(path)!r}: must name a directory")
     out = Path(os.path.abspath(Path(path).expanduser()))
+    _refuse_link(out, str(path), what)
     if out.exists() and not out.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: exists and is not a directory")
     cwd = Path.cwd().resolve()
@@ -153,10 +179,15 @@ def results_dir(path: str | Path, kind: str, *, overwrite: bool = False,
         yield tmp
         mark(tmp, kind)
         check_dir(out, kind, overwrite=overwrite, what=what)  # unchanged meanwhile
+        guard = interrupts.current()
+        if guard is not None and guard.count:  # an interrupt a library swallowed
+            raise KeyboardInterrupt
         if out.exists():
             old = out.with_name(f".{out.name}.{uuid.uuid4().hex}.old")
             os.replace(out, old)
         os.replace(tmp, out)
+        if interrupts.committed(out, old):  # the command's end removes or restores it
+            old = None
     except BaseException:
         if old is not None and not out.exists():
             os.replace(old, out)
@@ -198,6 +229,7 @@ def check_file(path: str | Path, *, suffixes: tuple[str, ...] = PLOT_SUFFIXES,
     if str(path).strip() == "":
         raise OutputPathError(f"{what} = {str(path)!r}: must name a file")
     out = Path(os.path.abspath(Path(path).expanduser()))
+    _refuse_link(out, str(path), what)
     if out.is_dir():
         raise OutputPathError(f"{what} = {str(path)!r}: is a directory; name a file")
     if out.suffix.lower() not in suffixes:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from slungload.inputs import load_series
 from slungload.output_dir import check_dir
 from slungload.sim.run_files import write_results
 from slungload.sim.runner import RunResult, check_run_start, run_scenario
 from slungload.sim.scenario import Scenario
 
-__all__ = ["run_and_save", "write_results"]
+__all__ = ["load_series", "run_and_save", "write_results"]
 
 
 def run_and_save(scenario: Scenario, payload_control: list[bool], *, seed=None,
