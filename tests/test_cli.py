@@ -204,3 +204,12 @@ def test_one_parser_function_per_command():
     commands = next(a for a in build_parser()._actions if a.dest == "command").choices
     assert len(COMMAND_PARSERS) == len(commands)
     assert "compare" in commands and "reproduce" in commands
+
+
+def test_linearize_lists_the_zero_poles_once_and_says_marginally_stable(capsys):
+    code, out, _ = run(capsys, "linearize")
+    assert code == 0
+    assert "damping -0" not in out and "wn 0 rad/s" not in out
+    assert "s = 0 (x6)" in out  # three free translations of the formation, position + speed
+    assert "+-1.0898j" in out and "period 5.766 s" in out  # the swing, 2 pi / 1.0898
+    assert "marginally stable" in out

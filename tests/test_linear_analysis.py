@@ -88,3 +88,40 @@ def test_rank_detects_an_unobservable_state():
     assert observability_rank(lin.A_zeta, np.array([[0.0, 1.0]])) == 2
     # ... but not without the pendulum's stiffness
     assert observability_rank(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0, 1.0]])) == 1
+
+
+def test_format_modes_explains_zero_marginal_damped_and_unstable_poles():
+    """Block-diagonal A with known poles: a double integrator (0, 0), an undamped pair
+    +-2j, a damped pair (wn 2, zeta 0.1) and one real pole at +0.5."""
+    import scipy.linalg
+
+    from slungload.analysis.linear_analysis import format_modes, mode_table
+
+    a = scipy.linalg.block_diag([[0.0, 1.0], [0.0, 0.0]], [[0.0, 1.0], [-4.0, 0.0]],
+                                [[0.0, 1.0], [-4.0, -0.4]], [[0.5]])
+    text = format_modes(mode_table(np.linalg.eigvals(a)), "test poles")
+    lines = text.splitlines()
+    assert lines[0] == "test poles [1/s] (7):"
+    assert "s = 0 (x2)" in lines[1] and "free motion" in lines[1]
+    undamped = [ln for ln in lines if "+-2j" in ln]
+    assert len(undamped) == 1 and "damping ratio 0)" in undamped[0]
+    assert f"period {np.pi:.4g} s" in undamped[0]
+    damped = [ln for ln in lines if "decays" in ln]
+    assert len(damped) == 1 and f"-0.2 +- {np.sqrt(4 - 0.2**2):.5g}j" in damped[0]
+    assert "damping ratio 0.1:" in damped[0]
+    assert any("+0.5" in ln and "grows" in ln for ln in lines)
+    assert lines[-1].startswith("  -> unstable")
+    assert "-0" not in text.replace("-0.2", "") and "wn 0 " not in text
+
+
+def test_format_modes_calls_the_open_hover_marginally_stable():
+    from slungload.analysis.linear_analysis import format_modes, mode_table
+
+    stable = format_modes(mode_table(np.array([-1.0 + 2.0j, -1.0 - 2.0j, -3.0])))
+    assert stable.splitlines()[-1] == ("  -> asymptotically stable: every pole in the left "
+                                       "half-plane")
+    marginal = format_modes(mode_table(np.array([0.0, 0.0, 1.5j, -1.5j])))
+    assert marginal.splitlines()[-1].startswith("  -> marginally stable")
+    # a defective double zero as a general eigensolver returns it (+-1e-8) still counts as 0
+    scattered = format_modes(mode_table(np.array([1e-8, -1e-8, 1.5j, -1.5j])))
+    assert "s = 0 (x2)" in scattered and "unstable" not in scattered

@@ -22,6 +22,15 @@ def test_each_case_runs_a_few_seconds(case):
     if sc.initial.zeta_deg is not None:
         assert s["zeta_rad"][0] == pytest.approx(math.radians(sc.initial.zeta_deg), abs=1e-9)
     assert r.summary["scenario"] == case and "indicators" in r.summary
+    # print(r): a few lines naming the run, not the arrays
+    text = repr(r)
+    assert len(text.splitlines()) <= 4 and len(text) < 600
+    s = r.summary
+    assert text.startswith(f"RunResult({case}: ")
+    for word in (s["estimator"], f"{s['engine']} engine", f"seed {s['seed']}",
+                 f"{len(r.series['t_s'])} ticks to {r.series['t_s'][-1]:.1f} s",
+                 "stop criterion never met", f"{len(r.series)} series"):
+        assert word in text, word
 
 
 def test_same_seed_same_run_bit_for_bit():

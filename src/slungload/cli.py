@@ -361,7 +361,7 @@ def _fmt_matrix(name: str, a: np.ndarray) -> str:
 
 
 def _cmd_linearize(args: argparse.Namespace) -> int:
-    from slungload.analysis.linear_analysis import analyse
+    from slungload.analysis.linear_analysis import analyse, format_modes
     from slungload.model.linear import linearize
 
     params = PointMassParams(
@@ -410,11 +410,7 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
     print(_fmt_matrix("B_zeta (Eq. 51)", lin.B_zeta))
     print(_fmt_matrix("Phi (Eq. 52)", lin.Phi))
     print(_fmt_matrix("Psi (Eq. 53)", lin.Psi))
-    print("poles of the full model [1/s]:")
-    for s, wn, z in zip(result.modes.poles, result.modes.wn_rad_s, result.modes.damping,
-                        strict=True):
-        re, im, z = s.real + 0.0, s.imag + 0.0, z + 0.0  # no "-0"
-        print(f"  {re:+.5g} {im:+.5g}j   wn {wn:.5g} rad/s   damping {z:.3g}")
+    print(format_modes(result.modes, "poles of the full model (open loop, no control)"))
     print(f"swing frequency {result.swing_frequency_rad_s:.6g} rad/s, "
           f"period {result.swing_period_s:.6g} s")
     print(f"observability rank of (A_zeta, H): {obs_rank} of 2")

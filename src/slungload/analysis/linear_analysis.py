@@ -27,6 +27,7 @@ __all__ = [
     "measurement_system",
     "poles",
     "mode_table",
+    "format_modes",
     "subspace_dimension",
     "observability_rank",
     "controllability_rank",
@@ -116,6 +117,72 @@ def mode_table(p: np.ndarray) -> ModeTable:
     with np.errstate(invalid="ignore", divide="ignore"):
         damping = np.where(wn > 0, -p.real / np.where(wn > 0, wn, 1.0), 1.0)
     return ModeTable(p, wn, damping)
+
+
+def _pole_kind(s: complex, scale: float, rtol: float) -> str:
+    tol = rtol * max(scale, 1.0)
+    if abs(s) <= tol:
+        return "zero"
+    if abs(s.real) <= tol:
+        return "marginal"
+    return "stable" if s.real < 0 else "unstable"
+
+
+def format_modes(modes: ModeTable, title: str = "poles", rtol: float = 1e-6) -> str:
+    """The poles as text for a reader: conjugate pairs on one line, repeated zero poles
+    counted on one, each line saying what the pole means, then the verdict (stable,
+    marginally stable or unstable).
+
+    A pole within ``rtol`` of the largest |s| (at least 1 1/s) of zero counts as zero, a
+    real part that small as zero (a general eigensolver scatters a defective double zero
+    by about the square root of machine precision, ~1e-8). Zero poles have no natural
+    frequency or damping ratio: they are free motions (a position that drifts, nothing
+    pulling it back); poles on the imaginary axis are undamped oscillations (damping
+    ratio 0).
+    """
+    p = np.asarray(modes.poles, dtype=complex)
+    scale = float(np.abs(p).max()) if p.size else 1.0
+    kinds = [_pole_kind(s, scale, rtol) for s in p]
+    lines = [f"{title} [1/s] ({p.size}):"]
+    n_zero = kinds.count("zero")
+    if n_zero:
+        lines.append(f"  s = {f'0 (x{n_zero})':<24} free motion: no restoring force, so an "
+                     "offset or a constant drift stays until control removes it")
+    used = [k == "zero" for k in kinds]
+    for i, (s, wn, z, kind) in enumerate(zip(p, modes.wn_rad_s, modes.damping, kinds,
+                                             strict=True)):
+        if used[i]:
+            continue
+        used[i] = True
+        pair = False
+        if abs(s.imag) > rtol * max(scale, 1.0):  # find the conjugate, list the pair once
+            for j in range(i + 1, p.size):
+                if not used[j] and abs(p[j] - s.conjugate()) <= 1e-9 * max(abs(s), 1.0):
+                    used[j] = pair = True
+                    break
+        re = 0.0 if kind == "marginal" else s.real + 0.0
+        im = abs(s.imag) if pair else s.imag + 0.0
+        sign = "+-" if pair else ("+" if im >= 0 else "-")
+        where = (f"{sign}{abs(im):.5g}j" if kind == "marginal"
+                 else f"{re:+.5g} {sign} {abs(im):.5g}j" if im else f"{re:+.5g}")
+        if kind == "marginal":
+            what = (f"wn {wn:.5g} rad/s, period {2 * np.pi / wn:.4g} s: undamped oscillation "
+                    "(damping ratio 0)")
+        elif kind == "stable":
+            what = f"wn {wn:.5g} rad/s, damping ratio {z:.3g}: decays"
+        else:
+            what = f"wn {wn:.5g} rad/s: grows (unstable)"
+        lines.append(f"  s = {where:<24} {what}")
+    if "unstable" in kinds:
+        verdict = "unstable: a pole in the right half-plane grows without bound"
+    elif "zero" in kinds or "marginal" in kinds:
+        verdict = ("marginally stable: no pole in the right half-plane, but poles on the "
+                   "imaginary axis, so a disturbance is neither damped out nor amplified "
+                   "(swings keep swinging, drifts keep drifting); control adds the damping")
+    else:
+        verdict = "asymptotically stable: every pole in the left half-plane"
+    lines.append(f"  -> {verdict}")
+    return "\n".join(lines)
 
 
 def subspace_dimension(a: np.ndarray, b: np.ndarray, rtol: float = 1e-10) -> int:

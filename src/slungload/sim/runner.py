@@ -54,7 +54,7 @@ TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
 STOP_CHECK_S = 1.0  # how often (simulated time) stop_at_final looks at the log
 
 
-@dataclass
+@dataclass(repr=False)
 class RunResult:
     """One closed-loop run: time series (SI, NED), indicators and the scenario it ran.
 
@@ -91,6 +91,33 @@ class RunResult:
     mass_estimate_sd_kg: float | None = None
     mass_method: str = "pair"
     plugins: dict = field(default_factory=dict, repr=False)
+
+    def __repr__(self) -> str:
+        """A few lines: the run (case, controller, estimator, engine, seed) and its key
+        indicators; the arrays are in ``series``, every figure in ``indicators``."""
+        s = self.summary
+        t = self.series.get("t_s")
+        span = f"{t.size} ticks to {float(t[-1]):.1f} s" if t is not None and t.size else "no ticks"
+        pc = (f"payload control {s.get('payload_controller', 'on')}" if self.payload_control
+              else "payload control off")
+        head = (f"RunResult({self.scenario.name}: {pc}, estimator {s.get('estimator', '?')}, "
+                f"{s.get('engine', '?')} engine, PC law {s.get('pc_law', '?')}, "
+                f"seed {s.get('seed')}; {span})")
+
+        def fig(label: str, value, unit: str, digits: str = ".4g") -> str:
+            return f"{label} -" if value is None else f"{label} {value:{digits}}{unit}"
+
+        ind = self.indicators
+        done = "completed" if ind.completed else "stop criterion never met"
+        lines = [head, "  " + ", ".join([
+            done, fig("t_m", ind.t_m_s, " s"), fig("I_zeta", ind.I_zeta_deg_s, " deg s"),
+            fig("E_prop", ind.E_prop_kJ, " kJ"),
+            fig("zeta RMS error", ind.zeta_rms_error_deg, " deg", ".3g"),
+            fig("peak tension", ind.peak_tension_n, " N")])]
+        if self.mass_estimate_kg is not None:
+            lines.append(f"  mass estimate {self.mass_estimate_kg:.2f} kg ({self.mass_method})")
+        lines.append(f"  {len(self.series)} series in .series, all indicators in .indicators")
+        return "\n".join(lines)
 
     def to_pandas(self):
         """The scalar series as a pandas DataFrame indexed by time (needs pandas)."""
