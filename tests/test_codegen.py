@@ -290,6 +290,38 @@ def test_concurrent_compilation_of_one_function(cache, rng):
         assert_same(fn, r.function, rng, trials=1)
 
 
+_COMPILE_IN_A_PROCESS = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from test_codegen import toy_tick
+from slungload.core.codegen import compile_function
+r = compile_function(toy_tick(n_pend=12))
+print(json.dumps({"from_cache": r.from_cache, "compiled": r.compiled, "path": str(r.path)}))
+"""
+
+
+@needs_gcc
+def test_parallel_processes_compile_one_library_once(cache):
+    """Two processes (as two pytest-xdist workers) needing the same library from an empty
+    cache: one compiles it, the other waits on its lock and loads it from the cache."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {**os.environ, "SLUNGLOAD_CACHE_DIR": str(cache)}
+    here = str(Path(__file__).parent)
+    procs = [subprocess.Popen([sys.executable, "-c", _COMPILE_IN_A_PROCESS, here], env=env,
+                              stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [json.loads(p.communicate(timeout=300)[0]) for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert all(r["compiled"] for r in results)
+    assert sorted(r["from_cache"] for r in results) == [False, True]
+    assert results[0]["path"] == results[1]["path"]
+    assert [p.name for p in cache.iterdir()] == [Path(results[0]["path"]).name]  # no lock
+
+
 def test_buffered_call_raises_on_failed_evaluation():
     class Failing(ca.Callback):
         def __init__(self):

@@ -249,7 +249,7 @@ def test_omega_for_thrust_inverts_hover():
         omega_for_thrust(-1.0, RHO, PROP)
 
 
-def test_loaded_hover_power_calibration(capsys):
+def test_loaded_hover_power_calibration():
     """Table 1 propeller, rho = 1.2226 kg/m^3, 1190.3 N over 8 rotors (the loaded hover)."""
     total_thrust, n_rotors, target = 1190.3, 8, 14.0e3
     # statics of the loaded hover: 70 kg vehicle, cable 520.05 N slanted by a 5 m offset
@@ -277,20 +277,20 @@ def test_loaded_hover_power_calibration(capsys):
     c_t, lam = hover_inflow_ratio(PROP)
     om75 = omega_for_thrust(t, RHO, PROP, chord="c75")
     cd0_75 = profile_drag_for_power(target / n_rotors, t, RHO, PROP, ROTOR, chord="c75")
-    with capsys.disabled():
-        print(
-            f"\n[rotor] sigma {solidity(PROP):.5f}, hover C_T {c_t:.6f}, lambda_h {lam:.6f}, "
-            f"C_T/sigma {c_t / solidity(PROP):.4f}\n"
-            f"[rotor] loaded-hover thrust from statics {statics:.2f} N; target "
-            f"{total_thrust} N -> {t:.4f} N per rotor\n"
-            f"[rotor] Omega {om:.3f} rad/s ({om * 30 / math.pi:.1f} rpm), "
-            f"tip speed {om * PROP.radius_m:.2f} m/s, v_h {lam * om * PROP.radius_m:.3f} m/s\n"
-            f"[rotor] ideal induced power {ideal:.1f} W/rotor, {n_rotors * ideal / 1e3:.3f} kW\n"
-            f"[rotor] defaults (kappa {ROTOR.induced_power_factor}, C_d0 "
-            f"{ROTOR.profile_drag_coefficient}): {model.power:.1f} W/rotor "
-            f"(induced {model.induced_power:.1f}, profile {model.profile_power:.1f}), "
-            f"{n_rotors * model.power / 1e3:.3f} kW "
-            f"({100 * (n_rotors * model.power / target - 1):+.2f} % of 14.0 kW)\n"
-            f"[rotor] C_d0 for 14.0 kW at kappa 1.15: {cd0:.5f}\n"
-            f"[rotor] (chord c75: Omega {om75:.3f} rad/s, C_d0 for 14.0 kW {cd0_75:.5f})"
-        )
+    # the derivation's figures, shown with `pytest -rP` (captured otherwise, like any output)
+    print(
+        f"\n[rotor] sigma {solidity(PROP):.5f}, hover C_T {c_t:.6f}, lambda_h {lam:.6f}, "
+        f"C_T/sigma {c_t / solidity(PROP):.4f}\n"
+        f"[rotor] loaded-hover thrust from statics {statics:.2f} N; target "
+        f"{total_thrust} N -> {t:.4f} N per rotor\n"
+        f"[rotor] Omega {om:.3f} rad/s ({om * 30 / math.pi:.1f} rpm), "
+        f"tip speed {om * PROP.radius_m:.2f} m/s, v_h {lam * om * PROP.radius_m:.3f} m/s\n"
+        f"[rotor] ideal induced power {ideal:.1f} W/rotor, {n_rotors * ideal / 1e3:.3f} kW\n"
+        f"[rotor] defaults (kappa {ROTOR.induced_power_factor}, C_d0 "
+        f"{ROTOR.profile_drag_coefficient}): {model.power:.1f} W/rotor "
+        f"(induced {model.induced_power:.1f}, profile {model.profile_power:.1f}), "
+        f"{n_rotors * model.power / 1e3:.3f} kW "
+        f"({100 * (n_rotors * model.power / target - 1):+.2f} % of 14.0 kW)\n"
+        f"[rotor] C_d0 for 14.0 kW at kappa 1.15: {cd0:.5f}\n"
+        f"[rotor] (chord c75: Omega {om75:.3f} rad/s, C_d0 for 14.0 kW {cd0_75:.5f})"
+    )

@@ -14,7 +14,10 @@ plant itself (``benchmarks/buffer_call.py`` measures both). This module removes 
     version and the platform, so an unchanged function is compiled once per machine and
     then loaded from the cache. Libraries are written under a temporary name in the cache
     directory and renamed into place (:func:`os.replace`), so concurrent processes never
-    see a half-written file. Without a working compiler it warns (:class:`RuntimeWarning`)
+    see a half-written file; a lock file per library while it compiles (POSIX ``flock``)
+    makes concurrent processes that need the same library compile it once: the others
+    wait, then load it.
+    Without a working compiler it warns (:class:`RuntimeWarning`)
     and returns the original, uncompiled function. The result is a
     :class:`CompiledFunction`: the Function to call plus how it was obtained (path,
     compiled or not, from the cache or not, code generation and compile times).
@@ -38,6 +41,7 @@ Typical use::
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import platform
@@ -185,6 +189,36 @@ def _run_compiler(command: Sequence[str], source: Path, target: Path) -> str | N
         tmp.unlink(missing_ok=True)
 
 
+@contextlib.contextmanager
+def _compile_lock(target: Path):
+    """Hold an exclusive lock (POSIX ``flock``) on ``.<library>.lock`` beside ``target``
+    while compiling it, so concurrent processes compile one library once: the others wait,
+    then find it and load it. The lock file is removed before the lock is released (a
+    process arriving later finds the library itself, so needs no lock). Where ``flock`` is
+    not available, or the lock file cannot be made, there is no lock: each process compiles,
+    and the atomic rename still keeps the library whole."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    path = target.with_name(f".{target.name}.lock")
+    try:
+        handle = open(path, "a")  # noqa: SIM115 - closed below
+    except OSError:
+        yield
+        return
+    with handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        except OSError:
+            pass  # a file system without locks: compile anyway
+        try:
+            yield
+        finally:
+            path.unlink(missing_ok=True)
+
+
 def compile_function(
     fn: ca.Function,
     *,
@@ -253,9 +287,18 @@ def compile_function(
         except OSError as exc:
             return _fallback(fn, f"cannot create cache directory {directory}: {exc}",
                              codegen_time_s=codegen_time_s, key=key)
-        t0 = time.perf_counter()
-        error = _run_compiler(compile_command, source, target)
-        compile_time_s = time.perf_counter() - t0
+        with _compile_lock(target):
+            # another process (a parallel test worker, a campaign worker) may have compiled
+            # the same library while this one waited for the lock
+            if target.is_file() and not force:
+                try:
+                    return CompiledFunction(ca.external(fn.name(), str(target)), target, True,
+                                            True, 0.0, codegen_time_s, key)
+                except RuntimeError:
+                    pass
+            t0 = time.perf_counter()
+            error = _run_compiler(compile_command, source, target)
+            compile_time_s = time.perf_counter() - t0
     if error is not None:
         return _fallback(fn, error, codegen_time_s=codegen_time_s, key=key)
     try:
