@@ -40,6 +40,9 @@ plugins:
         python:
           paths: [src]
           options:
+            # Sphinx roles (:func:`name` ...) in the docstrings become links
+            extensions:
+              - docs_ext/sphinx_roles.py:SphinxRoles
             docstring_style: numpy
             show_source: false
             show_root_heading: false
