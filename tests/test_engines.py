@@ -35,7 +35,10 @@ def _pair(case: str, pc: bool):
     return a, b, calls
 
 
-@pytest.mark.parametrize("case,pc", [("case1", False), ("case3", False), ("case3", True)])
+# Case 1 (60 s, the slowest) in the slow job; Case 3 with and without PC keep the engines'
+# agreement on full runs in the default one.
+@pytest.mark.parametrize("case,pc", [pytest.param("case1", False, marks=pytest.mark.slow),
+                                     ("case3", False), ("case3", True)])
 def test_full_runs_agree_between_engines(case, pc):
     a, b, calls = _pair(case, pc)
     assert a.series["t_s"][-1] == pytest.approx(a.scenario.duration_s - 0.01)
@@ -97,6 +100,8 @@ class _PythonFGDF:
         return {"x_hat": x, "trace_E": np.array([self.fgdf.trace_E])}
 
 
+@pytest.mark.slow  # the default job keeps plain-Python estimators in the stepped engine:
+# test_extending (alpha_beta, both engines, bit-identical) and test_runner's plug-ins
 def test_plain_python_estimator_plugs_into_the_stepped_engine():
     """The NumPy FGDF as a plug-in gives the compiled FGDF's estimate (without payload
     control the estimate does not feed back, so only the filters' round-off differs)."""
