@@ -224,14 +224,16 @@ def _compare_parser(sub) -> None:
     cmp_.add_argument("--out", metavar="DIR", default=None,
                       help="write comparison.json/.md and plots (default: nothing written)")
     _add_overwrite(cmp_)
+    _add_quiet(cmp_)
     _add_json(cmp_)
 
 
 def _campaign_parser(sub) -> None:
-    add_campaign_arguments(sub.add_parser(
+    parser = add_campaign_arguments(sub.add_parser(
         "campaign", help="run a campaign of closed-loop runs on Dask",
         description="Monte Carlo runs and parameter sweeps of a scenario on Dask "
         "(docs/campaigns.md)."))  # fmt: skip
+    _add_quiet(parser)
 
 
 def _reproduce_parser(sub) -> None:
@@ -249,6 +251,7 @@ def _reproduce_parser(sub) -> None:
     rep.add_argument("--profiles", nargs="*", default=None, metavar="NAME",
                      help="profiles shown side by side at the end of the report (default: "
                      "every packaged profile; none to leave the section out)")
+    _add_quiet(rep)
 
 
 def _calibrate_parser(sub) -> None:
@@ -280,6 +283,7 @@ def _calibrate_parser(sub) -> None:
                      "(default: not written)")
     cal.add_argument("--no-predict", action="store_true",
                      help="skip the predictions of Case 3 and Case 1")
+    _add_quiet(cal)
     _add_json(cal)
 
 
@@ -708,7 +712,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      "payload_mass_kg is not set), so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
-                     mpc_mode=args.mpc_mode)  # fmt: skip
+                     mpc_mode=args.mpc_mode, progress=_progress(args))  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))
         return 0
@@ -732,7 +736,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     opts = {"pc_law": args.pc_law} | ({"profile": args.profile} if args.profile else {})
     profiles = list_profiles() if args.profiles is None else args.profiles
     report = reproduce(args.out, run_options=opts, overwrite=args.overwrite,
-                       profiles=profiles)  # fmt: skip
+                       profiles=profiles, progress=_progress(args))  # fmt: skip
     print(report)
     return 0
 
@@ -750,11 +754,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         if target.exists() or not target.parent.is_dir():
             raise ParameterError(f"--write-profile = {args.write_profile!r}: must be a new "
                                  "file in an existing directory")  # fmt: skip
-    say = None if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    say = None if args.json or args.quiet else (
+        lambda m: print(m, file=sys.stderr, flush=True))
     cal = calibrate(maxiter=args.maxiter, popsize=args.popsize, refine_evals=args.refine,
                     sweep_points=args.sweep_points, seed=args.seed, scheduler=args.scheduler,
                     workers=args.workers, base_profile=args.base_profile,
-                    predict=not args.no_predict, progress=say)  # fmt: skip
+                    predict=not args.no_predict, progress=say,
+                    bar=_progress(args))  # fmt: skip
     if target is not None:
         target.write_text(cal.profile_toml(), encoding="utf-8")
     out = cal.to_json()

@@ -332,7 +332,8 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
               sweep_points: int = 5, seed: int = 0, scheduler: str | None = None,
               workers: int | None = None, base_profile: str = "slungload",
               parameters: Sequence[CalibParameter] = PARAMETERS, predict: bool = True,
-              progress: Callable[[str], None] | None = None) -> Calibration:  # fmt: skip
+              progress: Callable[[str], None] | None = None,
+              bar: bool = False) -> Calibration:  # fmt: skip
     """Fit ``parameters`` to Table 2 (module docstring) and predict Case 3 and Case 1.
 
     ``maxiter``, ``popsize``: differential evolution's generations and population per
@@ -340,7 +341,9 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
     Nelder-Mead's budget (0: none); ``sweep_points``: points per parameter of the
     one-at-a-time sweeps (0: none); ``scheduler``: None a local Dask cluster of
     ``workers`` (default one per core), an address, or ``"inline"`` (this process);
-    ``predict``: run Case 3 and Case 1 too.
+    ``predict``: run Case 3 and Case 1 too. ``progress``: callable(message) told of each
+    stage's result; ``bar``: a progress bar on stderr of the Case 2 points evaluated
+    (each two runs, PC off and on) against those planned, naming the stage.
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -354,12 +357,25 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
     names = [p.name for p in params]
     lows = np.array([p.low for p in params])
     highs = np.array([p.high for p in params])
-    say = progress or (lambda _msg: None)
+    from slungload.progress import progress_bar
+
+    planned = (popsize * len(params) * (maxiter + 1) + refine_evals + 1
+               + sweep_points * len(params))  # fmt: skip
+    meter = progress_bar(planned, "calibrate: global search (differential evolution)",
+                         "point", enabled=bar)  # fmt: skip
+
+    def say(message: str) -> None:
+        if progress is not None:
+            if bar:
+                meter.write(message)  # above the bar, which stays at the bottom
+            else:
+                progress(message)
+
     t0 = time.perf_counter()
     case2 = load_scenario("case2")
     history: list[dict] = []
 
-    with _client(scheduler, workers) as client:
+    with meter, _client(scheduler, workers) as client:
         ev = _Evaluator(client, base_profile)
 
         def run_points(xs) -> list[tuple[float, dict]]:
@@ -371,6 +387,8 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
                 c = _cost(f, TARGETS)
                 history.append({"values": p, "cost": c})
                 out.append((c, f))
+            meter.total = max(meter.total, len(history))  # DE may round its population up
+            meter.update(len(pts))
             return out
 
         def mapper(_func, xs):
@@ -392,6 +410,7 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
             def local(z):
                 return run_points([lows + np.clip(z, 0.0, 1.0) * scale])[0][0]
 
+            meter.set_description("calibrate: refining (Nelder-Mead)")
             z0 = (x_best - lows) / scale
             simplex = [z0] + [np.clip(z0 + 0.1 * np.eye(len(z0))[k] * (1 if z0[k] < 0.5 else -1),
                                       0, 1) for k in range(len(z0))]  # fmt: skip
@@ -406,11 +425,13 @@ def calibrate(*, maxiter: int = 5, popsize: int = 4, refine_evals: int = 30,
 
         sweeps: dict[str, list] = {}
         if sweep_points > 0:
+            meter.set_description("calibrate: sweeps through the optimum (Case 2 and 3)")
             sweeps = _sweep(ev, fitted, params, sweep_points, run_points)
             say("sweeps done")
 
         predicted, case1 = {}, {}
         if predict:
+            meter.set_description("calibrate: predicting Case 3 and Case 1")
             case3 = load_scenario("case3")
             predicted = _figures(ev.rows(case3, [fitted])[0], "case3")
             case1 = _case1(fitted, base_profile)

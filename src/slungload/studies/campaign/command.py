@@ -39,8 +39,9 @@ def campaign_command(args: argparse.Namespace) -> int:
     spec = load_campaign(args.file)
     out = Path(args.out) if args.out is not None else Path("campaigns") / spec.name
     try:
+        quiet = getattr(args, "quiet", False) or args.json
         result = run_campaign(spec, scheduler=args.scheduler, workers=args.workers, out=out,
-                              progress=None)  # fmt: skip
+                              progress=False if quiet else None)  # fmt: skip
     except KeyboardInterrupt:
         stored = len(read_runs(out)) if (out / "runs").is_dir() else 0
         raise KeyboardInterrupt(f"{stored} of {spec.n_runs} runs stored in {out}; run the "
