@@ -17,15 +17,17 @@ PNG = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     """One reproduction of all three cases (3 s each), recording the runner's calls."""
-    calls = []
+    calls, runs = [], {}
 
     def runner(scenario, payload_control, **opts):
         calls.append((scenario.name, payload_control, opts))
-        return run_scenario(scenario, payload_control, **opts)
+        run = runs[scenario.name, payload_control] = run_scenario(scenario, payload_control,
+                                                                  **opts)
+        return run
 
     out = tmp_path_factory.mktemp("repro")
     report = rp.reproduce(out, runner=runner, run_options=SHORT, explanations={})
-    return out, report, calls
+    return out, report, calls, runs
 
 
 def _is_png(path):
@@ -33,7 +35,7 @@ def _is_png(path):
 
 
 def test_figures_are_written(reproduced):
-    out, _, _ = reproduced
+    out, _, _, _ = reproduced
     expected = {
         "case1": ["formation_error", "swing", "swing_estimate", "covariance", "forces",
                   "mass_estimate", "tension"],
@@ -52,7 +54,7 @@ def test_figures_are_written(reproduced):
 
 
 def test_case1_runs_without_pc_only(reproduced):
-    out, _, calls = reproduced
+    out, _, calls, _ = reproduced
     assert [(c, pc) for c, pc, _ in calls] == [
         ("case1", False), ("case2", False), ("case2", True), ("case3", False), ("case3", True)
     ]  # fmt: skip
@@ -66,7 +68,7 @@ def _table_rows(text):
 
 
 def test_report_has_a_row_per_paper_number(reproduced):
-    out, report, _ = reproduced
+    out, report, _, _ = reproduced
     assert report == out / "report.md"
     text = report.read_text()
     rows = _table_rows(text)
@@ -83,27 +85,106 @@ def test_report_has_a_row_per_paper_number(reproduced):
     for key, value in rp.PAPER_CASE1.items():
         assert count(value) == (2 if key.startswith("mass") else 1), value
     # Tables 2 and 3, both t_m conventions; the percentage changes too
+    sections = _case_sections(text)
     for case, table in rp.PAPER_TABLES.items():
+        case_rows = _table_rows(sections[case])
         for entry in table.values():
             for value in (entry.without_pc, entry.with_pc, entry.change_pct):
-                hits = [r for r in rows if f"| {value} |" in r and f"`{case}." in r]
+                hits = [r for r in case_rows if f"| {value} |" in r]
                 assert len(hits) == 2, (case, value)
-                assert any("window end" in r for r in hits)
-                assert any("window start" in r for r in hits)
+                assert any("window end)" in r for r in hits)
+                assert any("window start)" in r for r in hits)
     assert count(rp.PAPER_FGDF["R_rad2"]) == 1
     assert "Primary here: the **window end**" in text
     # the linearisation is ours: Eq. 50 agrees to its printed precision
     a21 = next(r for r in rows if "A_zeta (Eq. 50)[2,1]" in r)
-    assert "| -1.1876 |" in a21 and "| yes |" in a21
+    assert "| -1.1876 |" in a21 and "| agrees |" in a21
+
+
+def _case_sections(text):
+    """case name -> its section of the report (from its heading to the next)."""
+    parts = re.split(r"^## ", text, flags=re.M)
+    return {m.group(1).lower().replace(" ", ""): part for part in parts
+            if (m := re.match(r"(Case \d)", part))}
+
+
+def _tables(text, header=False):
+    """Each Markdown table of ``text`` as a list of rows, each a list of cells (and its
+    header row first with ``header``)."""
+    tables, current = [], []
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            current.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif current:
+            tables.append(current[:1] * header + current[2:])  # without the rule
+            current = []
+    return tables
+
+
+def test_every_table_row_label_is_unique(reproduced):
+    _, report, _, _ = reproduced
+    tables = _tables(report.read_text(), header=True)
+    assert len(tables) >= 5  # the linearisation, Cases 1-3, profiles, closed loop
+    for head, *rows in tables:
+        # a row's label: its first cell; the closed-loop table's, its five parameters
+        width = 5 if head[0].startswith("gamma_bar") else 1
+        labels = [" ".join(r[:width]) for r in rows]
+        assert len(labels) == len(set(labels)), [x for x in labels if labels.count(x) > 1]
+
+
+def test_percentages_differ_in_points_and_no_raw_python_values(reproduced):
+    _, report, _, _ = reproduced
+    text = report.read_text()
+    for rows in _tables(text)[:4]:
+        for r in rows:
+            if r[0].endswith("[%]") and r[2] != "n/a":
+                assert r[3].endswith(" pp"), r  # ours - paper of a percentage: pp
+                assert "%" not in r[3], r
+    assert "{'" not in text and "': " not in text  # no dict
+    for raw in ("None", "True", "False", "nan"):
+        assert not re.search(rf"\b{raw}\b", text), raw
+    case1 = _tables(_case_sections(text)["case1"])[0]
+    assert all(r[4] and r[5] in ("agrees", "within tolerance", "**differs**") for r in case1)
+
+
+def test_each_figure_comes_from_its_own_source(reproduced):
+    """Profiles side by side: each Case 1 row shows its own method's figure (the pair
+    method's error row once showed the paper method's error: two rows shared a label)."""
+    import dataclasses
+
+    _, _, _, runs = reproduced
+    base = runs["case1", False]
+    true = base.scenario.system.payload.mass_kg
+    a = dataclasses.replace(base, summary={**base.summary, "mass_pair_kg": true + 1.0,
+                                           "mass_paper_kg": true - 20.0})
+    b = dataclasses.replace(base, summary={**base.summary, "mass_pair_kg": true - 2.0,
+                                           "mass_paper_kg": true + 30.0})
+    text = rp.profiles_section({"one": {"case1": [a]}, "two": {"case1": [b]}}, "one")
+    rows = {r[0]: r[2:] for r in _tables(text)[0]}
+    pair, paper = "case1 error of the pair method's", "case1 error of the paper's method's"
+    pair_row = next(v for k, v in rows.items() if k.startswith(pair))
+    paper_row = next(v for k, v in rows.items() if k.startswith(paper))
+    assert [float(x) for x in pair_row] == pytest.approx([100 / true, -200 / true], rel=1e-3)
+    assert [float(x) for x in paper_row] == pytest.approx([-2000 / true, 3000 / true],
+                                                          rel=1e-3)
+
+
+def test_report_has_the_usual_permissions(reproduced):
+    import os
+
+    _, report, _, _ = reproduced
+    umask = os.umask(0)
+    os.umask(umask)
+    assert report.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_report_shows_missing_explanations_and_figures(reproduced):
-    out, report, _ = reproduced
+    out, report, _, _ = reproduced
     text = report.read_text()
     # 3 s runs never complete: no t_m, every table key lacks its explanation
-    assert re.search(r"- `case2\.t_m`: \(no explanation yet\)", text)
-    assert re.search(r"- `case3\.E_prop\.change`: \(no explanation yet\)", text)
-    assert re.search(r"- `case1\.mass`: \(no explanation yet\)", text)
+    assert re.search(r"\| `case2\.t_m`: \(no explanation yet\) \|", text)
+    assert re.search(r"\| `case3\.E_prop\.change`: \(no explanation yet\) \|", text)
+    assert re.search(r"\| `case1\.mass`: \(no explanation yet\) \|", text)
     # figures embedded by relative paths that exist
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert "case2/swing_estimate.png" in links
@@ -116,8 +197,8 @@ def test_report_shows_missing_explanations_and_figures(reproduced):
 def test_given_explanations_are_shown():
     text = rp.report_markdown({}, {}, {"linear.Phi": "Rounded to 4 decimals.",
                                             "case9.nothing": "stray"}, {})  # fmt: skip
-    assert "- `linear.Phi`: Rounded to 4 decimals." in text
-    assert "- `linear.A_zeta`: (no explanation yet)" in text  # no matrices given: n/a
+    assert "| `linear.Phi`: Rounded to 4 decimals. |" in text
+    assert "| `linear.A_zeta`: (no explanation yet) |" in text  # no matrices given: n/a
     assert "`case9.nothing`" in text.split("## Summary")[1]
 
 
@@ -157,7 +238,7 @@ def test_case_figures_direct_call_skips_all_nan_series(tmp_path):
 
 
 def test_report_shows_the_closed_loop_swing_modes(reproduced):
-    _, report, _ = reproduced
+    _, report, _, _ = reproduced
     text = report.read_text()
     assert "## Why these gains: the linearised closed loop" in text
     assert text.count("| [0, 10, 0] | 0.1 | paper |") == 2

@@ -54,10 +54,12 @@ def controller_names() -> tuple[str, ...]:
 
 
 def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
-                        estimator=None, mpc_mode: str | None = "transport"):  # fmt: skip
+                        estimator=None, mpc_mode: str | None = "transport",
+                        progress=None):  # fmt: skip
     """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``.
     ``mpc_mode``: the ``"mpc"`` controller's ``mpc.mode`` (default ``"transport"``, flown
-    with the ``feedforward`` PC law it needs; None: the scenario's own)."""
+    with the ``feedforward`` PC law it needs; None: the scenario's own). ``progress``:
+    run_scenario's callable(k, n)."""
     from slungload.sim.runner import run_scenario
 
     if controller not in controller_names():
@@ -65,7 +67,7 @@ def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *
                              f"{', '.join(controller_names())}")  # fmt: skip
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
-                            estimator=estimator), None
+                            estimator=estimator, progress=progress), None
     if controller == "shaper":
         from slungload.analysis.input_shaping import tune_shaper
 
@@ -76,7 +78,8 @@ def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *
             scenario = scenario.updated({"mpc.mode": mpc_mode})
         pc_law = "feedforward" if scenario.mpc.mode == "transport" else "paper"
     result = run_scenario(scenario, True, seed=seed, duration_s=duration_s, pc_law=pc_law,
-                          payload_controller=controller, estimator=estimator)  # fmt: skip
+                          payload_controller=controller, estimator=estimator,
+                          progress=progress)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
 
 
@@ -131,17 +134,24 @@ def _aggregate(rows: list[dict]) -> list[dict]:
 def _overlay(name: str, runs: dict, directory: Path) -> Path:
     from slungload.analysis.plots import new_figure
 
+    # Okabe-Ito colours (colour-blind safe), each controller its own line style too
+    colors = ("#0072B2", "#D55E00", "#009E73", "#E69F00", "#CC79A7", "#56B4E9", "#000000")
+    styles = ("-", "--", "-.", ":")
     fig, axes = new_figure(3, 1, figsize=(9, 8), sharex=True)
-    for controller, r in runs.items():
+    for i, (controller, r) in enumerate(runs.items()):
         s = r.series
-        axes[0].plot(s["t_s"], np.degrees(s["zeta_rad"]), label=controller, lw=1)
-        axes[1].semilogy(s["t_s"], s["e_r"], label=controller, lw=1)
-        axes[2].plot(s["t_s"], s["power_1_w"] / 1e3, label=controller, lw=1)
+        kw = {"label": controller, "lw": 1, "color": colors[i % len(colors)],
+              "ls": styles[i % len(styles)]}
+        axes[0].plot(s["t_s"], np.degrees(s["zeta_rad"]), **kw)
+        axes[1].semilogy(s["t_s"], s["e_r"], **kw)
+        axes[2].plot(s["t_s"], s["power_1_w"] / 1e3, **kw)
     axes[0].set_ylabel("zeta (deg)")
-    axes[1].set_ylabel("formation error e_r")
+    axes[1].set_ylabel("formation residual e_r\n(m and m/s mixed)")
     axes[2].set_ylabel("agent 1 shaft power (kW)")
     axes[2].set_xlabel("t (s)")
-    for ax in axes:
+    for ax, title in zip(axes, ("(a) swing angle", "(b) formation residual e_r (Sec. 4.4)",
+                                "(c) agent 1's shaft power"), strict=True):
+        ax.set_title(title, loc="left", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"{name}: payload controllers compared (seed 0)")
@@ -153,11 +163,12 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             duration_s=None, overwrite: bool = False, estimator=None,
-            mpc_mode: str | None = "transport") -> Comparison:  # fmt: skip
+            mpc_mode: str | None = "transport", progress: bool = False) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
     atomically; ``overwrite`` replaces earlier slungload results there. ``mpc_mode``: the
-    ``"mpc"`` controller's mode (:func:`run_with_controller`)."""
+    ``"mpc"`` controller's mode (:func:`run_with_controller`). ``progress``: a bar on
+    stderr of simulated seconds over all runs, naming the run being done."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -170,24 +181,40 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
         if c not in controller_names():
             raise ParameterError(f"controller = {c!r}: must be one of "
                                  f"{', '.join(controller_names())}")  # fmt: skip
+    from slungload.progress import progress_bar
+
+    loaded = [spec if isinstance(spec, Scenario) else load_scenario(spec) for spec in scenarios]
+    planned = [(sc, c, seed) for sc in loaded for c in controllers
+               if c == "off" or sc.estimation.payload_mass_kg is not None  # Case 1: off only
+               for seed in range(seeds)]  # fmt: skip
+
+    def span_s(sc) -> float:
+        return float(duration_s or sc.duration_s)
+
+    bar = progress_bar(sum(span_s(sc) for sc, _, _ in planned), "compare", " simulated s",
+                       enabled=progress)  # fmt: skip
     rows, solve_ms, first_runs = [], [], {}
-    for spec in scenarios:
-        sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
-        for controller in controllers:
-            if controller != "off" and sc.estimation.payload_mass_kg is None:
-                continue  # no filter model (Case 1): no payload control
-            for seed in range(seeds):
-                result, stats = run_with_controller(sc, controller, seed, duration_s,
-                                                    estimator=estimator,
-                                                    mpc_mode=mpc_mode)  # fmt: skip
-                ind = result.indicators.to_dict()
-                rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
-                             **{k: ind[k] for k in INDICATOR_KEYS},
-                             "max_zeta_deg": max_zeta_deg(result)})  # fmt: skip
-                if stats is not None:
-                    solve_ms += list(np.asarray(stats.solve_s) * 1e3)
-                if seed == 0:
-                    first_runs.setdefault(sc.name, {})[controller] = result
+    with bar:
+        for i, (sc, controller, seed) in enumerate(planned):
+            bar.set_description(f"{sc.name} {controller} seed {seed} (run {i + 1} of "
+                                f"{len(planned)})")  # fmt: skip
+            start, span = bar.n, span_s(sc)
+
+            def tick(k, n, start=start, span=span):
+                bar.update(start + span * k / max(n, 1) - bar.n)
+
+            result, stats = run_with_controller(sc, controller, seed, duration_s,
+                                                estimator=estimator, mpc_mode=mpc_mode,
+                                                progress=tick if progress else None)  # fmt: skip
+            bar.update(start + span - bar.n)
+            ind = result.indicators.to_dict()
+            rows.append({"scenario": sc.name, "controller": controller, "seed": seed,
+                         **{k: ind[k] for k in INDICATOR_KEYS},
+                         "max_zeta_deg": max_zeta_deg(result)})  # fmt: skip
+            if stats is not None:
+                solve_ms += list(np.asarray(stats.solve_s) * 1e3)
+            if seed == 0:
+                first_runs.setdefault(sc.name, {})[controller] = result
     mpc = None
     if solve_ms:
         t = np.asarray(solve_ms)

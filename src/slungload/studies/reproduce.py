@@ -39,9 +39,9 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
+import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from decimal import Decimal
 from pathlib import Path
 
@@ -62,7 +62,9 @@ __all__ = [
     "PAPER_LINEAR",
     "PAPER_TABLES",
     "Row",
+    "TOLERANCES",
     "TableEntry",
+    "check_unique_labels",
     "explanation_keys",
     "linearization_dict",
     "report_markdown",
@@ -141,6 +143,36 @@ _CASE_TITLE = {
     "case2": "Case 2: FGDF tuning, with and without PC (Table 2, Figs. 10-13)",
     "case3": "Case 3: close formation, ramp and disturbance (Table 3, Figs. 14-15)",
 }
+
+
+#: The reproduction's stated tolerances, by the explanation key's last part: ("rel", x)
+#: x times |paper|, ("abs", x) in the row's unit (pp for percentages). Keys not listed
+#: (the linearisation, the filter's inputs) must agree to the paper's printed digits.
+#: Why these: the absolute indicators depend on the vehicle model, gains and set-point
+#: limits the paper does not publish; the percentage changes with payload control are the
+#: paper's result; Theorem 1's mass estimate is tested to 1 % of the true mass.
+TOLERANCES: dict[str, tuple[str, float]] = {
+    "mass": ("abs", 1.0),  # kg, and pp for its error
+    "attitude": ("abs", 0.5),  # deg
+    "t_m": ("rel", 0.15),
+    "I_zeta": ("rel", 0.15),
+    "zeta_av": ("rel", 0.15),
+    "E_prop": ("rel", 0.15),
+    "change": ("abs", 10.0),  # pp
+    "fgdf_R": ("rel", 0.25),
+}
+
+
+def _allowed(key: str, paper: str, unit: str) -> tuple[float | None, str]:
+    """(``allow``, its text) for a row of explanation key ``key`` (:data:`TOLERANCES`)."""
+    spec = TOLERANCES.get(key.rsplit(".", 1)[-1])
+    if spec is None:
+        return None, ""
+    kind, x = spec
+    if kind == "rel":
+        value = x * abs(float(paper))
+        return value, f"±{100 * x:g} % (±{value:.3g} {unit})"
+    return x, f"±{x:g} {'pp' if unit in ('%', 'pp') else unit}"
 
 
 def explanation_keys() -> list[str]:
@@ -262,6 +294,9 @@ class Row:
     convention : t_m convention the row depends on ("window end", "window start") or ""
     tol : agreement tolerance; default half a unit of the paper's last printed digit (the
         zeros of a matrix take the precision of its other entries)
+    allow : the stated tolerance of the reproduction, in the row's unit (absolute; see
+        :data:`TOLERANCES`); None: the printed precision (``tolerance``)
+    allow_text : how ``allow`` was set, as shown in the report
     """
 
     key: str
@@ -272,6 +307,8 @@ class Row:
     pc: str = ""
     convention: str = ""
     tol: float | None = None
+    allow: float | None = None
+    allow_text: str = ""
 
     @property
     def paper_value(self) -> float:
@@ -299,6 +336,25 @@ class Row:
     def agrees(self) -> bool:
         d = self.difference
         return d is not None and abs(d) <= self.tolerance * (1 + 1e-9)
+
+    @property
+    def label(self) -> str:
+        """The row's label in its table: quantity, PC and t_m convention (unique per table)."""
+        extra = [x for x in ((f"PC {self.pc}" if self.pc else ""), self.convention) if x]
+        return self.quantity + (f" ({', '.join(extra)})" if extra else "")
+
+    @property
+    def verdict(self) -> str:
+        """"agrees" (to the printed digits), "within tolerance" (``allow``), "differs"
+        or "n/a" (no value of ours)."""
+        d = self.difference
+        if d is None:
+            return "n/a"
+        if self.agrees:
+            return "agrees"
+        if self.allow is not None and abs(d) <= self.allow * (1 + 1e-9):
+            return "within tolerance"
+        return "differs"
 
 
 def _finite(x) -> float | None:
@@ -407,14 +463,16 @@ def _case1_rows(runs: Sequence) -> list[Row]:
     run = _by_pc(runs).get(False) or runs[0]
     true_mass = run.scenario.system.payload.mass_kg
     rows = []
-    for key, label in (("mass_pair_kg", "pair method (both thrust directions)"),
-                       ("mass_paper_kg", "paper's method as printed (Theorem 1 on f_d~)")):
+    for key, label, short in (
+            ("mass_pair_kg", "pair method (both thrust directions)", "pair method's"),
+            ("mass_paper_kg", "paper's method as printed (Theorem 1 on f_d~)",
+             "paper's method's")):  # fmt: skip
         mass = _finite(run.summary.get(key))
         err = None if mass is None else 100.0 * (mass - true_mass) / true_mass
         rows += [Row("case1.mass", f"payload mass, {label}, last-window mean", "kg",
                      PAPER_CASE1["mass_kg"], mass),
-                 Row("case1.mass", f"its error against the true {true_mass:g} kg", "%",
-                     PAPER_CASE1["mass_error_pct"], err)]  # fmt: skip
+                 Row("case1.mass", f"error of the {short} mass against the true "
+                     f"{true_mass:g} kg", "%", PAPER_CASE1["mass_error_pct"], err)]  # fmt: skip
     phi = theta = alpha = None
     eta = run.series.get("eta_1_rad")
     t = run.series.get("t_s")
@@ -466,35 +524,142 @@ def _label(run) -> str:
 def _num(x: float | None, signed: bool = False) -> str:
     if x is None:
         return "n/a"
-    s = f"{x:+.6g}" if signed else f"{x:.6g}"
-    return s
+    return f"{x:+.6g}" if signed else f"{x:.6g}"
 
 
-def _table(rows: Sequence[Row]) -> list[str]:
-    out = ["| Quantity | PC | t_m convention | Unit | Paper | Ours | Ours − paper | "
-           "Difference % | Agrees* | Key |",
-           "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+def _stated(rows: Sequence[Row]) -> list[Row]:
+    """``rows`` with the stated tolerance of :data:`TOLERANCES` where none is set."""
+    out = []
     for r in rows:
-        pct = r.difference_pct
-        out.append(
-            f"| {r.quantity} | {r.pc or '—'} | {r.convention or '—'} | {r.unit} | {r.paper} | "
-            f"{_num(r.ours)} | {_num(r.difference, True)} | "
-            f"{'n/a' if pct is None else f'{pct:+.2f} %'} | {'yes' if r.agrees else 'no'} | "
-            f"`{r.key}` |"
-        )
+        if r.allow is None:
+            allow, text = _allowed(r.key, r.paper, r.unit)
+            r = replace(r, allow=allow, allow_text=text)
+        out.append(r)
     return out
 
 
-def _explanation_lines(rows: Sequence[Row], explanations: Mapping[str, str]) -> list[str]:
-    keys = list(dict.fromkeys(r.key for r in rows))
-    out = ["Explanations:", ""]
-    for k in keys:
-        text = (explanations.get(k) or "").strip()
-        if not text:
-            agree = all(r.agrees for r in rows if r.key == k)
-            text = "(agrees to the paper's printed precision)" if agree else MISSING
-        out.append(f"- `{k}`: {text}")
-    return out + [""]
+def _difference_text(r: Row) -> str:
+    d = r.difference
+    if d is None:
+        return "n/a"
+    if r.unit in ("%", "pp"):  # a difference of percentages: percentage points
+        return f"{d:+.2f} pp"
+    unit = "" if r.unit in ("SI", "-") else f" {r.unit}"
+    pct = r.difference_pct
+    return f"{d:+.3g}{unit}" + ("" if pct is None else f" ({pct:+.1f} %)")
+
+
+def _tolerance_text(r: Row) -> str:
+    if r.allow is not None:
+        return r.allow_text or f"±{r.allow:g}"
+    unit = "" if r.unit in ("SI", "-") else f" {'pp' if r.unit in ('%', 'pp') else r.unit}"
+    return f"±{r.tolerance:.3g}{unit} (printed digits)"
+
+
+_VERDICT = {"agrees": "agrees", "within tolerance": "within tolerance",
+            "differs": "**differs**", "n/a": "n/a (no value)"}  # fmt: skip
+
+
+def _quantity_text(r: Row) -> str:
+    unit = {"SI": "", "-": "", "pp": " [%]"}.get(r.unit, f" [{r.unit}]")
+    return r.label + unit
+
+
+def check_unique_labels(rows: Sequence[Row]) -> None:
+    """Raise ValueError if two rows of one table share a label (their figures would be
+    confused wherever a table is looked up by label)."""
+    seen: set[str] = set()
+    for r in rows:
+        if r.label in seen:
+            raise ValueError(f"two rows labelled {r.label!r} in one table")
+        seen.add(r.label)
+
+
+def _why(key: str, rows: Sequence[Row], explanations: Mapping[str, str]) -> str:
+    text = " ".join((explanations.get(key) or "").split())
+    if not text:
+        agree = all(r.agrees for r in rows if r.key == key)
+        text = "(agrees to the paper's printed digits)" if agree else MISSING
+    return f"`{key}`: {text}".replace("|", "/")
+
+
+def _table(rows: Sequence[Row], explanations: Mapping[str, str]) -> list[str]:
+    """One table: quantity, paper, ours, difference, tolerance, verdict, and beside the
+    first row of each explanation key the explanation of that key's rows."""
+    check_unique_labels(rows)
+    out = ["| Quantity | Paper | Ours | Ours − paper | Tolerance | Verdict | Why |",
+           "|---|---|---|---|---|---|---|"]  # fmt: skip
+    explained: set[str] = set()
+    for r in rows:
+        why = "" if r.key in explained else _why(r.key, rows, explanations)
+        explained.add(r.key)
+        out.append(f"| {_quantity_text(r)} | {r.paper} | {_num(r.ours)} | "
+                   f"{_difference_text(r)} | {_tolerance_text(r)} | {_VERDICT[r.verdict]} | "
+                   f"{why} |")  # fmt: skip
+    return out
+
+
+def _options_text(run_options: Mapping | None) -> str:
+    parts = []
+    for k, v in (run_options or {}).items():
+        shown = v if isinstance(v, str | int | float | bool) else f"(a given {type(v).__name__})"
+        parts.append(f"{k.replace('_', ' ')} {shown}")
+    return ", ".join(parts) or "the defaults"
+
+
+_GROUPS = (  # (title, predicate on the key, why it matters)
+    ("The linearisation (Eqs. 50-53)", lambda k: k.startswith("linear."),
+     "a closed form of the paper's model: a difference beyond the printed digits would be "
+     "an error of ours"),
+    ("The filter's inputs (beta, R*, E^-(0))", lambda k: k == "case2.fgdf_config",
+     "set from the paper: they must be the paper's"),
+    ("Theorem 1's payload mass", lambda k: k == "case1.mass",
+     "the paper's estimation result, tested to 1 kg (1 % of the true mass)"),
+    ("The changes with payload control (Tables 2-3)", lambda k: k.endswith(".change"),
+     "the paper's control result: what payload control does, in percentage points"),
+    ("The absolute indicators (t_m, I_zeta, zeta_av, E_prop)",
+     lambda k: k.split(".")[-1] in ("t_m", "I_zeta", "zeta_av", "E_prop"),
+     "they depend on the vehicle model, gains and set-point limits the paper does not "
+     "publish, so they are compared at ±15 % and their differences explained rather than "
+     "expected to vanish"),
+    ("Agent 1's attitude and the noise variance R",
+     lambda k: k in ("case1.attitude", "case2.fgdf_R"),
+     "they follow from our vehicle's aerodynamics and sensor noise model"),
+)
+
+
+def _group_status(rows: Sequence[Row]) -> str:
+    n = len(rows)
+    counts = {v: sum(r.verdict == v for r in rows) for v in _VERDICT}
+    if counts["agrees"] == n:
+        return f"all {n} agree to the printed digits"
+    if counts["n/a"] == n:
+        return f"none of the {n} has a value of ours (the runs ended before t_m)"
+    words = {"agrees": "agree{}", "within tolerance": "within tolerance",
+             "differs": "differ{} beyond it", "n/a": "without a value of ours"}
+    parts = [f"{counts[v]} " + words[v].format("s" if counts[v] == 1 else "")
+             for v in _VERDICT if counts[v]]  # fmt: skip
+    out = f"of {n}: " + ", ".join(parts)
+    off = [r for r in rows if r.verdict == "differs"]
+    if off:
+        shown = "; ".join(f"{r.label} ({_difference_text(r)})" for r in off[:6])
+        out += f". Beyond the tolerance: {shown}" + ("; ..." if len(off) > 6 else "")
+    return out
+
+
+def _summary_lines(all_rows: Sequence[Row]) -> list[str]:
+    counts = {v: sum(r.verdict == v for r in all_rows) for v in _VERDICT}
+    lines = ["## Summary", "",
+             f"{len(all_rows)} comparisons: {counts['agrees']} agree to the paper's printed "
+             f"digits, {counts['within tolerance']} are within the stated tolerance, "
+             f"{counts['differs']} differ beyond it and {counts['n/a']} have no value of ours "
+             "(a run that did not complete has no t_m). Which differences matter:", ""]
+    for title, match, why in _GROUPS:
+        rows = [r for r in all_rows if match(r.key)]
+        if rows:
+            lines.append(f"- **{title}**: {why}. {_group_status(rows)[0].upper()}"
+                         f"{_group_status(rows)[1:]}.")
+    return lines + [""]
 
 
 def _run_lines(runs: Sequence) -> list[str]:
@@ -542,12 +707,19 @@ def report_markdown(results: Mapping[str, Sequence], linearization: Mapping,
     lines = [
         "# Paper vs ours",
         "",
-        "Generated by `slungload.studies.reproduce`. For every number the paper reports: "
-        "its value as printed, ours, the difference (ours − paper, absolute and relative to "
-        "the paper's value) and the key of the explanation below each table.",
+        "Generated by `slungload.studies.reproduce`. One table per case: for every number "
+        "the paper reports, its value as printed, ours, the difference (ours − paper, in "
+        "the quantity's unit and relative to the paper's value; in percentage points (pp) "
+        "where the quantity is a percentage), the tolerance the row is held to and the "
+        "verdict, with the explanation of the differences beside the rows it explains.",
         "",
-        "\\* *Agrees*: ours lies within half a unit of the paper's last printed digit. "
-        "For percentage changes the difference is in percentage points (pp).",
+        "Verdicts: *agrees*: within half a unit of the paper's last printed digit; *within "
+        "tolerance*: within the row's stated tolerance; **differs**: beyond it (the "
+        "explanation says why). Tolerances: the linearisation and the filter's inputs to "
+        "the printed digits; the payload mass ±1 kg (its error ±1 pp); the attitude ±0.5 "
+        "deg; t_m, I_zeta, zeta_av, E_prop ±15 % of the paper's value; their changes with "
+        "payload control ±10 pp; the noise variance R ±25 %. The summary at the end says "
+        "which differences matter and why.",
         "",
         f"**t_m convention.** Sec. 4.4 leaves open whether the 5 s hold of |zeta| < 0.5 deg "
         f"counts towards t_m. Primary here: the **{_CONVENTION_NAME[conv[0]]}** "
@@ -556,16 +728,16 @@ def report_markdown(results: Mapping[str, Sequence], linearization: Mapping,
         f"{'earlier' if conv[0] == 'end' else 'later'}) is given too, with I_zeta, zeta_av "
         "and E_prop integrated up to each.",
         "",
-        f"Run options: `{dict(run_options or {})}`",
+        f"Run options: {_options_text(run_options)}.",
         "",
     ]
     all_rows: list[Row] = []
 
-    lin_rows = _linear_rows(linearization)
+    lin_rows = _stated(_linear_rows(linearization))
     lines += ["## Linearisation (Eqs. 50-53)", "",
               "m = 70 kg, m_l = 99.76 kg, L = 15 m, gamma_bar = [0, 10, 0] m, dt = 0.01 s.",
               ""]  # fmt: skip
-    lines += _table(lin_rows) + [""] + _explanation_lines(lin_rows, explanations)
+    lines += _table(lin_rows, explanations) + [""]
     all_rows += lin_rows
 
     for case, runs in results.items():
@@ -580,24 +752,29 @@ def report_markdown(results: Mapping[str, Sequence], linearization: Mapping,
             if case == "case2":
                 rows += _fgdf_rows(runs)
             lines += [f"{_TABLE_NAME[case]} of the paper, row by row:", ""]
+        rows = _stated(rows)
         if rows:
-            lines += _table(rows) + [""] + _explanation_lines(rows, explanations)
+            lines += _table(rows, explanations) + [""]
         else:
-            lines += ["The paper reports no numbers for this scenario. Our indicators:", ""]
-            for r in runs:
-                lines.append(f"- {_label(r)}: `{r.indicators.to_dict()}`")
+            lines += ["The paper reports no numbers for this scenario. Our indicators:", "",
+                      "| Indicator | " + " | ".join(_label(r) for r in runs) + " |",
+                      "|---|" + "---|" * len(runs)]  # fmt: skip
+            for key in runs[0].indicators.to_dict() if runs else ():
+                cells = [r.indicators.to_dict()[key] for r in runs]
+                lines.append(f"| {key} | " + " | ".join(
+                    _num(c) if isinstance(c, float) else "n/a" if c is None else str(c)
+                    for c in cells) + " |")  # fmt: skip
             lines.append("")
         all_rows += rows
         lines += _figure_lines(case, figures)
 
     used = {r.key for r in all_rows}
     unknown = sorted(k for k, v in explanations.items() if k not in used and (v or "").strip())
-    n_agree = sum(r.agrees for r in all_rows)
     n_missing = len({r.key for r in all_rows if not r.agrees}
                     - {k for k, v in explanations.items() if (v or "").strip()})  # fmt: skip
-    lines += ["## Summary", "",
-              f"- {len(all_rows)} comparisons, {n_agree} agree to the printed precision.",
-              f"- {n_missing} explanation keys with differences still lack a text."]  # fmt: skip
+    lines += _summary_lines(all_rows)
+    if n_missing:
+        lines.append(f"- {n_missing} explanation keys with differences still lack a text.")
     if unknown:
         lines.append("- Explanations given for keys this report does not use (misspelt?): "
                      + ", ".join(f"`{k}`" for k in unknown))  # fmt: skip
@@ -667,11 +844,13 @@ def profiles_section(by_profile: Mapping[str, Mapping[str, Sequence]],
     att = {}
     for n in names:
         runs = by_profile[n].get("case1")
-        att[n] = {r.quantity: r.ours for r in _case1_rows(runs)} if runs else {}
+        rows = _case1_rows(runs) if runs else []
+        check_unique_labels(rows)
+        att[n] = {r.label: r.ours for r in rows}
     for r in _case1_rows(by_profile[primary]["case1"]) if by_profile.get(primary, {}).get(
             "case1") else []:
-        lines.append(f"| case1 {r.quantity} ({r.unit}) | {r.paper} | "
-                     + " | ".join(fmt(att[n].get(r.quantity)) for n in names) + " |")
+        lines.append(f"| case1 {r.label} ({r.unit}) | {r.paper} | "
+                     + " | ".join(fmt(att[n].get(r.label)) for n in names) + " |")
     return "\n".join(lines + [""])
 
 
@@ -679,13 +858,16 @@ def profiles_section(by_profile: Mapping[str, Mapping[str, Sequence]],
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
+    """Write ``text`` to ``path`` through a temporary file renamed into place, created with
+    the usual permissions (0666 less the umask, 0644 by default, as every other output;
+    not mkstemp's 0600)."""
+    tmp = path.with_name(f".{path.name}-{uuid.uuid4().hex}.tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        with open(tmp, "x", encoding="utf-8") as f:
             f.write(text)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -700,7 +882,7 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
               explanations: Mapping[str, str] | None = None,
               figures: Callable | None = case_figures,
               closed_loop: bool = True, overwrite: bool = False,
-              profiles: Sequence[str] | None = None) -> Path:  # fmt: skip
+              profiles: Sequence[str] | None = None, progress: bool = False) -> Path:  # fmt: skip
     """Run the paper's cases, write their results and ``out_dir/report.md``; return its path.
 
     Parameters
@@ -721,15 +903,20 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
     profiles : PX4 parameter profiles (:mod:`slungload.control.px4_params`) whose Case 1-3
         figures are shown side by side at the end (:func:`profiles_section`); the
         report's own runs stand for ``run_options["profile"]`` (default ``slungload``).
+    progress : a progress bar on stderr (:func:`slungload.progress.progress_bar`): the
+        run being done (case, PC, profile, its number of all), simulated seconds done and
+        left over all runs, then the figures and the closed-loop analysis.
 
     Notes
     -----
     ``out_dir`` is checked first and written atomically (:mod:`slungload.output_dir`): an
     exception leaves it as it was; ``overwrite`` replaces earlier slungload results there.
     """
+    from slungload.control.px4_params import DEFAULT_PROFILE
     from slungload.model.linear import linearize
     from slungload.output_dir import check_dir, results_dir
     from slungload.params import Formation, PointMassParams
+    from slungload.progress import progress_bar
     from slungload.sim.results import write_results
     from slungload.sim.runner import run_scenario
     from slungload.sim.scenario import load_scenario
@@ -738,12 +925,41 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
     opts = dict(run_options or {})
     final = check_dir(out_dir, "reproduce", overwrite=overwrite)
     scenarios = {_case_dir_name(case): load_scenario(case) for case in cases}
+    primary = str(opts.get("profile") or DEFAULT_PROFILE)
+    others = [p for p in dict.fromkeys(profiles or []) if p != primary]
+
+    def pcs_of(scenario) -> list[bool]:
+        return [False, True] if scenario.estimation.payload_mass_kg is not None else [False]
+
+    def span_s(scenario) -> float:
+        return float(opts.get("duration_s") or scenario.duration_s)
+
+    planned = [(prof, name, pc) for prof in [primary, *others]
+               for name, sc in scenarios.items() for pc in pcs_of(sc)]  # fmt: skip
+    bar = progress_bar(sum(span_s(scenarios[name]) for _, name, _ in planned),
+                       "reproduce", " simulated s", enabled=progress)  # fmt: skip
+    done = [0]
+
+    def run(profile: str, name: str, pc: bool, run_opts: dict):
+        scenario = scenarios[name]
+        done[0] += 1
+        bar.set_description(f"{name} PC {'on' if pc else 'off'}, profile {profile} "
+                            f"(run {done[0]} of {len(planned)})")  # fmt: skip
+        start, span = bar.n, span_s(scenario)
+        kw = dict(run_opts)
+        if progress:  # only then: a runner given by the caller sees exactly run_options
+            kw["progress"] = lambda k, n: bar.update(start + span * k / max(n, 1) - bar.n)
+        result = runner(scenario, pc, **kw)
+        bar.update(start + span - bar.n)  # a run that stopped at t_m counts in full
+        return result
+
     results: dict[str, list] = {}
     figs: dict[str, list[str]] = {}
-    with results_dir(out_dir, "reproduce", overwrite=overwrite) as out:
+    with bar, results_dir(out_dir, "reproduce", overwrite=overwrite) as out:
         for name, scenario in scenarios.items():
-            pcs = [False, True] if scenario.estimation.payload_mass_kg is not None else [False]
-            runs = [runner(scenario, pc, **opts) for pc in pcs]
+            runs = [run(primary, name, pc, opts) for pc in pcs_of(scenario)]
+            if figures is not None:
+                bar.set_description(f"{name}: results and figures")
             case_dir = write_results(runs, out / name, figures=figures)
             pngs = {p.name for p in case_dir.glob("*.png")}
             ordered = [f for f in FIGURE_FILES if f in pngs] + sorted(pngs - set(FIGURE_FILES))
@@ -754,20 +970,14 @@ def reproduce(out_dir: str | Path, *, runner: Callable | None = None,
                                EXPLANATIONS if explanations is None else explanations, figs,
                                run_options=opts)  # fmt: skip
         if profiles:
-            from slungload.control.px4_params import DEFAULT_PROFILE
-
-            primary = str(opts.get("profile") or DEFAULT_PROFILE)
-            by_profile: dict[str, dict[str, list]] = {}
-            for prof in dict.fromkeys([primary, *profiles]):
-                if prof == primary:
-                    by_profile[prof] = results
-                    continue
+            by_profile: dict[str, dict[str, list]] = {primary: results}
+            for prof in others:
                 popts = opts | {"profile": prof}
-                by_profile[prof] = {name: [runner(sc, pc, **popts) for pc in (
-                    [False, True] if sc.estimation.payload_mass_kg is not None else [False])]
-                    for name, sc in scenarios.items()}  # fmt: skip
+                by_profile[prof] = {name: [run(prof, name, pc, popts) for pc in pcs_of(sc)]
+                                    for name, sc in scenarios.items()}  # fmt: skip
             text += "\n" + profiles_section(by_profile, primary)
         if closed_loop:
+            bar.set_description("closed-loop analysis (linearised swing modes)")
             text += "\n" + closed_loop_section(opts.get("gains"))
         _write_atomic(out / "report.md", text)
     return final / "report.md"
