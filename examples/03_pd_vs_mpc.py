@@ -22,8 +22,17 @@ from slungload.studies.compare import compare
 
 args = options("03_pd_vs_mpc", "PD against MPC")
 CONTROLLERS = ("off", "pd", "mpc")
+# Both sections fly the same MPC: the long-horizon transport mode (mpc.mode "transport",
+# with the feedforward PC law it needs); the campaign names it "mpc-transport".
+MPC_MODE = "transport"
+CAMPAIGN_CONTROLLERS = ("off", "pd", "mpc-transport")
 duration = 60.0 if args.short else None  # s; None: each case's own duration
 seeds = 1 if args.short else 3
+if args.short:
+    print("--short: every compared run is cut to 60 s of simulated time (the cases run "
+          "120-150 s), one seed each; the campaign runs 30 s, 2 seeds. A t_m 'not reached' "
+          "means the stop criterion was not met within the cut run.")
+print(f"MPC: mode {MPC_MODE} (pc_law feedforward) in the comparison and in the campaign")
 
 # %% [markdown]
 # ## Case 2 and Case 3: off, PD and MPC
@@ -33,12 +42,13 @@ seeds = 1 if args.short else 3
 # %%
 start = time.perf_counter()
 result = compare(["case2", "case3"], CONTROLLERS, seeds, duration_s=duration,
-                 out=args.out / "compare", overwrite=True)
+                 out=args.out / "compare", overwrite=True, mpc_mode=MPC_MODE)
 print(f"compared in {time.perf_counter() - start:.1f} s")
 print(result.markdown())
 for entry in result.table:
     t_m = entry["t_m_s"]["mean"]
-    t_m = "not reached" if t_m is None else f"{t_m:.2f} s"
+    cut = f" within the {duration:g} s run (--short)" if duration else ""
+    t_m = f"not reached{cut}" if t_m is None else f"{t_m:.2f} s"
     print(f"settling time t_m: {entry['scenario']} {entry['controller']}: {t_m} "
           f"({entry['completed']} of {entry['runs']} runs completed)")
 for png in sorted((args.out / "compare").glob("*.png")):
@@ -60,7 +70,8 @@ for ax, key, label in ((axes[0], "t_m_s", "settling time t_m [s]"),
     ax.set_ylabel(label)
     ax.grid(alpha=0.3, axis="y")
 axes[0].legend()
-fig.suptitle("indicators per controller (missing bar: stop criterion not met)")
+fig.suptitle("indicators per controller (missing bar: stop criterion not met"
+             + (f" within the {duration:g} s run)" if duration else ")"))
 fig.tight_layout()
 save(fig, args.out, "indicators.png")
 
@@ -72,7 +83,7 @@ save(fig, args.out, "indicators.png")
 # %%
 spec = {"campaign": {
     "name": "example-seeds", "scenario": "case2", "seed": 1,
-    "replicates": 2 if args.short else 8, "controllers": ["off", "pd", "mpc"],
+    "replicates": 2 if args.short else 8, "controllers": list(CAMPAIGN_CONTROLLERS),
     "run": {"duration_s": 30.0 if args.short else 150.0},
 }}
 start = time.perf_counter()
@@ -81,7 +92,7 @@ campaign = run_campaign(spec, scheduler="inline" if args.short else None,
 print(f"campaign: {campaign.runs} runs ({campaign.failed} failed) in "
       f"{time.perf_counter() - start:.1f} s")
 table = campaign.table
-for controller in CONTROLLERS:
+for controller in CAMPAIGN_CONTROLLERS:
     sel = table[table["controller"] == controller]["zeta_max_deg"]
     print(f"campaign peak swing zeta_max: {controller}: mean {sel.mean():.3f} deg, "
           f"spread {sel.min():.3f} .. {sel.max():.3f} deg over {len(sel)} seeds")
@@ -89,10 +100,12 @@ for png in sorted((args.out / "campaign" / "plots").glob("*.png")):
     print(f"figure: {png}")
 
 fig, ax = new_figure(figsize=(6, 4))
-data = [table[table["controller"] == c]["zeta_max_deg"].to_numpy() for c in CONTROLLERS]
-ax.boxplot(data, tick_labels=list(CONTROLLERS))
+data = [table[table["controller"] == c]["zeta_max_deg"].to_numpy()
+        for c in CAMPAIGN_CONTROLLERS]
+ax.boxplot(data, tick_labels=list(CAMPAIGN_CONTROLLERS))
 ax.set_ylabel("peak swing angle zeta_max [deg]")
-ax.set_title(f"Case 2 over {len(data[0])} noise seeds")
+cut = f", runs cut to {spec['campaign']['run']['duration_s']:g} s" if args.short else ""
+ax.set_title(f"Case 2 over {len(data[0])} noise seeds{cut}")
 ax.grid(alpha=0.3, axis="y")
 fig.tight_layout()
 save(fig, args.out, "campaign_peak_swing.png")

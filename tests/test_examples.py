@@ -82,13 +82,17 @@ def test_stability_and_observability(tmp_path):
 
 def test_pd_against_mpc(tmp_path):
     stdout, out = _run("03_pd_vs_mpc.py", tmp_path)
-    assert "settling time t_m: case2 off: not reached" in stdout
+    assert "--short: every compared run is cut to 60 s" in stdout  # says what it cut
+    assert "MPC: mode transport (pc_law feedforward) in the comparison and in the campaign" \
+        in stdout
+    assert "settling time t_m: case2 off: not reached within the 60 s run (--short)" in stdout
     t_pd = _number(r"t_m: case2 pd: (\S+) s", stdout)
     t_mpc = _number(r"t_m: case2 mpc: (\S+) s", stdout)
     assert 10 < t_mpc < 60 and 10 < t_pd < 60
-    peak = {c: _number(rf"zeta_max: {c}: mean (\S+) deg", stdout) for c in ("off", "pd", "mpc")}
+    peak = {c: _number(rf"zeta_max: {c}: mean (\S+) deg", stdout)
+            for c in ("off", "pd", "mpc-transport")}  # fmt: skip
     assert all(0.5 < v < 30 for v in peak.values())
-    assert peak["pd"] < peak["off"] and peak["mpc"] < peak["off"]
+    assert peak["pd"] < peak["off"] and peak["mpc-transport"] < peak["off"]
     assert "(0 failed)" in stdout
     _check_figures(stdout, out, ["compare-case2.png", "compare-case3.png", "indicators.png",
                                  "campaign_peak_swing.png"])  # fmt: skip

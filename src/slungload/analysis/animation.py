@@ -296,20 +296,31 @@ class _Scene:
             axis.set_major_locator(MaxNLocator(4))
             axis.label.set_fontsize(8)
         ax3.tick_params(labelsize=7)
-        self.bodies = [ax3.plot([], [], [], color="0.15", lw=0.8)[0] for _ in range(2)]
-        self.noses = [ax3.plot([], [], [], color="tab:red", lw=1.6)[0] for _ in range(2)]
+        # Okabe-Ito colours (colour-blind safe); every marker and trail in the legend
+        self.bodies = [ax3.plot([], [], [], color="0.15", lw=0.8,
+                                label="vehicle (arms)" if v == 0 else None)[0]
+                       for v in range(2)]  # fmt: skip
+        self.noses = [ax3.plot([], [], [], color="#D55E00", lw=1.6,
+                               label="vehicle nose (heading)" if v == 0 else None)[0]
+                      for v in range(2)]  # fmt: skip
         self.cables = [ax3.plot([], [], [], lw=1.8)[0] for _ in range(2)]
-        self.trails = [ax3.plot([], [], [], color=c, lw=0.8, alpha=0.6)[0]
-                       for c in ("tab:blue", "tab:orange", "tab:green")]  # fmt: skip
-        self.payload = ax3.plot([], [], [], "s", color="tab:green", ms=6)[0]
-        self.ref = ax3.plot([], [], [], "x", color="tab:purple", ms=7, mew=2)[0]
+        self.trails = [ax3.plot([], [], [], color=c, lw=0.8, alpha=0.7,
+                                label=f"{name} trail ({TRAIL_S:g} s)")[0]
+                       for c, name in (("#0072B2", "vehicle 1"), ("#E69F00", "vehicle 2"),
+                                       ("#009E73", "payload"))]  # fmt: skip
+        self.payload = ax3.plot([], [], [], "s", color="#009E73", ms=6, label="payload")[0]
+        self.ref = ax3.plot([], [], [], "x", color="#CC79A7", ms=7, mew=2,
+                            label="reference point")[0]  # fmt: skip
+        ax3.legend(fontsize=6, loc="upper right", framealpha=0.8)
         self.clock = ax3.text2D(0.02, 0.95, "", transform=ax3.transAxes, fontsize=9)
         t = s["t_s"]
         step = max(1, len(t) // 2000)
-        axz.plot(t[::step], np.degrees(s["zeta_rad"][::step]), lw=1, label="zeta (true)")
+        self.axz = axz
+        axz.plot(t[::step], np.degrees(s["zeta_rad"][::step]), lw=1, color="k",
+                 label="zeta (true)")  # fmt: skip
         if np.isfinite(s["zeta_hat_rad"]).any():
             axz.plot(t[::step], np.degrees(s["zeta_hat_rad"][::step]), lw=1, ls="--",
-                     label="zeta estimate")  # fmt: skip
+                     color="#E69F00", label="zeta estimate")  # fmt: skip
         axz.set_xlim(t[0], t[-1])
         axz.set_xlabel("t [s]")
         axz.set_ylabel("swing angle zeta [deg]")
@@ -372,6 +383,11 @@ def _figure(recs: Sequence[Recording]):
     for rec, (g3, gz) in zip(recs, places, strict=True):
         scenes.append(_Scene(fig, fig.add_subplot(g3, projection="3d"), fig.add_subplot(gz),
                              rec, norm, cmap))  # fmt: skip
+    if len(scenes) > 1:  # the runs' swing panels on one scale, so they compare at a glance
+        lo = min(sc.axz.get_ylim()[0] for sc in scenes)
+        hi = max(sc.axz.get_ylim()[1] for sc in scenes)
+        for sc in scenes:
+            sc.axz.set_ylim(lo, hi)
     bar = fig.colorbar(ScalarMappable(norm, cmap), cax=cax, orientation=orientation)
     bar.set_label("cable tension [N] (dashed: slack)", fontsize=7)
     bar.ax.tick_params(labelsize=7)

@@ -77,7 +77,13 @@ PAPER_FIGURES: dict[str, dict[str, str]] = {
     },
 }
 
-_COLOR = {False: "C0", True: "C3"}
+# Okabe-Ito colours, distinguishable with the common colour-vision deficiencies: PC off
+# blue, PC on vermillion; estimates orange, measurements grey, truth black.
+_COLOR = {False: "#0072B2", True: "#D55E00"}
+_STYLE = {False: "-", True: "--"}  # PC on dashed, so an overlap still shows both runs
+_ESTIMATE = "#E69F00"
+_GREEN = "#009E73"
+_PURPLE = "#CC79A7"
 
 
 def _label(run) -> str:
@@ -160,7 +166,8 @@ def _formation_error(case, runs, directory: Path) -> Path | None:
             t, y = _get(r, "t_s"), _get(r, key)
             if t is None or y is None:
                 continue
-            ax.plot(t, y, color=_COLOR[r.payload_control], lw=1.2, label=_label(r))
+            ax.plot(t, y, color=_COLOR[r.payload_control], ls=_STYLE[r.payload_control],
+                    lw=1.2, label=_label(r))  # fmt: skip
             positive &= bool(np.all(y[np.isfinite(y)] > 0))
         if positive and ax.lines:
             ax.set_yscale("log")
@@ -191,6 +198,7 @@ def _swing(case, runs, directory: Path) -> Path | None:
             y = _get(r, key)
             if t is not None and y is not None:
                 ax.plot(t, np.degrees(y), color=_COLOR[r.payload_control], lw=1.0,
+                        ls=_STYLE[r.payload_control],
                         label=f"true, {_label(r)}")  # fmt: skip
     z = runs[0].scenario.stop.zeta_threshold_deg
     axes[0].axhline(z, color="k", ls="-.", lw=0.8, label=f"±{z:g} deg")
@@ -227,13 +235,14 @@ def _swing_estimate(case, runs, directory: Path) -> Path | None:
         if zm is not None:
             a.plot(t, np.degrees(zm), color="0.6", lw=0.5, alpha=0.8,
                    label="measured zeta_m (Eq. 38)")  # fmt: skip
-        for ax, key, style, lab in ((a, "zeta_rad", "k-", "true"),
-                                    (a, "zeta_hat_rad", "C1-", "estimated (FGDF)"),
-                                    (b, "zeta_dot_rad_s", "k-", "true"),
-                                    (b, "zeta_dot_hat_rad_s", "C1-", "estimated (FGDF)")):
+        for ax, key, color, ls, lab in (
+                (a, "zeta_rad", "k", "-", "true"),
+                (a, "zeta_hat_rad", _ESTIMATE, "--", "estimated (FGDF)"),
+                (b, "zeta_dot_rad_s", "k", "-", "true"),
+                (b, "zeta_dot_hat_rad_s", _ESTIMATE, "--", "estimated (FGDF)")):  # fmt: skip
             y = _get(r, key)
             if y is not None:
-                ax.plot(t, np.degrees(y), style, lw=1.0, label=lab)
+                ax.plot(t, np.degrees(y), color=color, ls=ls, lw=1.0, label=lab)
         zt = _get(r, "zeta_rad")
         if zt is not None:  # the noisy measurement must not hide the rest
             lim = 1.5 * np.nanmax(np.abs(np.degrees(zt))) + 0.5
@@ -241,8 +250,9 @@ def _swing_estimate(case, runs, directory: Path) -> Path | None:
         a.set_ylabel("zeta (deg)")
         b.set_ylabel("zeta_dot (deg/s)")
         b.set_xlabel("t (s)")
-        a.set_title(f"(a) swing angle, {_label(r)}", loc="left", fontsize=9)
-        b.set_title(f"(b) swing rate, {_label(r)}", loc="left", fontsize=9)
+        top, bottom = "abcdefgh"[j], "abcdefgh"[len(est) + j]  # (a) (b) / (c) (d)
+        a.set_title(f"({top}) swing angle, {_label(r)}", loc="left", fontsize=9)
+        b.set_title(f"({bottom}) swing rate, {_label(r)}", loc="left", fontsize=9)
     fig.suptitle(_title(case, file, "true, measured and estimated swing"), fontsize=10)
     return _finish(fig, axes.ravel(), directory / file)
 
@@ -276,13 +286,15 @@ def _forces(case, run, directory: Path, file: str) -> Path | None:
         f_true, f_hat = _get(run, k_true), _get(run, k_hat)
         for i, comp in enumerate("xyz"):
             ax = axes[i, col]
-            if f_true is not None and np.any(np.isfinite(f_true[:, i])):
-                ax.plot(t, f_true[:, i], "k-", lw=1.0, label="real")
+            # the noisy estimate thin and translucent underneath, the real force on top
             if f_hat is not None and np.any(np.isfinite(f_hat[:, i])):
-                ax.plot(t, f_hat[:, i], "C1--", lw=1.0, label="estimated")
+                ax.plot(t, f_hat[:, i], color=_ESTIMATE, lw=0.6, alpha=0.7, zorder=2,
+                        label="estimated")  # fmt: skip
+            if f_true is not None and np.any(np.isfinite(f_true[:, i])):
+                ax.plot(t, f_true[:, i], color="k", lw=1.3, zorder=3, label="real")
             ax.set_ylabel(f"{name.split()[-1]} {comp}, NED (N)")
-            if i == 0:
-                ax.set_title(f"{name} ({'ab'[col]})", loc="left", fontsize=9)
+            ax.set_title(f"({'abcdef'[2 * i + col]}) {name}, {comp} (NED)", loc="left",
+                         fontsize=9)  # fmt: skip
         axes[2, col].set_xlabel("t (s)")
     paper = PAPER_FIGURES.get(case, {}).get("forces.png") if file == "forces.png" else None
     tag = f"paper {paper}" if paper else "cf. paper Figs. 7-8 (Case 1)"
@@ -313,16 +325,18 @@ def _mass_estimate(case, runs, directory: Path) -> Path | None:
     last = t >= t[-1] - window
     for ax in axes:
         if sd is not None:
-            ax.fill_between(t, pair - 2 * sd, pair + 2 * sd, color="C0", alpha=0.25, lw=0,
-                            label="pair: +-2 sd")  # fmt: skip
-        ax.plot(t, pair, color="C0", lw=1.0, label="pair method (both thrust directions)")
+            ax.fill_between(t, pair - 2 * sd, pair + 2 * sd, color=_COLOR[False], alpha=0.2,
+                            lw=0, label="pair: +-2 sd")  # fmt: skip
+        ax.plot(t, pair, color=_COLOR[False], lw=1.0,
+                label="pair method (both thrust directions)")  # fmt: skip
         if paper is not None:
-            ax.plot(t, paper, color="C3", lw=1.0,
+            ax.plot(t, paper, color=_COLOR[True], lw=1.0,
                     label="paper's method (Theorem 1 on f_d~ = -m a_VC|_I, LP)")
         if used is not None:
-            ax.plot(t, used, color="C1", ls="--", lw=1.2, label="mass the flight software used")
+            ax.plot(t, used, color=_ESTIMATE, ls="--", lw=1.2,
+                    label="mass the flight software used")  # fmt: skip
         if r.mass_estimate_kg is not None and np.isfinite(r.mass_estimate_kg):
-            ax.plot(t[last], np.full(int(last.sum()), r.mass_estimate_kg), color="C2", lw=2.5,
+            ax.plot(t[last], np.full(int(last.sum()), r.mass_estimate_kg), color=_GREEN, lw=2.5,
                     label=f"{r.mass_method}: mean of the last {window:g} s = "
                     f"{r.mass_estimate_kg:.2f} kg")  # fmt: skip
         ax.plot(t, true, color="k", ls="-.", lw=1.0, label="true mass")
@@ -333,7 +347,8 @@ def _mass_estimate(case, runs, directory: Path) -> Path | None:
     axes[1].set_ylim(lo - pad, hi + pad)
     axes[0].set_ylim(bottom=min(0.0, float(np.nanmin(pair[settled]))))
     axes[0].set_title("(a) whole run", loc="left", fontsize=9)
-    axes[1].set_title("(b) zoom on the true mass, last 75 % of the run", loc="left", fontsize=9)
+    axes[1].set_title("(b) whole run, mass axis zoomed on the true mass (its range after the "
+                      "first 25 % of the run)", loc="left", fontsize=9)  # fmt: skip
     axes[1].set_xlabel("t (s)")
     fig.suptitle(_title(case, file, "payload mass estimates"), fontsize=10)
     return _finish(fig, axes, directory / file)
@@ -350,9 +365,11 @@ def _tension(case, runs, directory: Path) -> Path | None:
         y = y.reshape(len(t), -1)
         for i, ax in enumerate(axes[: y.shape[1]]):
             ax.plot(t, y[:, i], color=_COLOR[r.payload_control], lw=1.0,
+                    ls=_STYLE[r.payload_control], alpha=0.85,
                     label=f"cable {i + 1}, {_label(r)}")  # fmt: skip
     for i, ax in enumerate(axes):
         ax.set_ylabel(f"tension T_{i + 1} (N)")
+        ax.set_title(f"({'ab'[i]}) cable {i + 1}", loc="left", fontsize=9)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(_title(case, file, "cable tensions"), fontsize=10)
     return _finish(fig, axes, directory / file)
