@@ -10,7 +10,11 @@ atomically: the report appears complete or not at all.
 The paper's numbers are data here (:data:`PAPER_LINEAR`, :data:`PAPER_CASE1`,
 :data:`PAPER_FGDF`, :data:`PAPER_TABLES`), kept as the strings the paper prints, so that
 each comparison knows the printed precision: a value of ours "agrees" when it lies within
-half a unit of the paper's last printed digit.
+half a unit of the paper's last printed digit, is "within tolerance" when it lies within
+the row's stated tolerance (:data:`TOLERANCES`), and "differs" otherwise. The report has
+one table per case (paper, ours, the difference, in percentage points for percentages,
+the tolerance, the verdict and, beside the first row of each explanation key, its
+explanation) and ends with a summary of which differences matter and why.
 
 Maneuver time. Sec. 4.4 leaves open whether the 5 s hold on |zeta| counts towards t_m.
 The primary convention is the indicators' (``Indicators.t_m_counting``,
