@@ -661,8 +661,8 @@ def _summary_lines(all_rows: Sequence[Row]) -> list[str]:
     for title, match, why in _GROUPS:
         rows = [r for r in all_rows if match(r.key)]
         if rows:
-            lines.append(f"- **{title}**: {why}. {_group_status(rows)[0].upper()}"
-                         f"{_group_status(rows)[1:]}.")
+            status = _group_status(rows)
+            lines.append(f"- **{title}**: {why}. {status[0].upper()}{status[1:]}.")
     return lines + [""]
 
 
