@@ -638,7 +638,7 @@ def _group_status(rows: Sequence[Row]) -> str:
     if counts["agrees"] == n:
         return f"all {n} agree to the printed digits"
     if counts["n/a"] == n:
-        return f"none of the {n} has a value of ours (the runs ended before t_m)"
+        return f"no value of ours for any of the {n} (the runs ended before t_m)"
     words = {"agrees": "agree{}", "within tolerance": "within tolerance",
              "differs": "differ{} beyond it", "n/a": "without a value of ours"}
     parts = [f"{counts[v]} " + words[v].format("s" if counts[v] == 1 else "")
