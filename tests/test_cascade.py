@@ -6,7 +6,7 @@ import pytest
 from slungload.control.cascade import CascadeController, CascadeGains, cascade_function
 from slungload.model.linear import equilibrium_force
 from slungload.model.multirotor import effectiveness_matrix
-from slungload.model.plant import build_plant, vehicle_slices
+from slungload.model.plant import build_plant
 from slungload.model.rotation import euler_to_quat
 from slungload.model.rotor import hover_solution
 from slungload.model.simulator import PlantSimulator
@@ -35,7 +35,7 @@ def run_closed_loop(loop, r_sp_of_t, seconds, gains=None):
     for k in range(round(seconds / 0.01)):
         cmds = []
         for i, c in zip((1, 2), ctrls, strict=True):
-            sl = vehicle_slices(i)
+            sl = plant.vehicle_slices(i)
             r_sp = (R1 if i == 1 else R2) + r_sp_of_t(k * 0.01)
             cmds.append(c.step(sim.x[sl["r"]], sim.x[sl["v"]], sim.x[sl["q"]],
                                sim.x[sl["omega"]], r_sp, u_ff=u_ff[3 * i - 3: 3 * i]))
@@ -53,9 +53,9 @@ def test_allocation_inverts_the_effectiveness_matrix():
     thrust = float(out[4])
     rho = 1.2191  # 50 m in the ISA, the default site's ground at 30 m
     ref = hover_solution(200.0, rho, SYSTEM.propeller, SYSTEM.rotor)
-    from slungload.model.multirotor import octarotor_geometry
+    from slungload.model.multirotor import multirotor_geometry
 
-    geom = octarotor_geometry(SYSTEM.vehicle, SYSTEM.rotor, SYSTEM.propeller, SYSTEM.cable)
+    geom = multirotor_geometry(SYSTEM.vehicle, SYSTEM.rotor, SYSTEM.propeller, SYSTEM.cable)
     e = effectiveness_matrix(geom, ref.thrust / 4e4, ref.torque / 4e4)
     wrench = e @ omega**2
     assert wrench[0] == pytest.approx(thrust, rel=1e-4)
@@ -95,7 +95,7 @@ def test_hover_holds_with_the_loaded_plant(loop):
     offset and the rotors' exact thrust by a few newtons, left to the integral)."""
     xs, _ = run_closed_loop(loop, lambda t: np.zeros(3), 20.0)
     for i, r in ((1, R1), (2, R2)):
-        err = np.linalg.norm(xs[:, vehicle_slices(i)["r"]] - r, axis=1)
+        err = np.linalg.norm(xs[:, loop[0].vehicle_slices(i)["r"]] - r, axis=1)
         assert err.max() < 0.1
         assert err[-100:].max() < 0.02 and err[-100:].max() < 0.5 * err.max()
 

@@ -24,7 +24,8 @@ from slungload.analysis.closed_loop import (
     swing_mode,
 )
 from slungload.control.cascade import CascadeGains
-from slungload.model.plant import PlantOptions, vehicle_slices
+from slungload.model.plant import PlantOptions
+from slungload.model.plant import vehicle_slices as plant_vehicle_slices
 
 GAMMA = (0.0, 10.0, 0.0)
 
@@ -55,10 +56,10 @@ def test_equilibrium_is_a_fixed_point(loop):
         assert np.abs(np.delete(step, [energy, *log_only])).max() < 1e-9
         assert 100 < step[energy] < 200  # J per 10 ms: 10-20 kW
         for i in (1, 2):  # hover: at rest, unit quaternions
-            sl = vehicle_slices(i)
+            sl = plant_vehicle_slices(i, 8)
             assert abs(x[sl["q"]] @ x[sl["q"]] - 1) < 1e-12
             assert np.abs(x[sl["v"]]).max() < 1e-9
-        r1, r2 = x[vehicle_slices(1)["r"]], x[vehicle_slices(2)["r"]]
+        r1, r2 = x[plant_vehicle_slices(1, 8)["r"]], x[plant_vehicle_slices(2, 8)["r"]]
         np.testing.assert_allclose(r1 - r2, GAMMA, atol=1e-9)
         np.testing.assert_allclose((r1 + r2) / 2, loop.r_mid_ned_m, atol=1e-9)
 

@@ -19,7 +19,6 @@ from slungload.model.plant import MONITOR_NAMES, build_plant
 from slungload.model.simulator import PlantSimulator, SimulationDiverged
 from slungload.params import ParameterError
 from slungload.sim import engine as eng
-from slungload.sim.flight_software import PLANT_SIDE
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -185,8 +184,9 @@ def test_slack_taut_chatter_check_matches_plant_simulator():
     par = np.zeros(fs.params.size)
     par[fs.params["plant"]] = sim.p
     checker = eng._Checker(fs, par)
-    taut = PLANT_SIDE["taut_prev"]
-    x_prev, x_next = np.zeros(PLANT_SIDE.size), np.zeros(PLANT_SIDE.size)
+    side = fs.plant_side
+    taut = side["taut_prev"]
+    x_prev, x_next = np.zeros(side.size), np.zeros(side.size)
     x_prev[taut] = -1.0
     errors = []
     for k in range(60):

@@ -8,15 +8,23 @@ import pytest
 
 from slungload.model.plant import (
     MONITOR_NAMES,
-    PAYLOAD_R,
     PlantOptions,
     build_plant,
+    payload_slices,
     plant_parameters,
-    vehicle_slices,
 )
+from slungload.model.plant import vehicle_slices as plant_vehicle_slices
 from slungload.model.simulator import PlantSimulator, SimulationDiverged
 from slungload.model.trim import initial_state, trim
 from slungload.params import CableParams, ParameterError, RotorParams, SystemParams
+
+
+def vehicle_slices(i):
+    """State slices of vehicle i in the default (octarotor) plant."""
+    return plant_vehicle_slices(i, 8)
+
+
+PAYLOAD_R, PAYLOAD_V = payload_slices(8)
 
 R1, R2 = np.array([20.0, 5.0, -20.0]), np.array([20.0, -5.0, -20.0])  # Case 2's final hover
 

@@ -27,18 +27,25 @@ import pytest
 from slungload.model.environment import WGS84_A_M, WGS84_F, WGS84_M, wgs84_gravity_m_s2
 from slungload.model.linear import linearize
 from slungload.model.plant import (
-    PAYLOAD_R,
-    PAYLOAD_V,
     Plant,
     PlantOptions,
     build_plant,
+    payload_slices,
     plant_parameters,
-    vehicle_slices,
 )
+from slungload.model.plant import vehicle_slices as plant_vehicle_slices
 from slungload.model.rotation import quat_to_dcm
 from slungload.model.simulator import PlantSimulator
 from slungload.model.trim import initial_state, trim
 from slungload.params import CableParams, Formation, PointMassParams, SystemParams
+
+
+def vehicle_slices(i):
+    """State slices of vehicle i in the default (octarotor) plant."""
+    return plant_vehicle_slices(i, 8)
+
+
+PAYLOAD_R, PAYLOAD_V = payload_slices(8)
 
 R1 = (0.0, 5.0, -20.0)  # the paper's formation: gamma_bar = [0, 10, 0] m
 R2 = (0.0, -5.0, -20.0)

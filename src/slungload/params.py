@@ -25,6 +25,8 @@ __all__ = [
     "PropellerParams",
     "PayloadParams",
     "RotorParams",
+    "RotorSpec",
+    "LAYOUTS",
     "EnvironmentParams",
     "CableParams",
     "PointMassParams",
@@ -182,13 +184,61 @@ class PropellerParams(Record):
     twist_rad: Finite = -0.6981
 
 
-class RotorParams(Record):
-    """Rotor layout, aerodynamic calibration and motor of each octarotor.
+LAYOUTS = {
+    # name: (arms, azimuth of the first arm in deg from the nose towards the right, coaxial)
+    "quad-x": (4, 45.0, False),
+    "quad-plus": (4, 0.0, False),
+    "hexa-x": (6, 30.0, False),
+    "hexa-plus": (6, 0.0, False),
+    "octa-x": (8, 22.5, False),
+    "octa-plus": (8, 0.0, False),
+    "coax-quad-x": (4, 45.0, True),
+    "coax-hexa-x": (6, 30.0, True),
+}
+"""Preset rotor layouts (PX4's airframe names): arms on a circle, spin alternating from
+arm to arm; a coaxial layout has two rotors per arm, the upper and the lower spinning
+opposite ways."""
 
-    Eight rotors in one plane (WL ``plane_wl_m``) on a circle of ``layout_radius_m`` about
-    the structural origin, at azimuths ``first_azimuth_deg`` + k 45 deg (k = 0..7, measured
-    from the nose towards the right), spin alternating starting with ``first_spin``
-    (+1: counter-clockwise seen from above). ``profile_drag_coefficient`` (C_d0) and
+
+class RotorSpec(Record):
+    """One rotor of an explicit layout: hub position (body FRD relative to the CG, m), spin
+    (+1 counter-clockwise seen from above, -1 clockwise) and thrust axis (body FRD unit
+    vector along which the thrust acts; (0, 0, -1) for a flat rotor)."""
+
+    position_b_m: Vector3
+    spin: Annotated[int, Field(ge=-1, le=1)]
+    axis_b: Vector3 = (0.0, 0.0, -1.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> RotorSpec:
+        if self.spin == 0:
+            raise ValueError("spin = 0: must be +1 or -1")
+        norm = math.sqrt(sum(a * a for a in self.axis_b))
+        if abs(norm - 1.0) > 1e-6:
+            raise ValueError(f"axis_b = {list(self.axis_b)}: must be a unit vector "
+                             f"(norm {norm:.6g})")  # fmt: skip
+        if not -self.axis_b[2] > 0.0:
+            raise ValueError(f"axis_b = {list(self.axis_b)}: the thrust must point upwards "
+                             "(axis_b z < 0, FRD)")  # fmt: skip
+        return self
+
+
+class RotorParams(Record):
+    """Rotor layout, aerodynamic calibration and motor of each vehicle.
+
+    ``layout`` names a preset of :data:`LAYOUTS` or is ``"explicit"``. A preset puts its
+    arms in one plane (WL ``plane_wl_m``) on a circle of ``layout_radius_m`` about the
+    structural origin, at azimuths ``first_azimuth_deg`` + k 360/arms deg (measured from
+    the nose towards the right; left out, the preset's own: 22.5 deg for the default
+    ``"octa-x"``), spin alternating starting with ``first_spin`` (+1: counter-clockwise
+    seen from above). ``cant_deg`` tilts every rotor's thrust axis about its arm by
+    spin x cant (positive: the tilt adds yaw authority in the rotor's reaction direction).
+    A coaxial preset stacks two rotors per arm ``coax_spacing_m`` apart (upper first, the
+    lower spinning the other way; the rotors do not disturb each other's inflow in this
+    model). ``"explicit"`` takes the rotors of ``rotors`` (hub positions relative to the
+    CG, body FRD) as listed.
+
+    ``profile_drag_coefficient`` (C_d0) and
     ``induced_power_factor`` (kappa) set the shaft power (see slungload.model.rotor):
     kappa = 1.15 is a usual hover value, and C_d0 = 0.01671 then makes agent 1's shaft
     power 14.0 kW in the loaded hover of Case 2's final state (the paper's E_prop / t_m
@@ -200,10 +250,14 @@ class RotorParams(Record):
     speed command through a first-order lag of ``motor_time_constant_s`` (0 = none).
     """
 
+    layout: str = "octa-x"
     layout_radius_m: Positive = 1.5
     first_azimuth_deg: Finite = 22.5
     first_spin: Annotated[int, Field(ge=-1, le=1)] = 1
     plane_wl_m: Finite = 0.0
+    cant_deg: Annotated[float, Field(ge=-45.0, le=45.0, allow_inf_nan=False)] = 0.0
+    coax_spacing_m: Positive = 0.15
+    rotors: tuple[RotorSpec, ...] = ()
     profile_drag_coefficient: NonNegative = 0.01671
     induced_power_factor: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 1.15
     inflow_iterations: Annotated[int, Field(ge=1, le=50)] = 8
@@ -211,11 +265,39 @@ class RotorParams(Record):
     motor_time_constant_s: NonNegative = 0.05
     max_speed_rad_s: Positive = 400.0
 
+    @model_validator(mode="before")
+    @classmethod
+    def _layout_azimuth(cls, data: Any) -> Any:
+        """A preset's own first azimuth when the field is left out."""
+        if isinstance(data, dict) and "first_azimuth_deg" not in data:
+            preset = LAYOUTS.get(data.get("layout", "octa-x"))
+            if preset is not None:
+                data = {**data, "first_azimuth_deg": preset[1]}
+        return data
+
     @model_validator(mode="after")
     def _spin(self) -> RotorParams:
         if self.first_spin == 0:
             raise ValueError("first_spin = 0: must be +1 or -1")
+        if self.layout == "explicit":
+            if len(self.rotors) < 4:
+                raise ValueError(f"rotors = a list of {len(self.rotors)}: an explicit layout "
+                                 "needs at least 4 rotors")  # fmt: skip
+        elif self.layout not in LAYOUTS:
+            raise ValueError(f"layout = {self.layout!r}: must be one of "
+                             f"{', '.join(LAYOUTS)} or 'explicit'")  # fmt: skip
+        elif self.rotors:
+            raise ValueError(f"rotors = a list of {len(self.rotors)}: only with "
+                             "layout = 'explicit'")  # fmt: skip
         return self
+
+    @property
+    def rotor_count(self) -> int:
+        """Rotors per vehicle."""
+        if self.layout == "explicit":
+            return len(self.rotors)
+        arms, _, coax = LAYOUTS[self.layout]
+        return 2 * arms if coax else arms
 
 
 class EnvironmentParams(Record):

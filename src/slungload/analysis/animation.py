@@ -105,10 +105,10 @@ class AnimationResult:
 
 
 def _geometry(scenario):
-    from slungload.model.multirotor import octarotor_geometry
+    from slungload.model.multirotor import multirotor_geometry
 
     sy = scenario.system
-    g = octarotor_geometry(sy.vehicle, sy.rotor, sy.propeller, sy.cable)
+    g = multirotor_geometry(sy.vehicle, sy.rotor, sy.propeller, sy.cable)
     return np.asarray(g.hook_b, float), np.asarray(g.rotor_positions_b, float), float(
         sy.propeller.radius_m)
 

@@ -72,7 +72,6 @@ import scipy.linalg
 
 from slungload.control.cascade import CascadeGains
 from slungload.model.linear import linearize
-from slungload.model.plant import PAYLOAD_R, vehicle_slices
 from slungload.model.rotation import quat_to_dcm
 from slungload.params import Formation, PointMassParams, SystemParams
 from slungload.sim.linear_tick import (
@@ -192,13 +191,14 @@ def _swing_direction(loop: ClosedLoop, x_eq: np.ndarray) -> np.ndarray:
     x = x_eq[loop.slices["plant"]]
     hooks = []
     for i in (1, 2):
-        sl = vehicle_slices(i)
+        sl = loop.plant.vehicle_slices(i)
         rot = np.array(quat_to_dcm(ca.DM(x[sl["q"]])))
         hooks.append(x[sl["r"]] + rot @ loop.plant.geometry.hook_b)
     axis = (hooks[0] - hooks[1]) / np.linalg.norm(hooks[0] - hooks[1])
     d = np.zeros(loop.size)
-    d[loop.slices["plant"].start + PAYLOAD_R.start + np.arange(3)] = np.cross(
-        axis, x[PAYLOAD_R] - (hooks[0] + hooks[1]) / 2)
+    payload_r = loop.plant.payload_r
+    d[loop.slices["plant"].start + payload_r.start + np.arange(3)] = np.cross(
+        axis, x[payload_r] - (hooks[0] + hooks[1]) / 2)
     return d
 
 

@@ -1,6 +1,7 @@
-"""PX4-style cascade of one octarotor (paper Fig. 4), in CasADi.
+"""PX4-style cascade of one multirotor (paper Fig. 4), in CasADi.
 
-One 100 Hz tick, from what the flight computer measures to the eight motor commands:
+One 100 Hz tick, from what the flight computer measures to the n motor commands (n the
+rotor count of the system's layout):
 
 1. position P:  v_sp = v_ff + K_r (r_sp - r), horizontal and vertical speed limits;
 2. velocity PID: a_VC = K_v e_v + K_i int(e_v) + K_d d(e_v)/dt, e_v = v_sp - v, the
@@ -38,7 +39,7 @@ from pydantic import Field
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.model.environment import geopotential_altitude_m, isa_density_kg_m3
-from slungload.model.multirotor import effectiveness_matrix, octarotor_geometry
+from slungload.model.multirotor import effectiveness_matrix, multirotor_geometry
 from slungload.model.rotor import hover_solution
 from slungload.params import NonNegative, Positive, Record, SystemParams
 
@@ -162,21 +163,22 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
     ``q`` (measured attitude, body-to-NED quaternion), ``omega`` (body rad/s), ``r_sp``
     (NED m), ``v_ff`` (NED m/s, fed forward), ``a_extra`` (NED m/s^2, added to a_VC),
     ``u_ff`` (NED N, equilibrium force fed forward), ``yaw_sp`` (rad).
-    Outputs (:data:`CASCADE_OUTPUT_NAMES`): ``omega_cmd`` (8 rad/s), ``state_next`` (12),
+    Outputs (:data:`CASCADE_OUTPUT_NAMES`): ``omega_cmd`` (n, rad/s), ``state_next`` (12),
     ``a_sp`` (NED m/s^2, Eq. 43 after limits), ``a_vc_i`` (the velocity integral's
     contribution, NED m/s^2), ``thrust_n`` (T~, N), ``q_sp``, ``omega_sp`` (body rad/s),
-    ``saturated`` (1 where a rotor command or the tilt limit was clipped, else 0: 9 flags,
-    the last the tilt).
+    ``saturated`` (1 where a rotor command or the tilt limit was clipped, else 0: n + 1
+    flags, the last the tilt).
     """
     veh = system.vehicle
     m = veh.mass_kg
     inertia = ca.DM(veh.inertia_body_kg_m2())
-    geometry = octarotor_geometry(veh, system.rotor, system.propeller, system.cable)
+    geometry = multirotor_geometry(veh, system.rotor, system.propeller, system.cable)
     omega_max = system.rotor.max_speed_rad_s
     ref = hover_solution(200.0, 1.0, system.propeller, system.rotor)  # per unit density
     e_unit = effectiveness_matrix(geometry, ref.thrust / 200.0**2, ref.torque / 200.0**2)
     e_pinv_unit = ca.DM(np.linalg.pinv(e_unit))
-    t_max_unit = 8 * ref.thrust / 200.0**2 * omega_max**2  # N per unit density
+    # collective thrust of every rotor at full speed, N per unit density
+    t_max_unit = float(np.sum(-geometry.rotor_axes_b[:, 2])) * ref.thrust / 200.0**2 * omega_max**2
 
     st = ca.SX.sym("state", len(CASCADE_STATE_NAMES))
     r, v, q, w = (ca.SX.sym(n, k) for n, k in (("r", 3), ("v", 3), ("q", 4), ("omega", 3)))
@@ -276,8 +278,11 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
 
 _CASCADE_INPUTS = Layout.of(("r", 3), ("v", 3), ("q", 4), ("omega", 3), ("r_sp", 3), ("v_ff", 3),
                             ("a_extra", 3), ("u_ff", 3), ("yaw_sp", 1))
-_CASCADE_OUTPUTS = Layout.of(("omega_cmd", 8), ("a_sp", 3), ("a_vc_i", 3), ("thrust_n", 1),
-                             ("q_sp", 4), ("omega_sp", 3), ("saturated", 9))
+
+
+def _cascade_outputs(n_rotors: int) -> Layout:
+    return Layout.of(("omega_cmd", n_rotors), ("a_sp", 3), ("a_vc_i", 3), ("thrust_n", 1),
+                     ("q_sp", 4), ("omega_sp", 3), ("saturated", n_rotors + 1))
 
 
 def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float,
@@ -295,14 +300,15 @@ def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float,
         return {"state": out.pop("state_next")}, out
 
     return Component.define("cascade", state=Layout.of(("state", len(CASCADE_STATE_NAMES))),
-                            inputs=_CASCADE_INPUTS, outputs=_CASCADE_OUTPUTS,
+                            inputs=_CASCADE_INPUTS,
+                            outputs=_cascade_outputs(fn.numel_out(0)),
                             params=Layout.of(*((n, 1) for n in tunable)), body=body)  # fmt: skip
 
 
 @dataclass
 class CascadeController:
     """Plain-Python use of :func:`cascade_function`: ``reset()``, then ``step(...)`` once per
-    tick returns the eight motor commands (rad/s); the last outputs stay in ``last``."""
+    tick returns the n motor commands (rad/s); the last outputs stay in ``last``."""
 
     system: SystemParams
     gains: CascadeGains

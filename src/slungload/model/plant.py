@@ -1,13 +1,15 @@
-"""The coupled plant: two octarotors, their sixteen motors, two elastic cables and the payload.
+"""The coupled plant: two multirotors, their motors, two elastic cables and the payload.
 
 Written once in CasADi SX: :func:`build_plant` returns the state derivative, one RK4 step,
 the 100 Hz tick (``substeps`` RK4 steps at ``rate_hz``, inputs held) and the outputs a user
 plots. :class:`slungload.model.simulator.PlantSimulator` compiles the tick and steps it.
 
-State x (48), per vehicle i = 1, 2 (21 each), then the payload (6):
+With n rotors per vehicle (``Plant.n_rotors``, from the system's rotor layout; 8 for the
+paper's octarotor), state x (2 (13 + n) + 6: 48 for the octarotor), per vehicle i = 1, 2
+(13 + n each), then the payload (6):
   r_i (NED m, CG), v_i (NED m/s), q_i (body-to-NED unit quaternion, scalar first),
-  omega_i (body FRD rad/s), Omega_i (8 rotor speeds, rad/s); r_l (NED m), v_l (NED m/s).
-Input u: ``actuators="rotors"``: 16 motor speed commands (rad/s, vehicle 1 then 2);
+  omega_i (body FRD rad/s), Omega_i (n rotor speeds, rad/s); r_l (NED m), v_l (NED m/s).
+Input u: ``actuators="rotors"``: 2 n motor speed commands (rad/s, vehicle 1 then 2);
 ``actuators="forces"`` (test mode, rotors replaced by ideal actuators): per vehicle a force
 at the CG (NED N) and a torque (body N m), [F1, tau1, F2, tau2] (12).
 Wind w (NED m/s, velocity of the air). Parameters p = [m_l, L, K, C] (kg, m, N/m, N s/m),
@@ -30,7 +32,7 @@ from slungload.model.environment import (
     isa_density_kg_m3,
     wgs84_gravity_m_s2,
 )
-from slungload.model.multirotor import N_ROTORS, OctarotorGeometry, octarotor_geometry
+from slungload.model.multirotor import MultirotorGeometry, multirotor_geometry, rotor_frame
 from slungload.model.rotation import quat_derivative, quat_to_dcm, quat_to_euler
 from slungload.model.rotor import rotor_loads
 from slungload.params import Record, SystemParams
@@ -39,17 +41,16 @@ __all__ = [
     "PlantOptions",
     "Plant",
     "build_plant",
-    "STATE_SIZE",
-    "VEHICLE_STATE_SIZE",
+    "state_size",
+    "vehicle_state_size",
     "PARAM_NAMES",
     "vehicle_slices",
+    "payload_slices",
     "plant_parameters",
     "swing_angle",
     "MONITOR_NAMES",
 ]
 
-VEHICLE_STATE_SIZE = 3 + 3 + 4 + 3 + N_ROTORS
-STATE_SIZE = 2 * VEHICLE_STATE_SIZE + 6
 PARAM_NAMES = ("payload_mass_kg", "cable_length_m", "cable_stiffness_n_m", "cable_damping_n_s_m")
 MONITOR_NAMES = ("zeta", "stretch_1", "stretch_2", "cos_tilt_1", "cos_tilt_2", "state_sum")
 
@@ -75,20 +76,33 @@ class PlantOptions(Record):
     substeps: int = 5
 
 
-def vehicle_slices(i: int) -> dict[str, slice]:
-    """Slices of vehicle i's (1 or 2) position, velocity, quaternion, rates and rotor speeds."""
-    o = (i - 1) * VEHICLE_STATE_SIZE
+def vehicle_state_size(n_rotors: int) -> int:
+    """States of one vehicle with ``n_rotors`` rotors: r, v, q, omega and the rotor speeds."""
+    return 3 + 3 + 4 + 3 + n_rotors
+
+
+def state_size(n_rotors: int) -> int:
+    """Plant states with ``n_rotors`` rotors per vehicle (48 for two octarotors)."""
+    return 2 * vehicle_state_size(n_rotors) + 6
+
+
+def vehicle_slices(i: int, n_rotors: int) -> dict[str, slice]:
+    """Slices of vehicle i's (1 or 2) position, velocity, quaternion, rates and rotor speeds
+    in the state of a plant with ``n_rotors`` rotors per vehicle."""
+    o = (i - 1) * vehicle_state_size(n_rotors)
     return {
         "r": slice(o, o + 3),
         "v": slice(o + 3, o + 6),
         "q": slice(o + 6, o + 10),
         "omega": slice(o + 10, o + 13),
-        "rotor": slice(o + 13, o + 13 + N_ROTORS),
+        "rotor": slice(o + 13, o + 13 + n_rotors),
     }
 
 
-PAYLOAD_R = slice(2 * VEHICLE_STATE_SIZE, 2 * VEHICLE_STATE_SIZE + 3)
-PAYLOAD_V = slice(2 * VEHICLE_STATE_SIZE + 3, 2 * VEHICLE_STATE_SIZE + 6)
+def payload_slices(n_rotors: int) -> tuple[slice, slice]:
+    """(r_l, v_l) slices of the payload's position and velocity in the state."""
+    o = 2 * vehicle_state_size(n_rotors)
+    return slice(o, o + 3), slice(o + 3, o + 6)
 
 
 def plant_parameters(system: SystemParams) -> np.ndarray:
@@ -119,10 +133,10 @@ class Plant:
     derivative : Function (x, u, w, p) -> x_dot
     rk4_step : Function (x, u, w, p, lam) -> (x_next, energy (2), lam_next)
     tick : Function (x, u, w, p, lam) -> (x after ``substeps`` steps, shaft energy of each
-        agent over the tick, J (2), rotor inflow ratios at the end (16), monitor: the
+        agent over the tick, J (2), rotor inflow ratios at the end (2 n), monitor: the
         quantities of MONITOR_NAMES)
     outputs : Function (x, u, w, p) -> y, the named outputs of ``output_slices``
-    inflow : Function (x, u, w, p) -> the 16 rotor inflow ratios solved cold
+    inflow : Function (x, u, w, p) -> the 2 n rotor inflow ratios solved cold
     output_slices : name -> slice into y
 
     ``derivative``, ``outputs`` and ``inflow`` solve each rotor's inflow cold
@@ -134,7 +148,7 @@ class Plant:
 
     system: SystemParams
     options: PlantOptions
-    geometry: OctarotorGeometry
+    geometry: MultirotorGeometry
     derivative: ca.Function
     rk4_step: ca.Function
     tick: ca.Function
@@ -143,8 +157,29 @@ class Plant:
     output_slices: dict[str, slice]
 
     @property
+    def n_rotors(self) -> int:
+        """Rotors per vehicle."""
+        return self.geometry.n_rotors
+
+    @property
+    def state_size(self) -> int:
+        return state_size(self.n_rotors)
+
+    def vehicle_slices(self, i: int) -> dict[str, slice]:
+        """:func:`vehicle_slices` of this plant."""
+        return vehicle_slices(i, self.n_rotors)
+
+    @property
+    def payload_r(self) -> slice:
+        return payload_slices(self.n_rotors)[0]
+
+    @property
+    def payload_v(self) -> slice:
+        return payload_slices(self.n_rotors)[1]
+
+    @property
     def input_size(self) -> int:
-        return 2 * N_ROTORS if self.options.actuators == "rotors" else 12
+        return 2 * self.n_rotors if self.options.actuators == "rotors" else 12
 
     @property
     def dt_s(self) -> float:
@@ -157,9 +192,11 @@ class Plant:
 
 
 def _vehicle_terms(i, x, u, w, p, lam_guess, system, options, geometry, g_fn, rho_fn):
-    """Forces, torques and outputs of vehicle i (CasADi SX). ``lam_guess`` (16) warm-starts
+    """Forces, torques and outputs of vehicle i (CasADi SX). ``lam_guess`` (2 n) warm-starts
     the rotor inflow; None solves it cold."""
-    sl = vehicle_slices(i)
+    n_rot = geometry.n_rotors
+    sl = vehicle_slices(i, n_rot)
+    payload_r, payload_v = payload_slices(n_rot)
     r, v, q, omega, rotor_speed = (x[sl[k]] for k in ("r", "v", "q", "omega", "rotor"))
     rot = quat_to_dcm(q)  # body -> NED
     altitude = system.environment.ground_altitude_m - r[2]
@@ -169,27 +206,39 @@ def _vehicle_terms(i, x, u, w, p, lam_guess, system, options, geometry, g_fn, rh
     torque_b = ca.SX.zeros(3)
     out = {}
     if options.actuators == "rotors":
-        first = (i - 1) * N_ROTORS
-        cmd = u[first : first + N_ROTORS]
+        first = (i - 1) * n_rot
+        cmd = u[first : first + n_rot]
         speed = rotor_speed if options.motor_lag else cmd
         thrusts, torques, powers, inflows = [], [], [], []
         h_total = ca.SX.zeros(3)
-        for j in range(N_ROTORS):
+        for j in range(n_rot):
             p_j = ca.DM(geometry.rotor_positions_b[j])
             guess = None if lam_guess is None else lam_guess[first + j]
-            loads = rotor_loads(v_air_b + ca.cross(omega, p_j), speed[j], rho,
-                                system.propeller, system.rotor, inflow_guess=guess)  # fmt: skip
-            f_j = loads.force_b
-            force_b += f_j
-            h_total += loads.h_force_b
-            torque_b += ca.cross(p_j, f_j) + ca.vertcat(0, 0, geometry.spin[j] * loads.torque)
+            v_hub_b = v_air_b + ca.cross(omega, p_j)
+            if geometry.canted[j]:  # loads in the rotor's hub frame, turned into the body's
+                r_j = ca.DM(rotor_frame(geometry.rotor_axes_b[j]))
+                loads = rotor_loads(r_j.T @ v_hub_b, speed[j], rho, system.propeller,
+                                    system.rotor, inflow_guess=guess)  # fmt: skip
+                f_j = r_j @ loads.force_b
+                h_total += r_j @ loads.h_force_b
+                reaction = -geometry.spin[j] * loads.torque * ca.DM(geometry.rotor_axes_b[j])
+                torque_b += ca.cross(p_j, f_j) + reaction
+                force_b += f_j
+            else:
+                loads = rotor_loads(v_hub_b, speed[j], rho, system.propeller, system.rotor,
+                                    inflow_guess=guess)  # fmt: skip
+                f_j = loads.force_b
+                force_b += f_j
+                h_total += loads.h_force_b
+                torque_b += ca.cross(p_j, f_j) + ca.vertcat(0, 0,
+                                                            geometry.spin[j] * loads.torque)
             thrusts.append(loads.thrust)
             torques.append(loads.torque)
             powers.append(loads.power)
             inflows.append(loads.inflow_ratio)
         tau_m = system.rotor.motor_time_constant_s
         rotor_dot = (cmd - rotor_speed) / tau_m if options.motor_lag and tau_m > 0 else (
-            ca.SX.zeros(N_ROTORS))
+            ca.SX.zeros(n_rot))
         out.update(rotor_speed=speed, thrust=ca.vertcat(*thrusts), torque=ca.vertcat(*torques),
                    shaft_power=ca.vertcat(*powers), rotor_h_force_b=h_total,
                    inflow=ca.vertcat(*inflows))  # fmt: skip
@@ -199,8 +248,8 @@ def _vehicle_terms(i, x, u, w, p, lam_guess, system, options, geometry, g_fn, rh
         o = 6 * (i - 1)
         force_ned_act = u[o : o + 3]
         torque_b += u[o + 3 : o + 6]
-        rotor_dot = ca.SX.zeros(N_ROTORS)
-        zeros = ca.SX.zeros(N_ROTORS)
+        rotor_dot = ca.SX.zeros(n_rot)
+        zeros = ca.SX.zeros(n_rot)
         out.update(rotor_speed=rotor_speed, thrust=zeros, torque=zeros, shaft_power=zeros,
                    rotor_h_force_b=ca.SX.zeros(3), inflow=zeros)  # fmt: skip
         agent_power = ca.SX(0)
@@ -221,7 +270,7 @@ def _vehicle_terms(i, x, u, w, p, lam_guess, system, options, geometry, g_fn, rh
     r_hook = r + rot @ p_h
     v_hook = v + rot @ ca.cross(omega, p_h)
     damping = p[3] if options.cable_damping else 0
-    cab = cable_state(r_hook, v_hook, x[PAYLOAD_R], x[PAYLOAD_V], p[1], p[2], damping)
+    cab = cable_state(r_hook, v_hook, x[payload_r], x[payload_v], p[1], p[2], damping)
     f_cable = cab.tension_n * cab.direction_ned
     torque_b += ca.cross(p_h, rot.T @ f_cable)
     mass = system.vehicle.mass_kg
@@ -249,7 +298,9 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
     """Derive the plant's CasADi functions for ``system`` (default: the paper's Table 1)."""
     system = system or SystemParams()
     options = options or PlantOptions()
-    geometry = octarotor_geometry(system.vehicle, system.rotor, system.propeller, system.cable)
+    geometry = multirotor_geometry(system.vehicle, system.rotor, system.propeller, system.cable)
+    n_rot = geometry.n_rotors
+    payload_r, payload_v = payload_slices(n_rot)
     env = system.environment
     lat = math.radians(env.latitude_deg)
     if options.gravity == "wgs84":
@@ -264,12 +315,12 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
     def rho_fn(alt):
         return isa_density_kg_m3(geopotential_altitude_m(alt))
 
-    x = ca.SX.sym("x", STATE_SIZE)
-    n_u = 2 * N_ROTORS if options.actuators == "rotors" else 12
+    x = ca.SX.sym("x", state_size(n_rot))
+    n_u = 2 * n_rot if options.actuators == "rotors" else 12
     u = ca.SX.sym("u", n_u)
     w = ca.SX.sym("w", 3)
     p = ca.SX.sym("p", len(PARAM_NAMES))
-    lam = ca.SX.sym("lam", 2 * N_ROTORS)
+    lam = ca.SX.sym("lam", 2 * n_rot)
     args, names = [x, u, w, p], ["x", "u", "w", "p"]
 
     def assemble(lam_guess):
@@ -280,7 +331,7 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
             dots.append(x_dot_i)
             cables.append(cab)
             outs.append(out)
-        r_l, v_l = x[PAYLOAD_R], x[PAYLOAD_V]
+        r_l, v_l = x[payload_r], x[payload_v]
         m_l = p[0]
         alt_l = env.ground_altitude_m - r_l[2]
         f_payload = ca.vertcat(0, 0, m_l * g_fn(alt_l))
@@ -296,8 +347,8 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
         return ca.vertcat(dots[0], dots[1], v_l, a_l), outs, a_l, drag_l
 
     x_dot, outs, a_l, drag_l = assemble(None)
-    r1, r2 = x[vehicle_slices(1)["r"]], x[vehicle_slices(2)["r"]]
-    r_l, v_l = x[PAYLOAD_R], x[PAYLOAD_V]
+    r1, r2 = x[vehicle_slices(1, n_rot)["r"]], x[vehicle_slices(2, n_rot)["r"]]
+    r_l, v_l = x[payload_r], x[payload_v]
     zeta = swing_angle(r1, r2, r_l)
     zeta_dot = ca.jtimes(zeta, x, x_dot)
 
@@ -308,8 +359,8 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
                     "rotor_h_force_b", "specific_force_computer_b", "accel_ned", "gravity",
                     "air_density", "inflow"):  # fmt: skip
             named.append((f"{key}_{i}", out[key]))
-    named += [("r_1", r1), ("r_2", r2), ("v_1", x[vehicle_slices(1)["v"]]),
-              ("v_2", x[vehicle_slices(2)["v"]]), ("r_l", r_l), ("v_l", v_l), ("a_l", a_l),
+    named += [("r_1", r1), ("r_2", r2), ("v_1", x[vehicle_slices(1, n_rot)["v"]]),
+              ("v_2", x[vehicle_slices(2, n_rot)["v"]]), ("r_l", r_l), ("v_l", v_l), ("a_l", a_l),
               ("payload_drag", drag_l), ("zeta", zeta), ("zeta_dot", zeta_dot)]  # fmt: skip
     slices, start = {}, 0
     for name, expr in named:
@@ -352,14 +403,16 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
 
 def _monitor_expr(x, p, geometry):
     """[zeta, stretch_1, stretch_2, cos tilt_1, cos tilt_2, sum(x)] for divergence checks."""
-    r1, r2 = x[vehicle_slices(1)["r"]], x[vehicle_slices(2)["r"]]
-    vals = [swing_angle(r1, r2, x[PAYLOAD_R])]
+    n_rot = geometry.n_rotors
+    payload_r = payload_slices(n_rot)[0]
+    r1, r2 = x[vehicle_slices(1, n_rot)["r"]], x[vehicle_slices(2, n_rot)["r"]]
+    vals = [swing_angle(r1, r2, x[payload_r])]
     tilts = []
     for i in (1, 2):
-        sl = vehicle_slices(i)
+        sl = vehicle_slices(i, n_rot)
         rot = quat_to_dcm(x[sl["q"]])
         hook = x[sl["r"]] + rot @ ca.DM(geometry.hook_b)
-        c = x[PAYLOAD_R] - hook
+        c = x[payload_r] - hook
         vals.append(ca.sqrt(ca.dot(c, c)) - p[1])
         tilts.append(rot[2, 2] / ca.dot(x[sl["q"]], x[sl["q"]]))
     return ca.vertcat(*vals, *tilts, ca.sum1(x))

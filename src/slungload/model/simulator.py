@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
-from slungload.model.plant import MONITOR_NAMES, Plant, plant_parameters, vehicle_slices
+from slungload.model.plant import MONITOR_NAMES, Plant, plant_parameters
 
 __all__ = ["PlantSimulator", "SimulationDiverged", "SimulationRecord", "nonfinite_inputs",
            "divergence", "chatter"]
@@ -35,7 +35,7 @@ class SimulationDiverged(RuntimeError):
 class SimulationRecord:
     """States after each tick of :meth:`PlantSimulator.run`.
 
-    t_s (n+1,) s; x (n+1, 48); energy_j (n, 2) each agent's shaft energy per tick, J.
+    t_s (n+1,) s; x (n+1, plant.state_size); energy_j (n, 2) each agent's shaft energy per tick, J.
     """
 
     t_s: np.ndarray
@@ -135,7 +135,7 @@ class PlantSimulator:
         if wind_ned_m_s is not None:
             self.wind[:] = wind_ned_m_s
         if u0 is None and self.plant.options.actuators == "rotors":
-            u0 = np.concatenate([x0[vehicle_slices(i)["rotor"]] for i in (1, 2)])
+            u0 = np.concatenate([x0[self.plant.vehicle_slices(i)["rotor"]] for i in (1, 2)])
         u0 = np.zeros(self.u.size) if u0 is None else u0
         lam = self.plant.inflow(self.x, u0, self.wind, self.p)
         self.inflow[:] = np.asarray(lam).ravel()

@@ -7,7 +7,7 @@ body torques (the rotor speeds follow from the hover effectiveness matrix, Omega
 E^+ [T; tau]), and the payload position (elastic cables at their static stretch), so that
 every acceleration vanishes: 15 equations, 15 unknowns, solved by Newton's method on the
 CasADi residual. The rotors then deliver exactly the thrust and torques trimmed, whatever
-the airspeed (E is used only to spread them over the eight rotors). In the ``"forces"``
+the airspeed (E is used only to spread them over the rotors). In the ``"forces"``
 test mode the unknowns are the actuator force (NED) and torque (body) at the given
 attitude (level unless stated).
 
@@ -24,14 +24,7 @@ import numpy as np
 
 from slungload.model.linear import equilibrium_force
 from slungload.model.multirotor import effectiveness_matrix
-from slungload.model.plant import (
-    PAYLOAD_R,
-    PAYLOAD_V,
-    STATE_SIZE,
-    Plant,
-    plant_parameters,
-    vehicle_slices,
-)
+from slungload.model.plant import Plant, plant_parameters
 from slungload.model.rotation import euler_to_quat, quat_to_dcm
 from slungload.model.rotor import hover_solution
 from slungload.params import ParameterError, PointMassParams
@@ -50,8 +43,8 @@ class TrimResult:
 
     Attributes
     ----------
-    x : state (48), at rest
-    u : the input that holds it (16 rotor speeds, rad/s, or 12 force-mode entries)
+    x : state (plant.state_size), at rest
+    u : the input that holds it (2 n rotor speeds, rad/s, or 12 force-mode entries)
     wind_ned_m_s : wind (3)
     p : plant parameters [m_l, L, K, C]
     eta_rad : (2, 3) ZYX attitudes of the vehicles
@@ -67,18 +60,18 @@ class TrimResult:
 
 
 def hover_effectiveness(plant: Plant, rho_kg_m3: float) -> np.ndarray:
-    """E (4x8) with the hover thrust and torque coefficients of the plant's rotor at rho."""
+    """E (4 x n) with the hover thrust and torque coefficients of the plant's rotor at rho."""
     sol = hover_solution(200.0, rho_kg_m3, plant.system.propeller, plant.system.rotor)
     return effectiveness_matrix(plant.geometry, sol.thrust / 200.0**2, sol.torque / 200.0**2)
 
 
-def _acceleration_rows() -> np.ndarray:
+def _acceleration_rows(plant: Plant) -> np.ndarray:
     rows = []
     for i in (1, 2):
-        sl = vehicle_slices(i)
+        sl = plant.vehicle_slices(i)
         rows += list(range(sl["v"].start, sl["v"].stop)) + list(
             range(sl["omega"].start, sl["omega"].stop))
-    rows += list(range(PAYLOAD_V.start, PAYLOAD_V.stop))
+    rows += list(range(plant.payload_v.start, plant.payload_v.stop))
     return np.array(rows)
 
 
@@ -123,14 +116,14 @@ def trim(
     r_l0 = (r1 + r2) / 2 + depth * z_h + np.array([0.0, 0.0, plant.geometry.hook_b[2]])
 
     z = ca.SX.sym("z", 15)
-    x = ca.SX.zeros(STATE_SIZE)
+    x = ca.SX.zeros(plant.state_size)
     u_parts = []
     eta = []
     guess = []
     e_mat = hover_effectiveness(plant, 1.2)
     e_pinv = np.linalg.pinv(e_mat)
     for i, r in ((1, r1), (2, r2)):
-        sl = vehicle_slices(i)
+        sl = plant.vehicle_slices(i)
         zi = z[6 * (i - 1) : 6 * i]
         x[sl["r"]] = r
         if forces:
@@ -152,10 +145,10 @@ def trim(
             guess += [phi0, theta0, np.linalg.norm(f_c), 0.0, 0.0, 0.0]
         x[sl["q"]] = euler_to_quat(eta_i)
         eta.append(eta_i)
-    x[PAYLOAD_R] = z[12:15]
+    x[plant.payload_r] = z[12:15]
     guess += list(r_l0)
     u = ca.vertcat(*u_parts)
-    rows = _acceleration_rows()
+    rows = _acceleration_rows(plant)
     x_dot = plant.derivative(x, u, wind, p)
     residual = x_dot[rows.tolist()]
     fn = ca.Function("trim_residual", [z], [residual])
@@ -200,21 +193,22 @@ def initial_state(plant: Plant, trimmed: TrimResult, zeta_rad: float | None = No
     speeds stay at their trim values."""
     x = trimmed.x.copy()
     hooks_before = [_hook(plant, x, i) for i in (1, 2)]
-    lengths = [np.linalg.norm(x[PAYLOAD_R] - h) for h in hooks_before]
+    payload_r = plant.payload_r
+    lengths = [np.linalg.norm(x[payload_r] - h) for h in hooks_before]
     if eta_rad is not None:
         eta = np.asarray(eta_rad, float)
         for i in (1, 2):
-            x[vehicle_slices(i)["q"]] = euler_to_quat(eta[i - 1])
+            x[plant.vehicle_slices(i)["q"]] = euler_to_quat(eta[i - 1])
     hooks = [_hook(plant, x, i) for i in (1, 2)]
-    x[PAYLOAD_R] = _place_payload(hooks, lengths, x[PAYLOAD_R] - hooks_before[0] + hooks[0])
+    x[payload_r] = _place_payload(hooks, lengths, x[payload_r] - hooks_before[0] + hooks[0])
     if zeta_rad is not None:
         axis = hooks[0] - hooks[1]
         mid = (hooks[0] + hooks[1]) / 2
-        rest = x[PAYLOAD_R].copy()
+        rest = x[payload_r].copy()
         angle = 0.0
         zeta_fn = _zeta_function(plant)
         for _ in range(20):
-            x[PAYLOAD_R] = mid + _rotate(rest - mid, axis, angle)
+            x[payload_r] = mid + _rotate(rest - mid, axis, angle)
             err = zeta_rad - float(zeta_fn(x))
             if abs(err) < 1e-13:
                 break
@@ -223,7 +217,7 @@ def initial_state(plant: Plant, trimmed: TrimResult, zeta_rad: float | None = No
 
 
 def _hook(plant: Plant, x: np.ndarray, i: int) -> np.ndarray:
-    sl = vehicle_slices(i)
+    sl = plant.vehicle_slices(i)
     return x[sl["r"]] + quat_to_dcm(x[sl["q"]]) @ plant.geometry.hook_b
 
 

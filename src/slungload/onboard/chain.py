@@ -49,7 +49,7 @@ from slungload.params import ParameterError
 from slungload.sim import registry
 from slungload.sim.context import RunContext, prepare_run
 from slungload.sim.engine import flight_parameters, get_build, initial_loop_state
-from slungload.sim.flight_software import PLANT_SIDE, own_acceleration_ned
+from slungload.sim.flight_software import own_acceleration_ned
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import delay_line_component
 
@@ -199,7 +199,7 @@ def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
     p_all = flight_parameters(fs, ctx)
     p_vec = np.concatenate([p_all[fs.params[n]] for n in params.names])
     x0 = initial_loop_state(fs, ctx)
-    s_all = fs.state.split(x0[PLANT_SIDE.size:])
+    s_all = fs.state.split(x0[fs.plant_side.size:])
     values = {"started": 0.0, "eta_prev_rad": np.zeros(3), "u_hat_1": s_all["u_hat_1"],
               "dl_own1.first": s_all["dl_own1.first"]}
     values |= {n: s_all[n] for n in state.names if n.split(".")[0] in ("est", "pc", "mass")}

@@ -26,7 +26,7 @@ from slungload.model.linear import (
     equilibrium_force_affine,
     linearize,
 )
-from slungload.model.plant import Plant, plant_parameters, vehicle_slices
+from slungload.model.plant import Plant, plant_parameters
 from slungload.model.trim import TrimResult, initial_state
 from slungload.params import Formation, ParameterError, PointMassParams
 from slungload.sim.scenario import Scenario
@@ -199,7 +199,7 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     zeta0 = None if ini.zeta_deg is None else math.radians(ini.zeta_deg)
     x = initial_state(plant, trimmed, zeta_rad=zeta0, eta_rad=eta0)
     for i, v0 in ((1, ini.v1_ned_m_s), (2, ini.v2_ned_m_s)):
-        x[vehicle_slices(i)["v"]] = v0
+        x[plant.vehicle_slices(i)["v"]] = v0
     y0 = plant.output_dict(np.array(plant.outputs(x, trimmed.u, wind, p)).ravel())
     g_fc = float(y0["gravity_1"][0])  # the flight computer knows the local gravity
     noise = draw_sensor_noise(scenario.sensors, n, seed)

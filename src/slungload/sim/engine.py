@@ -41,7 +41,7 @@ from slungload.estimation.mass_observer import (
 )
 from slungload.estimation.payload_mass import mass_parameters
 from slungload.estimation.swing_measurement import swing_measurement_parameters
-from slungload.model.plant import build_plant, plant_parameters, vehicle_slices
+from slungload.model.plant import build_plant, plant_parameters
 from slungload.model.simulator import (
     MAX_SLACK_SWITCHES_PER_S,
     MAX_STRETCH_FRACTION,
@@ -58,7 +58,6 @@ from slungload.sim.disturbance import disturbance_parameters
 from slungload.sim.flight_software import (
     LOG_LAYOUT,
     MODEL_GRID_SIZE,
-    PLANT_SIDE,
     FlightSoftware,
     build_flight_software,
 )
@@ -253,7 +252,7 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     wind0 = ctx.winds[0] if ctx.n_ticks else np.asarray(
         ctx.scenario.system.environment.wind_ned_m_s, float)
     lam0 = np.array(plant.inflow(x0, ctx.trimmed.u, wind0, p)).ravel()
-    xp = PLANT_SIDE.pack({"x": x0, "lam": lam0, "u_prev": ctx.trimmed.u, "energy_j": 0.0,
+    xp = fs.plant_side.pack({"x": x0, "lam": lam0, "u_prev": ctx.trimmed.u, "energy_j": 0.0,
                           "taut_prev": [-1.0, -1.0]})  # fmt: skip
     ini = ctx.scenario.initial
     r_mid0 = (np.asarray(ini.r1_ned_m) + np.asarray(ini.r2_ned_m)) / 2
@@ -261,7 +260,8 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     values = {f"{n}.first": 1.0 for n in ("dl_to_agent1", "dl_own1", "dl_to_agent2")}
     for i in (1, 2):
         values[f"smoother_{i}.r"], values[f"smoother_{i}.v"] = r_mid0, v_mid0
-        values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), x0[vehicle_slices(i)["v"]],
+        v0_i = x0[plant.vehicle_slices(i)["v"]]
+        values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), v0_i,
                                                        np.zeros(len(CASCADE_STATE_NAMES) - 6)])
     values["mass.mass_lp_kg"] = math.nan
     for k in range(MAX_IMPULSES):  # the shaped reference's generator copies
@@ -311,7 +311,7 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
     log = np.empty((n, LOG_LAYOUT.size))
     evaluate = call.evaluate if call.buffered else call
     alarm = monitor.size - 1
-    xp = slice(0, PLANT_SIDE.size)
+    xp = slice(0, build.software.plant_side.size)
     watch = _Watch(n, progress, stop)
     for k in range(n):
         noise_in[:] = noise[k]
@@ -349,14 +349,14 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     xp_in, u_in, wind_in, p_in, tp_in = plant.inputs
     xp_next, monitor = plant.outputs
     p_in[:] = par
-    n_xp = PLANT_SIDE.size
+    n_xp = fs.plant_side.size
     xp_in[:] = x0[:n_xp]
     s = x0[n_xp:].copy()
     b = np.zeros(bus.size)
     sl = bus.slices
     noise_sl = slice(sl[f"noise.{NOISE_LAYOUT.names[0]}"].start,
                      sl[f"noise.{NOISE_LAYOUT.names[-1]}"].stop)  # fmt: skip
-    xs = PLANT_SIDE.slices
+    xs = fs.plant_side.slices
     n, dt, winds = ctx.n_ticks, ctx.dt_s, ctx.winds
     log = np.empty((n, LOG_LAYOUT.size))
     alarm = monitor.size - 1
@@ -437,7 +437,7 @@ class _Checker:
 
     def __init__(self, fs: FlightSoftware, par: np.ndarray) -> None:
         self.dt_s = fs.plant.dt_s
-        sl = PLANT_SIDE.slices
+        sl = fs.plant_side.slices
         self.u_slice, self.x_slice, self.taut_slice = sl["u_prev"], sl["x"], sl["taut_prev"]
         self.length = float(par[fs.params["plant"]][1])
         self.swing_limit = math.radians(MAX_SWING_DEG)

@@ -59,8 +59,7 @@ from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.estimation.mass_observer import mass_guard_component, pair_mass_component
 from slungload.estimation.payload_mass import mass_component
 from slungload.estimation.swing_measurement import swing_measurement_component
-from slungload.model.multirotor import N_ROTORS
-from slungload.model.plant import PAYLOAD_R, STATE_SIZE, Plant, vehicle_slices
+from slungload.model.plant import Plant
 from slungload.model.rotation import euler_to_dcm, quat_to_dcm
 from slungload.sim.disturbance import disturbance_component
 from slungload.sim.sensors import (
@@ -70,7 +69,7 @@ from slungload.sim.sensors import (
     measurement_component,
 )
 
-__all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "PLANT_SIDE",
+__all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "plant_side",
            "FlightSoftware", "Stage", "build_flight_software", "own_acceleration_ned",
            "plant_parameters_at"]
 
@@ -102,11 +101,15 @@ filtered) and ``mass_pair_kg`` (with its ``mass_sd_kg``) are both methods' estim
 and ``payload_mass_true_kg`` the plant's (truth, for the analysis only)."""
 LOG_LAYOUT = Layout(LOG_FIELDS)
 
-PLANT_SIDE = Layout.of(("x", STATE_SIZE), ("lam", 2 * N_ROTORS), ("u_prev", 2 * N_ROTORS),
-                       ("energy_j", 1), ("taut_prev", 2))
-"""The simulation's side of the loop state: plant state, the rotors' warm-started inflow,
-the held motor commands (rad/s), agent 1's shaft energy so far (J) and the cables' last
-taut flags (-1 before the first tick)."""
+
+
+def plant_side(plant: Plant) -> Layout:
+    """The simulation's side of the loop state: plant state, the rotors' warm-started
+    inflow, the held motor commands (rad/s), agent 1's shaft energy so far (J) and the
+    cables' last taut flags (-1 before the first tick). Its sizes follow the rotor count."""
+    n_u = 2 * plant.n_rotors
+    return Layout.of(("x", plant.state_size), ("lam", n_u), ("u_prev", n_u), ("energy_j", 1),
+                     ("taut_prev", 2))
 
 _OWN_PARAMS = Layout.of(
     ("plant", 4), ("g_fc", 1), ("u_ff", 6), ("yaw", 2), ("has_estimator", 1), ("pc_on", 1),
@@ -203,7 +206,12 @@ class FlightSoftware:
     @property
     def loop_state(self) -> Layout:
         """X = [Xp; S] of :attr:`tick`."""
-        return PLANT_SIDE + self.state
+        return plant_side(self.plant) + self.state
+
+    @property
+    def plant_side(self) -> Layout:
+        """:func:`plant_side` of this build's plant."""
+        return plant_side(self.plant)
 
     def block(self, prefix: str) -> slice:
         """The slice of S holding component ``prefix``'s state."""
@@ -447,9 +455,9 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1, masses):
     r_r, v_r = b["r_ref"], b["v_ref"]
     delta1, delta2 = p["offset_1"] - (y["r_1"] - r_r), p["offset_2"] - (y["r_2"] - r_r)
     eps1, eps2 = v_r - y["v_1"], v_r - y["v_2"]
-    sl1 = vehicle_slices(1)
+    sl1 = plant.vehicle_slices(1)
     hook = x[sl1["r"]] + quat_to_dcm(x[sl1["q"]]) @ ca.DM(plant.geometry.hook_b)
-    cvec = x[PAYLOAD_R] - hook
+    cvec = x[plant.payload_r] - hook
     m = p["mass_kg"]
     u_true = (m * y["accel_ned_1"] - m * ca.vertcat(0, 0, y["gravity_1"])
               - y["tension_1"] * cvec / ca.norm_2(cvec))  # fmt: skip
@@ -483,12 +491,13 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1, masses):
 def _plant_step(plant: Plant, P: Layout) -> ca.Function:
     """(Xp, u_cmd, wind, P, t) -> (Xp_next, monitor + alarm), MX; t (s) the tick's time
     (the payload changes)."""
-    xp = ca.MX.sym("Xp", PLANT_SIDE.size)
-    u_cmd = ca.MX.sym("u_cmd", 2 * N_ROTORS)
+    side = plant_side(plant)
+    xp = ca.MX.sym("Xp", side.size)
+    u_cmd = ca.MX.sym("u_cmd", 2 * plant.n_rotors)
     wind = ca.MX.sym("wind", 3)
     par = ca.MX.sym("P", P.size)
     t = ca.MX.sym("t")
-    xs, ps = PLANT_SIDE.split(xp), P.split(par)
+    xs, ps = side.split(xp), P.split(par)
     p_plant = plant_parameters_at(ps["plant"], ps, t)
     x_next, energy, lam_next, mon = plant.tick(xs["x"], u_cmd, wind, p_plant, xs["lam"])
     taut = ca.vertcat(mon[1] > 0, mon[2] > 0)
@@ -511,13 +520,13 @@ def _plant_step(plant: Plant, P: Layout) -> ca.Function:
 # --------------------------------------------------------------------------- the build
 def _bus_layout(plant: Plant) -> Layout:
     return Layout.of(
-        ("t_s", 1), *NOISE_LAYOUT.prefixed("noise.").fields, ("wind", 3), ("x", STATE_SIZE),
-        ("u_prev", 2 * N_ROTORS), ("energy_j", 1), ("y", plant.outputs.numel_out(0)),
+        ("t_s", 1), *NOISE_LAYOUT.prefixed("noise.").fields, ("wind", 3), ("x", plant.state_size),
+        ("u_prev", 2 * plant.n_rotors), ("energy_j", 1), ("y", plant.outputs.numel_out(0)),
         ("r_ref", 3), ("v_ref", 3), *MEASUREMENT_LAYOUT.prefixed("meas.").fields,
         *ESTIMATOR_INPUTS.prefixed("est_in.").fields, ("mass_in.eta_1", 3), ("mass_in.eta_2", 3),
         *ESTIMATOR_OUTPUTS.prefixed("est_out.").fields,
         *PAYLOAD_CONTROL_INPUTS.prefixed("pc_in.").fields,
-        *PAYLOAD_CONTROL_OUTPUTS.prefixed("pc_out.").fields, ("u_cmd", 2 * N_ROTORS),
+        *PAYLOAD_CONTROL_OUTPUTS.prefixed("pc_out.").fields, ("u_cmd", 2 * plant.n_rotors),
         ("log", LOG_LAYOUT.size))  # fmt: skip
 
 
@@ -586,18 +595,19 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
         _stage("fsw_command", S, B, P, _command(plant, c)),
     )
     plant_step = _plant_step(plant, P)
-    tick = _compose(stages, plant_step, S, B, P) if est is not None and pc is not None else None
+    has_all = est is not None and pc is not None
+    tick = _compose(stages, plant_step, plant_side(plant), S, B, P) if has_all else None
     return FlightSoftware(plant, S, B, P, stages, plant_step, tick, c, estimator,
                           payload_controller, d, adapts_model)  # fmt: skip
 
 
-def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function:
+def _compose(stages, plant_step, side: Layout, S: Layout, B: Layout, P: Layout) -> ca.Function:
     """tick(X, noise, wind, t, P) -> (X_next, log, monitor): the stages inlined into one SX
     function, then the plant's step (MX)."""
-    xp, s0 = ca.SX.sym("Xp", PLANT_SIDE.size), ca.SX.sym("S", S.size)
+    xp, s0 = ca.SX.sym("Xp", side.size), ca.SX.sym("S", S.size)
     noise, wind, t = ca.SX.sym("noise", NOISE_LAYOUT.size), ca.SX.sym("wind", 3), ca.SX.sym("t")
     par = ca.SX.sym("P", P.size)
-    xps = PLANT_SIDE.split(xp)
+    xps = side.split(xp)
     b = ca.SX.zeros(B.size)
     for name, value in (("t_s", t), ("wind", wind), ("x", xps["x"]), ("u_prev", xps["u_prev"]),
                         ("energy_j", xps["energy_j"])):
@@ -609,10 +619,10 @@ def _compose(stages, plant_step, S: Layout, B: Layout, P: Layout) -> ca.Function
     bus = B.split(b)
     fsw = ca.Function("flight_software", [xp, s0, noise, wind, t, par],
                       [bus["u_cmd"], s, bus["log"]])  # fmt: skip
-    X = ca.MX.sym("X", PLANT_SIDE.size + S.size)
+    X = ca.MX.sym("X", side.size + S.size)
     noise_m, wind_m, t_m, par_m = (ca.MX.sym(n, k) for n, k in (
         ("noise_k", NOISE_LAYOUT.size), ("wind_k", 3), ("t_k", 1), ("p", P.size)))
-    xp_m, s_m = X[0 : PLANT_SIDE.size], X[PLANT_SIDE.size :]
+    xp_m, s_m = X[0 : side.size], X[side.size :]
     u_cmd, s_next, log = fsw(xp_m, s_m, noise_m, wind_m, t_m, par_m)
     xp_next, monitor = plant_step(xp_m, u_cmd, wind_m, par_m, t_m)
     return ca.Function("closed_loop_tick", [X, noise_m, wind_m, t_m, par_m],

@@ -40,14 +40,13 @@ from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 from slungload.estimation.ideal import IDEAL_PLUGIN
-from slungload.model.multirotor import N_ROTORS
-from slungload.model.plant import Plant, PlantOptions, build_plant, vehicle_slices
+from slungload.model.plant import Plant, PlantOptions, build_plant
 from slungload.model.rotation import quat_to_dcm
 from slungload.model.trim import hover_effectiveness, trim
 from slungload.params import SystemParams
 from slungload.sim.context import RunContext, prepare_run
 from slungload.sim.engine import flight_parameters, initial_loop_state
-from slungload.sim.flight_software import PLANT_SIDE, FlightSoftware, build_flight_software
+from slungload.sim.flight_software import FlightSoftware, build_flight_software
 from slungload.sim.scenario import load_scenario
 
 __all__ = ["LAWS", "ClosedLoop", "law_parameters", "build_closed_loop", "equilibrium",
@@ -158,18 +157,18 @@ def _delay(delay_ticks) -> int:
     return int(d)
 
 
-def _plant_names() -> list[str]:
+def _plant_names(n_rotors: int) -> list[str]:
     names = []
     for i in (1, 2):
         names += [f"r{i}_{a}" for a in "xyz"] + [f"v{i}_{a}" for a in "xyz"]
         names += [f"q{i}_{k}" for k in range(4)] + [f"w{i}_{a}" for a in "pqr"]
-        names += [f"Omega{i}_{k + 1}" for k in range(N_ROTORS)]
+        names += [f"Omega{i}_{k + 1}" for k in range(n_rotors)]
     return names + [f"rl_{a}" for a in "xyz"] + [f"vl_{a}" for a in "xyz"]
 
 
 def _state_names(fs: FlightSoftware) -> tuple[str, ...]:
-    names = _plant_names()
-    rest = (PLANT_SIDE + fs.state).element_names()[len(names):]
+    names = _plant_names(fs.plant.n_rotors)
+    rest = (fs.plant_side + fs.state).element_names()[len(names):]
     for i in (1, 2):  # the cascades' states by their own names
         stem = f"cascade_{i}.state"
         rest = [f"c{i}_{CASCADE_STATE_NAMES[int(n[len(stem) + 1:-1])]}"
@@ -315,8 +314,9 @@ def _guess(fs: FlightSoftware, ctx: RunContext, tick, slices) -> np.ndarray:
     ki = np.array([gains.vel_xy_i, gains.vel_xy_i, gains.vel_z_i])
     kwi = np.array([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
     for i in (1, 2):
-        sl = vehicle_slices(i)
-        omega2 = trimmed.u[N_ROTORS * (i - 1) : N_ROTORS * i] ** 2
+        sl = plant.vehicle_slices(i)
+        n_rot = plant.n_rotors
+        omega2 = trimmed.u[n_rot * (i - 1) : n_rot * i] ** 2
         t_tau = e_mat @ omega2
         rot = np.array(quat_to_dcm(ca.DM(trimmed.x[sl["q"]])))
         a_needed = (rot @ np.array([0.0, 0.0, -t_tau[0]]) - ctx.u_ff[3 * i - 3 : 3 * i]) / m
@@ -340,8 +340,8 @@ def _guess(fs: FlightSoftware, ctx: RunContext, tick, slices) -> np.ndarray:
 
 def _quat_indices(loop: ClosedLoop) -> list[np.ndarray]:
     o = loop.slices["plant"].start
-    return [np.arange(vehicle_slices(i)["q"].start, vehicle_slices(i)["q"].stop) + o
-            for i in (1, 2)]  # fmt: skip
+    return [np.arange(loop.plant.vehicle_slices(i)["q"].start,
+                      loop.plant.vehicle_slices(i)["q"].stop) + o for i in (1, 2)]  # fmt: skip
 
 
 def equilibrium(loop: ClosedLoop, theta, tol: float = 1e-12,

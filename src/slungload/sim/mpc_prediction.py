@@ -29,7 +29,6 @@ import casadi as ca
 import numpy as np
 
 from slungload.control.swing_mpc import PredictionModel
-from slungload.model.plant import PAYLOAD_V, vehicle_slices
 from slungload.model.rotation import quat_to_dcm
 from slungload.params import ParameterError
 from slungload.sim.linear_tick import build_closed_loop, equilibrium, law_parameters
@@ -49,13 +48,13 @@ def _rows(loop, x_eq: np.ndarray) -> dict[str, np.ndarray]:
     xp = X[xs]
     outs = {"zeta": loop.swing(X)}
     for i in (1, 2):
-        sl = vehicle_slices(i)
+        sl = loop.plant.vehicle_slices(i)
         outs[f"r{i}"] = xp[sl["r"]]
         outs[f"v{i}"] = xp[sl["v"]]
         outs[f"tilt{i}"] = quat_to_dcm(xp[sl["q"]])[0:2, 2]  # -thrust axis, horizontal
         outs[f"sp{i}_r"] = X[loop.slices[f"smoother_{i}.r"]]
         outs[f"sp{i}_v"] = X[loop.slices[f"smoother_{i}.v"]]
-    outs["vl"] = xp[PAYLOAD_V]  # the payload's velocity (where a force on it enters)
+    outs["vl"] = xp[loop.plant.payload_v]  # the payload's velocity (where a force on it enters)
     act = loop.active
     names = list(outs)
     fn = ca.Function("mpc_outputs", [X], [ca.jacobian(outs[n], X) for n in names]
