@@ -557,6 +557,16 @@ class StopCriterion(Record):
     hold_s: NonNegative = 5.0
 
 
+class VehicleChoice(Record):
+    """Where the vehicles' airframe comes from: ``preset`` names a packaged vehicle preset
+    (:func:`slungload.vehicles.list_presets`, e.g. ``"quad-x-450"``) or a preset TOML
+    file; the scenario's ``[system.vehicle]``, ``[system.propeller]``, ``[system.rotor]``
+    and ``[system.cable]`` fields override it field by field. None: the paper's
+    octarotor (the defaults of :mod:`slungload.params`)."""
+
+    preset: Annotated[str, Field(min_length=1)] | None = None
+
+
 class Scenario(Record):
     """One closed-loop run (see the module docstring).
 
@@ -567,6 +577,7 @@ class Scenario(Record):
     duration_s : simulated time, s.
     system : the plant's constants (Table 1; wind in ``system.environment``); its
         ``formation`` and ``sampling`` sections are derived (module docstring).
+    vehicle : the vehicle preset under ``system`` (:class:`VehicleChoice`).
     initial, reference, formation, payload_control, estimation, sensors, disturbances,
     payload_changes (the true payload mass changing in flight, :class:`PayloadChange`),
     stop : see their classes.
@@ -586,6 +597,7 @@ class Scenario(Record):
     description: str = ""
     duration_s: Positive
     system: SystemParams = SystemParams()
+    vehicle: VehicleChoice = VehicleChoice()
     initial: InitialState
     reference: Reference
     formation: FormationSpec = FormationSpec()
@@ -621,6 +633,13 @@ class Scenario(Record):
         if not isinstance(system, Mapping):
             return data
         system = dict(system)
+        choice = data.get("vehicle", {})
+        preset = choice.get("preset") if isinstance(choice, Mapping) else getattr(
+            choice, "preset", None)
+        if isinstance(preset, str) and preset:
+            from slungload.vehicles import apply_preset
+
+            system = apply_preset(system, preset)
         given = {k: system.pop(k) for k in _DERIVED_SYSTEM_SECTIONS if k in system}
         derived = _derived_sections(data, system)
         issues = []
@@ -769,6 +788,8 @@ class Scenario(Record):
             d["system"].pop(key, None)
         if not d.get("px4"):
             d.pop("px4", None)
+        if not d.get("vehicle"):
+            d.pop("vehicle", None)
         return d
 
     def scenario_hash(self) -> str:
