@@ -169,6 +169,20 @@ def build_parser() -> argparse.ArgumentParser:
                       help="replace an existing file at --plot")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
 
+    des = sub.add_parser("design", help="design payload-control and FGDF gains from the model",
+                         description="Designs Eq. 47's k_p, k_d for the best (or a target) "
+                         "swing damping from the linearised closed loop, the FGDF's R* and "
+                         "fading factor from a hover run with the scenario's sensor noise, "
+                         "reports the cascade's stability margins and prints a TOML "
+                         "fragment to paste into the scenario (docs/vehicles.md).")
+    des.add_argument("scenario", metavar="SCENARIO")
+    des.add_argument("--target-damping", type=LIMITS["--target-damping"], default=None,
+                     metavar="Z", help="swing damping ratio to reach with the smallest gains "
+                     "(default: the best the search finds)")
+    des.add_argument("--seed", type=LIMITS["--seed"], default=None, help="noise seed of the "
+                     "hover run (default: the scenario's)")
+    des.add_argument("--json", action="store_true", help="print one JSON object")
+
     cmp_ = sub.add_parser("compare", help="compare payload controllers over seeds",
                           description="Indicators (mean and spread over seeds) per "
                           "controller and scenario, overlay plots, MPC solve times.")
@@ -601,6 +615,31 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_design(args: argparse.Namespace) -> int:
+    from slungload.sim.scenario import load_scenario
+    from slungload.studies.design import design, margins_table
+
+    scenario = load_scenario(args.scenario)
+    if scenario.estimation.payload_mass_kg is None:
+        raise ParameterError(f"scenario {scenario.name!r}: estimation.payload_mass_kg is not "
+                             "set (the design needs the swing model's payload mass)")
+    result = design(scenario, args.target_damping, seed=args.seed)
+    if args.json:
+        print(json_text(result.to_dict()))
+        return 0
+    print(f"swing mode, PC off: damping {result.damping_off:.3f} at "
+          f"{result.swing_frequency_off_rad_s:.3f} rad/s")
+    print(f"designed: k_p = {result.k_p:.4g} m/(rad s^2), k_d = {result.k_d:.4g} m/(rad s): "
+          f"damping {result.damping_ratio:.3f} at {result.swing_frequency_rad_s:.3f} rad/s"
+          + ("" if result.target_met else " (target not reached: the best found)"))
+    print(f"FGDF: R* = {result.r_star_rad2:.3g} rad^2, beta = {result.beta:.4f}")
+    print("cascade margins (each loop broken at its input, inner loops closed):")
+    print(margins_table(result.margins))
+    print()
+    print(result.fragment(), end="")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
     from slungload.sim.scenario import load_scenario
@@ -799,7 +838,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
-                "calibrate": _cmd_calibrate,
+                "calibrate": _cmd_calibrate, "design": _cmd_design,
                 "animate": _cmd_animate}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")

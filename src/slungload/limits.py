@@ -122,5 +122,6 @@ LIMITS: dict[str, Limit] = {
     "--refine": Limit(0, 10000, integer=True),
     "--sweep-points": Limit(0, 100, integer=True),
     "--mpc-zeta-max": Limit(0.0, 45.0, "deg", lo_open=True),
+    "--target-damping": Limit(0.0, 1.0, lo_open=True),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

@@ -298,7 +298,8 @@ class PayloadControlSpec(Record):
     ----------
     enabled : whether a_PC is added to the set point (Eq. 43). The runner may run a case
         both ways for the paper's with/without comparisons.
-    k_p_m_rad_s2 : k_p, m/(rad s^2) (paper 9).
+    k_p_m_rad_s2 : k_p, m/(rad s^2) (paper 9). Either gain may be negative: which sign
+        damps the swing depends on the vehicle, cable and cascade (``slungload design``).
     k_d_m_rad_s : k_d, m/(rad s) (paper 2).
     controller : which payload controller ``enabled`` switches on, by its name in
         :mod:`slungload.sim.registry`: ``"pd"`` (Eq. 47), ``"mpc"`` (the model-predictive
@@ -314,8 +315,8 @@ class PayloadControlSpec(Record):
     """
 
     enabled: bool = False
-    k_p_m_rad_s2: NonNegative = 9.0
-    k_d_m_rad_s: NonNegative = 2.0
+    k_p_m_rad_s2: Finite = 9.0
+    k_d_m_rad_s: Finite = 2.0
     controller: str = "pd"
     shaper: Literal["zv", "zvd"] = "zvd"
     shaper_frequency_rad_s: Positive | None = None
@@ -886,9 +887,10 @@ def _data_dir():
 
 
 def list_cases() -> list[str]:
-    """Names of the packaged scenarios (``case1``, ``case2``, ``case3``)."""
+    """Names of the packaged scenarios (the paper's ``case1``, ``case2``, ``case3``, and
+    ``lab-quad``)."""
     names = [f.name.removesuffix(".toml") for f in _data_dir().iterdir()
-             if f.name.startswith("case") and f.name.endswith(".toml")]  # fmt: skip
+             if f.name.endswith(".toml") and f.is_file()]  # fmt: skip
     return sorted(names)
 
 
