@@ -17,7 +17,12 @@ rotor count of the system's layout):
    specific-thrust set point;
 5. attitude set point from the thrust direction and the yaw set point (PX4's
    bodyzToAttitude); attitude P on the quaternion error gives body-rate set points;
-6. rate PID, torques tau = J (K_w e_w + K_wi int e_w - K_wd d(w)/dt) + w x J w;
+6. rate PID, torques tau = J (K_w e_w + K_wi int e_w - K_wd d(w)/dt) + w x J w; or, with
+   ``px4_rate``, PX4's normalised rate loop (:func:`px4_torque_scale`): the torque set
+   point tau_n = K (P e_w + I int e_w - D d(w)/dt) + FF w_sp (dimensionless, PX4's
+   RateControl with MC_*RATE_K/P/I/D/FF, the integral limited to MC_*_INT_LIM and its
+   gain reduced by 1 - (e_w / 400 deg/s)^2 as PX4 does), scaled to torque by the
+   allocation's maximum torque as PX4's pseudo-inverse allocation normalises it;
 7. allocation: Omega^2 = E^+ [T; tau] (hover effectiveness matrix at the measured
    altitude's air density), clipped to [Omega_min^2, Omega_max^2]: saturation is explicit,
    reported in the outputs.
@@ -29,6 +34,7 @@ standard flight software compiles into the tick with the plant (:func:`cascade_c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -45,6 +51,7 @@ from slungload.params import NonNegative, Positive, Record, SystemParams
 
 __all__ = [
     "CascadeGains",
+    "px4_torque_scale",
     "CASCADE_STATE_NAMES",
     "CASCADE_OUTPUT_NAMES",
     "cascade_function",
@@ -69,6 +76,12 @@ class CascadeGains(Record):
 
     Units: position gains 1/s; velocity P 1/s, I 1/s^2, D (-); attitude P 1/s; rate P 1/s,
     I 1/s^2, D (-); speeds m/s; accelerations m/s^2; angles deg; rates deg/s.
+
+    ``px4_rate`` switches the rate loop to PX4's normalised form with the ``px4_*rate_*``
+    gains (PX4's names MC_ROLLRATE_P ..., their PX4 defaults; P s/rad, I 1/rad, D s^2/rad,
+    FF s/rad of normalised torque) and ``px4_rate_int_lim`` (MC_RR/PR/YR_INT_LIM); a PX4
+    parameter naming any of them turns it on (slungload.control.px4_params). Off, the
+    ``rate_*`` gains above act in physical units, as before.
     """
 
     pos_xy_p: NonNegative = 0.95
@@ -97,6 +110,32 @@ class CascadeGains(Record):
     rate_yaw_i: NonNegative = 0.5
     rate_integral_limit: Positive = 2.0
     omega_min_rad_s: Positive = 60.0
+    px4_rate: bool = False
+    px4_rollrate_p: NonNegative = 0.15
+    px4_rollrate_i: NonNegative = 0.2
+    px4_rollrate_d: NonNegative = 0.003
+    px4_rollrate_ff: NonNegative = 0.0
+    px4_rollrate_k: Positive = 1.0
+    px4_pitchrate_p: NonNegative = 0.15
+    px4_pitchrate_i: NonNegative = 0.2
+    px4_pitchrate_d: NonNegative = 0.003
+    px4_pitchrate_ff: NonNegative = 0.0
+    px4_pitchrate_k: Positive = 1.0
+    px4_yawrate_p: NonNegative = 0.2
+    px4_yawrate_i: NonNegative = 0.1
+    px4_yawrate_d: NonNegative = 0.0
+    px4_yawrate_ff: NonNegative = 0.0
+    px4_yawrate_k: Positive = 1.0
+    px4_rate_int_lim: tuple[NonNegative, NonNegative, NonNegative] = (0.3, 0.3, 0.3)
+
+    def px4_rate_gains(self) -> dict[str, np.ndarray]:
+        """PX4's rate gains per axis (roll, pitch, yaw): P, I, D already multiplied by K as
+        PX4's mc_rate_control does, FF not."""
+        axes = ("roll", "pitch", "yaw")
+        k = np.array([getattr(self, f"px4_{a}rate_k") for a in axes])
+        out = {n: np.array([getattr(self, f"px4_{a}rate_{n}") for a in axes])
+               for n in ("p", "i", "d", "ff")}  # fmt: skip
+        return {"p": k * out["p"], "i": k * out["i"], "d": k * out["d"], "ff": out["ff"]}
 
 
 CASCADE_STATE_NAMES = (
@@ -150,6 +189,20 @@ def _gain_vector(*values):
     if all(isinstance(v, (int, float)) for v in values):
         return ca.DM(list(values))
     return ca.vertcat(*values)
+
+
+def px4_torque_scale(e_matrix: np.ndarray, omega_max_rad_s: float) -> np.ndarray:
+    """The torque (N m) of a unit normalised torque set point per axis (roll, pitch, yaw),
+    as PX4's pseudo-inverse allocation defines it for rotors whose normalised command
+    u = Omega^2 / Omega_max^2 in [0, 1] gives thrust in proportion: with B = E Omega_max^2
+    (E: [T; tau] per Omega^2, 4 x n) and M = pinv(B), PX4 divides M's roll and pitch
+    columns by s_rp = sqrt(max(|M_roll|^2, |M_pitch|^2) / (n / 2)) and its yaw column by
+    s_y = max(M_yaw); a unit set point then asks for 1 / s of torque."""
+    n = e_matrix.shape[1]
+    mix = np.linalg.pinv(e_matrix * omega_max_rad_s**2)
+    s_rp = math.sqrt(max(mix[:, 1] @ mix[:, 1], mix[:, 2] @ mix[:, 2]) / (n / 2))
+    s_y = float(mix[:, 3].max())
+    return np.array([1.0 / s_rp, 1.0 / s_rp, 1.0 / s_y])
 
 
 def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
@@ -253,13 +306,23 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
     w_sp = ca.fmin(ca.fmax(w_sp, -w_max), w_max)
     # 6. rate PID
     e_w = w_sp - w
-    kw = ca.DM([gains.rate_p, gains.rate_p, gains.rate_yaw_p])
-    kwi = ca.DM([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
-    kwd = ca.DM([gains.rate_d, gains.rate_d, 0.0])
-    alpha = kw * e_w + kwi * rate_int - kwd * (w - w_prev) / dt_s
-    tau = inertia @ alpha + ca.cross(w, inertia @ w)
-    new_rate_int = ca.fmin(ca.fmax(rate_int + e_w * dt_s, -gains.rate_integral_limit),
-                           gains.rate_integral_limit)  # fmt: skip
+    if gains.px4_rate:
+        k = gains.px4_rate_gains()
+        torque_n = (ca.DM(k["p"]) * e_w + rate_int - ca.DM(k["d"]) * (w - w_prev) / dt_s
+                    + ca.DM(k["ff"]) * w_sp)  # fmt: skip
+        tau = ca.DM(px4_torque_scale(e_unit, omega_max)) * rho * torque_n
+        i_factor = ca.fmax(0.0, 1.0 - (e_w / math.radians(400.0)) ** 2)
+        lim = ca.DM(list(gains.px4_rate_int_lim))
+        new_rate_int = ca.fmin(ca.fmax(rate_int + i_factor * ca.DM(k["i"]) * e_w * dt_s, -lim),
+                               lim)  # fmt: skip
+    else:
+        kw = ca.DM([gains.rate_p, gains.rate_p, gains.rate_yaw_p])
+        kwi = ca.DM([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
+        kwd = ca.DM([gains.rate_d, gains.rate_d, 0.0])
+        alpha = kw * e_w + kwi * rate_int - kwd * (w - w_prev) / dt_s
+        tau = inertia @ alpha + ca.cross(w, inertia @ w)
+        new_rate_int = ca.fmin(ca.fmax(rate_int + e_w * dt_s, -gains.rate_integral_limit),
+                               gains.rate_integral_limit)  # fmt: skip
     # 7. allocation with explicit saturation
     omega2 = (e_pinv_unit / rho) @ ca.vertcat(thrust, tau)
     lo, hi = gains.omega_min_rad_s**2, omega_max**2

@@ -18,9 +18,13 @@ scenario's ``[px4]`` table, then a QGroundControl parameter file
 cascade's own defaults (:class:`~slungload.control.cascade.CascadeGains`, today's tuning) and
 PX4's defaults for the generator (:class:`~slungload.control.px4_trajectory.Px4Trajectory`).
 
-The rate loop is not under PX4 names: PX4's MC_*RATE_P/I/D are gains on a torque
-normalised by the airframe's authority, while this octarotor's rate loop is written in
-physical units (``CascadeGains.rate_p`` ...); they are listed as unsupported.
+The rate loop: PX4's MC_ROLLRATE_P/I/D/FF/K (and PITCH, YAW) and MC_RR/PR/YR_INT_LIM are
+gains on a torque normalised by the airframe's authority (PX4's rate controller and
+pseudo-inverse control allocation; :func:`slungload.control.cascade.px4_torque_scale`).
+Giving any of them switches the cascade's rate loop to that normalised form with PX4's
+defaults for the others (``CascadeGains.px4_rate``), so PX4's defaults fly any vehicle;
+without them the rate loop keeps its gains in physical units (``CascadeGains.rate_p``
+...), as every packaged profile does.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from slungload.params import ParameterError
 
 __all__ = ["SUPPORTED", "UNSUPPORTED", "GENERATORS", "DEFAULT_PROFILE", "Px4Profile",
            "FlightSettings", "list_profiles", "load_profile", "read_parameter_file",
-           "check_parameters", "flight_settings", "MODELLED_GROUPS"]
+           "check_parameters", "flight_settings", "MODELLED_GROUPS", "RATE_LOOP_NAMES"]
 
 GENERATORS = ("smoother", "px4")
 DEFAULT_PROFILE = "slungload"
@@ -107,12 +111,21 @@ SUPPORTED: dict[str, _Param] = {
 }  # fmt: skip
 """PX4 names the flight software reads: what each sets, unit, PX4's allowed range."""
 
-_RATE = "PX4's rate gains act on a torque normalised by the airframe; the octarotor's rate " \
-        "loop is in physical units (CascadeGains.rate_*)"  # fmt: skip
+_RATE_RANGES = {"P": (0.01, 0.6), "I": (0.0, 10.0), "D": (0.0, 0.1), "FF": (0.0, 2.0),
+                "K": (0.01, 5.0)}  # PX4's minimum, and its maximum where it states one
+for _ax in ("ROLL", "PITCH", "YAW"):
+    for _k, (_lo, _hi) in _RATE_RANGES.items():
+        SUPPORTED[f"MC_{_ax}RATE_{_k}"] = _Param(
+            (f"gains.px4_{_ax.lower()}rate_{_k.lower()}",), "-", _lo, _hi, _k == "K",
+            f"{_ax.lower()} rate {_k} (PX4's normalised rate loop)")
+for _j, _ax in enumerate(("RR", "PR", "YR")):
+    SUPPORTED[f"MC_{_ax}_INT_LIM"] = _Param((f"gains.px4_rate_int_lim.{_j}",), "-", 0.0, 1.0,
+                                            text="rate integral limit (normalised torque)")
+RATE_LOOP_NAMES = tuple(n for n in SUPPORTED if "RATE_" in n and not n.endswith("_MAX")
+                        or n.endswith("_INT_LIM"))  # fmt: skip
+"""The PX4 names of the normalised rate loop: any of them switches it on."""
+
 UNSUPPORTED: dict[str, str] = {
-    **{f"MC_{ax}RATE_{k}": _RATE for ax in ("ROLL", "PITCH", "YAW") for k in ("P", "I", "D",
-                                                                              "FF", "K")},
-    **{f"MC_{ax}_INT_LIM": _RATE for ax in ("RR", "PR", "YR")},
     "MC_YAWRATE_MAX": "the yaw rate is limited by the roll/pitch limit (MC_ROLLRATE_MAX)",
     "MPC_Z_VEL_MAX_DN": "the cascade's vertical speed limit is symmetric (MPC_Z_VEL_MAX_UP)",
     "MPC_THR_HOVER": "the thrust feed-forward is the equilibrium force u_bar (Eq. 22)",
@@ -300,10 +313,17 @@ def flight_settings(profile: str | Path | Px4Profile | None = None,
                              f"{roll:g} (the cascade has one roll and pitch rate limit)")
     generator = scenario_generator or prof.setpoint_generator
     gain_values, traj_values = {}, {}
+    int_lim = list(CascadeGains().px4_rate_int_lim)
     for name, value in merged.items():
         for target in SUPPORTED[name].targets:
-            kind, attr = target.split(".")
-            (gain_values if kind == "gains" else traj_values)[attr] = value
+            kind, attr, *index = target.split(".")
+            if index:
+                int_lim[int(index[0])] = value
+                gain_values[attr] = tuple(int_lim)
+            else:
+                (gain_values if kind == "gains" else traj_values)[attr] = value
+    if any(name in RATE_LOOP_NAMES for name in merged):
+        gain_values["px4_rate"] = True
     try:
         gains = CascadeGains(**gain_values)
     except (ParameterError, ValueError) as exc:
