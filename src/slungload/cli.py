@@ -433,6 +433,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    scenario = _with_px4_layout(scenario, args)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
         pcs = [False]
@@ -507,6 +508,24 @@ def _name_list(names: list[str], shown: int = 8) -> str:
     return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
 
 
+def _with_px4_layout(scenario, args: argparse.Namespace):
+    """``scenario`` with its rotor layout from --px4-params when the file holds PX4's
+    rotor geometry (CA_ROTOR_COUNT); says on stderr which parts came from where."""
+    from slungload.control.px4_params import read_parameter_file
+    from slungload.vehicles import px4_rotor_layout
+
+    if getattr(args, "px4_params", None) is None:
+        return scenario
+    params = read_parameter_file(args.px4_params)
+    if "CA_ROTOR_COUNT" not in params:
+        return scenario
+    _, notes = px4_rotor_layout(params, str(args.px4_params))
+    preset = scenario.vehicle.preset or "the scenario's [system] (default: the paper's)"
+    notes.append(f"propeller, motor, mass, inertia and hook from {preset}")
+    _report("note: " + "; ".join(notes))
+    return scenario.updated({"vehicle.px4_params": str(args.px4_params)})
+
+
 def _px4_options(args: argparse.Namespace, scenario) -> dict:
     """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
     checked now (before anything runs or is written); PX4 names given but not modelled
@@ -517,6 +536,8 @@ def _px4_options(args: argparse.Namespace, scenario) -> dict:
     settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
     by_reason: dict[str, list[str]] = {}
     for name, reason in sorted(settings.ignored.items()):
+        if name.startswith("CA_ROTOR") and scenario.vehicle.px4_params is not None:
+            continue  # the rotor layout was built from them
         by_reason.setdefault(reason, []).append(name)
     if by_reason:
         _report("note: PX4 parameters not modelled, not applied: " + "; ".join(

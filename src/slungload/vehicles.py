@@ -17,6 +17,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from slungload.params import (
     CableParams,
     ParameterError,
@@ -26,7 +28,8 @@ from slungload.params import (
     read_toml,
 )
 
-__all__ = ["list_presets", "load_preset", "apply_preset", "PRESET_TABLES"]
+__all__ = ["list_presets", "load_preset", "apply_preset", "PRESET_TABLES", "px4_rotor_layout",
+           "apply_px4_layout"]
 
 PRESET_TABLES = {"vehicle": VehicleParams, "propeller": PropellerParams, "rotor": RotorParams,
                  "cable": CableParams}  # fmt: skip
@@ -83,3 +86,68 @@ def apply_preset(system: dict[str, Any], preset: str | Path) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+PX4_ROTOR_FIELDS = ("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM")
+"""Per-rotor fields of PX4's control-allocation geometry, CA_ROTOR<n>_<field>."""
+
+
+def px4_rotor_layout(params: dict[str, float], source: str) -> tuple[list[dict], list[str]]:
+    """An explicit rotor list from PX4's control-allocation parameters: ``CA_ROTOR_COUNT``
+    and per rotor n (from 0) the position ``CA_ROTOR<n>_PX/PY/PZ`` (body FRD relative to
+    the CG, m, as PX4 defines it), the thrust axis ``_AX/AY/AZ`` (PX4's default
+    (0, 0, -1); normalised here) and the moment coefficient ``_KM``, whose sign is the
+    spin (PX4: positive for a counter-clockwise rotor). ``_CT`` (PX4's thrust
+    coefficient) is not used: the blade-element rotor of the preset or scenario gives the
+    thrust. Returns the rotors (dicts for :class:`~slungload.params.RotorSpec`) and notes
+    saying where each part came from; a missing or bad value is a ParameterError naming
+    ``source`` and the parameter."""
+    if "CA_ROTOR_COUNT" not in params:
+        raise ParameterError(f"{source}: CA_ROTOR_COUNT missing (PX4's rotor geometry)")
+    count = params["CA_ROTOR_COUNT"]
+    if count != int(count) or not 4 <= count <= 12:
+        raise ParameterError(f"{source}: CA_ROTOR_COUNT = {count!r}: must be a whole number "
+                             "in [4, 12]")  # fmt: skip
+    rotors, defaulted = [], []
+    for n in range(int(count)):
+        def get(field, default=None, n=n):
+            name = f"CA_ROTOR{n}_{field}"
+            if name in params:
+                return float(params[name])
+            if default is None:
+                raise ParameterError(f"{source}: {name} missing (rotor {n} of "
+                                     f"CA_ROTOR_COUNT = {int(count)})")  # fmt: skip
+            defaulted.append(name)
+            return default
+
+        pos = (get("PX"), get("PY"), get("PZ", 0.0))
+        axis = np.array([get("AX", 0.0), get("AY", 0.0), get("AZ", -1.0)])
+        norm = float(np.linalg.norm(axis))
+        if not norm > 0:
+            raise ParameterError(f"{source}: CA_ROTOR{n}_AX/AY/AZ = {axis.tolist()}: the thrust "
+                                 "axis must not be zero")  # fmt: skip
+        km = get("KM", None)
+        if km == 0:
+            raise ParameterError(f"{source}: CA_ROTOR{n}_KM = 0: its sign gives the spin "
+                                 "(positive counter-clockwise), it must not be 0")  # fmt: skip
+        rotors.append({"position_b_m": pos, "spin": 1 if km > 0 else -1,
+                       "axis_b": tuple((axis / norm).tolist())})  # fmt: skip
+    notes = [f"rotor layout: {int(count)} rotors (hub positions, thrust axes, spins from the "
+             f"sign of KM) from {source}'s CA_ROTOR* parameters"]
+    if defaulted:
+        notes.append(f"PX4's defaults for {', '.join(defaulted)}")
+    notes.append("CA_ROTOR*_CT not used: thrust and torque come from the blade-element "
+                 "rotor (propeller and motor of the preset or the scenario)")
+    return rotors, notes
+
+
+def apply_px4_layout(system: dict[str, Any], path: str | Path) -> tuple[dict[str, Any], list[str]]:
+    """``system`` with its rotor layout built from the PX4 parameter file ``path``
+    (:func:`px4_rotor_layout`); the other rotor fields stay the preset's or scenario's."""
+    from slungload.control.px4_params import read_parameter_file
+
+    rotors, notes = px4_rotor_layout(read_parameter_file(path), str(path))
+    out = dict(system)
+    out["rotor"] = {**dict(system.get("rotor", {})), "layout": "explicit", "rotors": rotors}
+    out["rotor"].pop("first_azimuth_deg", None)
+    return out, notes

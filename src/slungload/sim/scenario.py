@@ -563,9 +563,14 @@ class VehicleChoice(Record):
     (:func:`slungload.vehicles.list_presets`, e.g. ``"quad-x-450"``) or a preset TOML
     file; the scenario's ``[system.vehicle]``, ``[system.propeller]``, ``[system.rotor]``
     and ``[system.cable]`` fields override it field by field. None: the paper's
-    octarotor (the defaults of :mod:`slungload.params`)."""
+    octarotor (the defaults of :mod:`slungload.params`). ``px4_params``: a QGroundControl
+    parameter file whose PX4 control-allocation geometry (``CA_ROTOR_COUNT``,
+    ``CA_ROTOR<n>_PX/PY/PZ/AX/AY/AZ/KM``) replaces the rotor layout
+    (:func:`slungload.vehicles.px4_rotor_layout`); propeller, motor, mass and inertia stay
+    the preset's or the scenario's."""
 
     preset: Annotated[str, Field(min_length=1)] | None = None
+    px4_params: Annotated[str, Field(min_length=1)] | None = None
 
 
 class Scenario(Record):
@@ -641,6 +646,12 @@ class Scenario(Record):
             from slungload.vehicles import apply_preset
 
             system = apply_preset(system, preset)
+        px4_file = choice.get("px4_params") if isinstance(choice, Mapping) else getattr(
+            choice, "px4_params", None)
+        if isinstance(px4_file, str) and px4_file:
+            from slungload.vehicles import apply_px4_layout
+
+            system, _ = apply_px4_layout(system, px4_file)
         given = {k: system.pop(k) for k in _DERIVED_SYSTEM_SECTIONS if k in system}
         derived = _derived_sections(data, system)
         issues = []
