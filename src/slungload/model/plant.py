@@ -62,8 +62,9 @@ class PlantOptions(Record):
     force and torque actuators). ``pinned_vehicles``: the vehicles keep their velocity
     and body rates (a prescribed uniform motion) whatever acts on them. ``aerodynamic_drag``:
     frame and payload drag. ``cable_damping``, ``motor_lag``: Eq. 42's C term and the motor
-    lag. ``gravity``: ``"wgs84"`` at each body's altitude or ``"constant"`` (the site's
-    ground value). ``rate_hz`` and ``substeps``: RK4 rate and steps per tick.
+    lag. ``gravity``: ``"wgs84"`` at each body's altitude, ``"constant"`` (the site's
+    ground value) or ``"system"`` (uniform ``SystemParams.g_m_s2``, for similarity studies
+    and other planets). ``rate_hz`` and ``substeps``: RK4 rate and steps per tick.
     """
 
     actuators: Literal["rotors", "forces"] = "rotors"
@@ -71,7 +72,7 @@ class PlantOptions(Record):
     aerodynamic_drag: bool = True
     cable_damping: bool = True
     motor_lag: bool = True
-    gravity: Literal["wgs84", "constant"] = "wgs84"
+    gravity: Literal["wgs84", "constant", "system"] = "wgs84"
     rate_hz: float = 500.0
     substeps: int = 5
 
@@ -307,7 +308,8 @@ def build_plant(system: SystemParams | None = None, options: PlantOptions | None
         def g_fn(alt):
             return wgs84_gravity_m_s2(lat, alt)
     else:
-        g_const = ca.SX(wgs84_gravity_m_s2(lat, env.ground_altitude_m))
+        g_const = ca.SX(system.g_m_s2 if options.gravity == "system"
+                        else wgs84_gravity_m_s2(lat, env.ground_altitude_m))  # fmt: skip
 
         def g_fn(alt):
             return g_const
