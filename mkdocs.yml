@@ -15,6 +15,7 @@ nav:
       - Plant: plant.md
       - Closed loop: closed-loop.md
       - PX4 parameters and calibration: px4.md
+      - Your own vehicle: vehicles.md
       - Beyond the paper: beyond-the-paper.md
       - Input shaping and robustness: shaping.md
       - Mass estimation: mass-estimation.md

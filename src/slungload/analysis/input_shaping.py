@@ -38,7 +38,9 @@ _MEMO_SIZE = 32
 def onboard_system(scenario: Scenario) -> SystemParams:
     """``scenario``'s system as the flight computers model it: the on-board cable length
     and payload mass (known, or else the prior) in place of the true ones."""
-    d = scenario.system.model_dump(mode="json", exclude={"formation", "sampling"})
+    # the scenario's own formation (the default one is the paper's, wider than a short
+    # cable allows)
+    d = scenario.system.model_dump(mode="json", exclude={"sampling"})
     d["cable"]["length_m"] = scenario.onboard_cable_length_m
     est = scenario.estimation
     m_onboard = est.payload_mass_kg if est.payload_mass_kg is not None else \

@@ -30,6 +30,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from slungload.control.cascade import CascadeGains
 
 __all__ = ["Design", "design", "cascade_margins", "fading_factor_for"]
@@ -144,9 +146,12 @@ def _hover_r_star(scenario, seed: int | None) -> float:
         "reference.segments": [{"t_start_s": 0.0, "r0_ned_m": mid, "v_ned_m_s": [0.0] * 3}],
         "duration_s": TRANSIENT_S + 15.0, "disturbances": [], "payload_changes": [],
     })  # fmt: skip
+    from slungload.sim.indicators import measurement_noise_variance
+
     res = run_scenario(hover, payload_control=False, seed=seed)
-    r = res.indicators.R_measured_rad2
-    if r is None or not r > 0:
+    se = res.series  # the whole hover (the indicators stop at t_m, which a hover reaches)
+    r = measurement_noise_variance(se["zeta_m_rad"], se["zeta_rad"], se["t_s"], TRANSIENT_S)
+    if not np.isfinite(r) or not r > 0:
         raise ValueError(f"scenario {scenario.name!r}: no swing measurement in hover "
                          "(estimation.payload_mass_kg must be set)")  # fmt: skip
     return float(r)

@@ -1,0 +1,97 @@
+"""The lab-scale case (`slungload run lab-quad`): two 1.5 kg quadrotors, a 0.4 kg payload
+on 1.8 m cables 1 m apart. It trims at hover, its linearised closed loop is stable with
+its (designed) payload-control gains, the FGDF beats the raw swing measurement by 3x or
+more, payload control cuts t_m and I_zeta, the payload mass unknown on board is
+estimated within 2 %, a PX4 CA_ROTOR dump of a quad X flies it, and every controller of
+`compare` completes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from slungload.analysis.closed_loop import closed_loop_modes
+from slungload.cli import main
+from slungload.model.plant import build_plant
+from slungload.model.trim import trim
+from slungload.sim.linear_tick import build_closed_loop, law_parameters
+from slungload.sim.runner import run_scenario
+from slungload.sim.scenario import list_cases, load_scenario
+
+pytestmark = pytest.mark.slow
+
+PX4_DUMP = "tests/data/px4_quad_x_450.params"
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("lab-quad")
+
+
+@pytest.fixture(scope="module")
+def runs(scenario):
+    return {pc: run_scenario(scenario, payload_control=pc) for pc in (False, True)}
+
+
+def test_listed_and_trims_at_hover(scenario):
+    assert "lab-quad" in list_cases()
+    sy = scenario.system
+    assert sy.rotor.rotor_count == 4 and sy.vehicle.mass_kg == 1.5
+    plant = build_plant(sy)
+    tr = trim(plant, scenario.initial.r1_ned_m, scenario.initial.r2_ned_m,
+              wind_ned_m_s=sy.environment.wind_ned_m_s)  # fmt: skip
+    assert tr.max_acceleration < 1e-8
+    assert np.all(tr.u < 0.8 * sy.rotor.max_speed_rad_s)
+
+
+def test_linearised_closed_loop_is_stable_with_its_gains(scenario):
+    pc = scenario.payload_control
+    ini = scenario.initial
+    mid = (np.asarray(ini.r1_ned_m) + np.asarray(ini.r2_ned_m)) / 2
+    loop = build_closed_loop(scenario.formation.gamma_bar_m, None,
+                             scenario.sensors.delay_samples, system=scenario.system,
+                             r_mid_ned_m=mid)  # fmt: skip
+    off = closed_loop_modes(loop, law_parameters("off"))
+    on = closed_loop_modes(loop, law_parameters("paper", pc.k_p_m_rad_s2, pc.k_d_m_rad_s))
+    assert len(off.unstable) == 0 and len(on.unstable) == 0
+    assert on.swing.damping_ratio > 3 * off.swing.damping_ratio
+
+
+def test_filter_pc_and_indicators(runs):
+    for res in runs.values():
+        ind = res.indicators
+        assert ind.completed
+        assert ind.zeta_rms_error_deg * 3 <= np.degrees(np.sqrt(ind.R_measured_rad2))
+    off, on = runs[False].indicators, runs[True].indicators
+    assert on.t_m_s < off.t_m_s and on.I_zeta_deg_s < off.I_zeta_deg_s
+
+
+def test_mass_unknown_on_board_within_2_percent(scenario):
+    sc = scenario.updated({"estimation.payload_mass_kg": None,
+                           "estimation.payload_mass_prior_kg": 0.3,
+                           "payload_control.enabled": False})
+    res = run_scenario(sc)
+    assert res.indicators.completed
+    assert abs(res.mass_estimate_kg - 0.4) < 0.02 * 0.4
+
+
+def test_a_px4_dump_of_a_quad_x_flies_it(capsys):
+    code = main(["run", "lab-quad", "--pc", "on", "--px4-params", PX4_DUMP, "--json"])
+    captured = capsys.readouterr()
+    assert code == 0
+    out = json.loads(captured.out)
+    assert out["runs"]["on"]["completed"]
+    assert "4 rotors" in captured.err and "CA_ROTOR" in captured.err
+    sc = load_scenario("lab-quad").updated({"vehicle.px4_params": PX4_DUMP})
+    hubs = np.array([r.position_b_m for r in sc.system.rotor.rotors])
+    np.testing.assert_array_equal(hubs[0], [0.159, 0.159, -0.03])
+    assert [r.spin for r in sc.system.rotor.rotors] == [1, 1, -1, -1]
+
+
+def test_compare_runs_every_controller(capsys):
+    code = main(["compare", "lab-quad", "--controllers", "off,pd,shaper,mpc", "--json"])
+    out = capsys.readouterr().out
+    assert code == 0
+    text = json.dumps(json.loads(out))
+    for name in ("off", "pd", "shaper", "mpc"):
+        assert f'"{name}"' in text
