@@ -281,7 +281,8 @@ class _Scene:
         self.trail = max(1, round(TRAIL_S / rec.dt_s))
         pts = _enu(np.vstack([s["r1_ned_m"], s["r2_ned_m"], s["r_payload_ned_m"],
                               s["r_ref_ned_m"]]))  # fmt: skip
-        span = rec.rotor_positions_b[:, :2].max() + rec.rotor_radius_m + 1.0
+        # margin about the scene: 1.5 vehicle half-spans (3 m for the paper's octarotor)
+        span = 1.5 * (np.abs(rec.rotor_positions_b[:, :2]).max() + rec.rotor_radius_m)
         lo, hi = pts.min(0) - span, pts.max(0) + span
         ax3.set_xlim(lo[0], hi[0])
         ax3.set_ylim(lo[1], hi[1])
