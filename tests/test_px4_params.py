@@ -63,8 +63,8 @@ def test_unknown_and_out_of_range_names_are_errors_naming_them():
 
 
 def test_unsupported_names_are_listed_not_applied():
-    s = flight_settings("slungload", {"MC_ROLLRATE_P": 0.3, "MPC_THR_HOVER": 0.5})
-    assert set(s.ignored) == {"MC_ROLLRATE_P", "MPC_THR_HOVER"}
+    s = flight_settings("slungload", {"MC_YAWRATE_MAX": 200.0, "MPC_THR_HOVER": 0.5})
+    assert set(s.ignored) == {"MC_YAWRATE_MAX", "MPC_THR_HOVER"}
     assert s.gains == CascadeGains()
     assert not set(SUPPORTED) & set(UNSUPPORTED)
 
@@ -73,11 +73,12 @@ def test_qgc_parameter_file(tmp_path):
     f = tmp_path / "vehicle.params"
     f.write_text("# Onboard parameters for Vehicle 1\n#\n# Vehicle-Id Component-Id Name Value "
                  "Type\n1\t1\tMPC_XY_P\t0.800000011920929\t9\n1\t1\tMPC_JERK_AUTO\t6\t9\n"
-                 "1\t1\tMC_ROLLRATE_P\t0.15\t9\n\n")
+                 "1\t1\tMC_YAWRATE_MAX\t200\t9\n\n")
     values = read_parameter_file(f)
-    assert values == {"MPC_XY_P": 0.800000011920929, "MPC_JERK_AUTO": 6.0, "MC_ROLLRATE_P": 0.15}
+    assert values == {"MPC_XY_P": 0.800000011920929, "MPC_JERK_AUTO": 6.0,
+                      "MC_YAWRATE_MAX": 200.0}
     s = flight_settings("px4-default", extra=values)
-    assert s.trajectory.MPC_JERK_AUTO == 6.0 and list(s.ignored) == ["MC_ROLLRATE_P"]
+    assert s.trajectory.MPC_JERK_AUTO == 6.0 and list(s.ignored) == ["MC_YAWRATE_MAX"]
     bad = tmp_path / "bad.params"
     bad.write_text("1\t1\tMPC_XY_P\n")
     with pytest.raises(ParameterError, match="bad.params:1"):
@@ -147,14 +148,14 @@ def test_cli_run_lists_unsupported_names_and_reports_the_profile(tmp_path, capsy
     from slungload.cli import main
 
     f = tmp_path / "v.params"
-    f.write_text("1\t1\tMC_ROLLRATE_P\t0.15\t9\n1\t1\tMPC_XY_CRUISE\t4\t9\n")
+    f.write_text("1\t1\tMC_YAWRATE_MAX\t200\t9\n1\t1\tMPC_XY_CRUISE\t4\t9\n")
     assert main(["run", "case2", "--duration", "6", "--pc", "off", "--profile", "px4-default",
                  "--px4-params", str(f), "--json"]) == 0
     cap = capsys.readouterr()
-    assert "MC_ROLLRATE_P" in cap.err
+    assert "MC_YAWRATE_MAX" in cap.err
     run = json.loads(cap.out)["runs"]["off"]
     assert run["profile"] == "px4-default" and run["setpoint_generator"] == "px4"
-    assert run["px4_unsupported"] == ["MC_ROLLRATE_P"]
+    assert run["px4_unsupported"] == ["MC_YAWRATE_MAX"]
 
 
 def test_campaign_varies_px4_parameters(tmp_path):
