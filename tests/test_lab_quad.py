@@ -90,8 +90,9 @@ def test_a_px4_dump_of_a_quad_x_flies_it(capsys):
 
 def test_compare_runs_every_controller(capsys):
     code = main(["compare", "lab-quad", "--controllers", "off,pd,shaper,mpc", "--json"])
-    out = capsys.readouterr().out
+    out = json.loads(capsys.readouterr().out)
     assert code == 0
-    text = json.dumps(json.loads(out))
-    for name in ("off", "pd", "shaper", "mpc"):
-        assert f'"{name}"' in text
+    done = {r["controller"]: r["completed"] for r in out["results"]}
+    assert set(done) == {"off", "pd", "shaper", "mpc"} and all(done.values())
+    i_zeta = {r["controller"]: r["I_zeta_deg_s"] for r in out["results"]}
+    assert max(i_zeta["pd"], i_zeta["shaper"], i_zeta["mpc"]) < i_zeta["off"]
