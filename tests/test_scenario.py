@@ -24,7 +24,7 @@ SENSORS_SEC_4_3 = dict(
 
 
 def test_packaged_cases_are_listed():
-    assert list_cases() == ["case1", "case2", "case3"]
+    assert list_cases() == ["case1", "case2", "case3", "lab-quad"]
 
 
 @pytest.mark.parametrize("name", ["case1", "case2", "case3"])
@@ -139,7 +139,7 @@ def test_toml_round_trip_and_stable_hash(name, tmp_path):
 
 def test_hashes_differ_between_cases_and_with_a_change():
     hashes = {load_scenario(n).scenario_hash() for n in list_cases()}
-    assert len(hashes) == 3
+    assert len(hashes) == len(list_cases())
     s = load_scenario("case2")
     assert s.updated({"payload_control.enabled": False}).scenario_hash() != s.scenario_hash()
     assert len(s.scenario_hash()) == 64
