@@ -96,3 +96,22 @@ def test_compare_runs_every_controller(capsys):
     assert set(done) == {"off", "pd", "shaper", "mpc"} and all(done.values())
     i_zeta = {r["controller"]: r["I_zeta_deg_s"] for r in out["results"]}
     assert max(i_zeta["pd"], i_zeta["shaper"], i_zeta["mpc"]) < i_zeta["off"]
+
+
+def test_its_gains_are_the_design_commands(scenario):
+    """`slungload design lab-quad --target-damping 0.3` gives the case file's k_p, k_d,
+    R* and beta (rounded as written), reaches the target, and its fragment parses."""
+    import tomllib
+
+    from slungload.studies.design import design
+
+    res = design(scenario, 0.3)
+    pc, est = scenario.payload_control, scenario.estimation
+    assert res.target_met and res.damping_ratio >= 0.3
+    assert res.k_p == pytest.approx(pc.k_p_m_rad_s2, abs=1e-3)
+    assert res.k_d == pytest.approx(pc.k_d_m_rad_s, abs=1e-3)
+    assert res.r_star_rad2 == pytest.approx(est.r_star_rad2, rel=5e-3)
+    assert res.beta == pytest.approx(est.beta, abs=1e-4)
+    frag = tomllib.loads(res.fragment())
+    assert frag["payload_control"]["k_d_m_rad_s"] == pytest.approx(res.k_d, rel=1e-3)
+    assert all(m["phase_margin_deg"] > 30 for m in res.margins.values())
