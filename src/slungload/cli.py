@@ -112,7 +112,7 @@ def _run_parser(sub) -> None:
                          description="Closed-loop run of a scenario: a case name (case1, "
                          "case2, case3) or a scenario TOML file.")
     run.add_argument("scenario", metavar="SCENARIO",
-                     help="case1, case2, case3 or a scenario TOML file")
+                     help="case1, case2, case3, lab-quad or a scenario TOML file")
     run.add_argument("--pc", choices=("on", "off", "both"), default=None,
                      help="payload control (Eq. 47); default: as the scenario says")
     run.add_argument("--payload-controller", default=None, metavar="NAME",
@@ -186,7 +186,7 @@ def _tune_fgdf_parser(sub) -> None:
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")
     tune.add_argument("scenario", metavar="SCENARIO",
-                      help="case1, case2, case3 or a scenario TOML file")
+                      help="case1, case2, case3, lab-quad or a scenario TOML file")
     tune.add_argument("--betas", type=LIMITS["--betas"], nargs="+", default=None,
                       metavar="BETA", help="fading factors to sweep, each in (0, 1] (default: "
                       "17 values from 0.9 to 0.9999)")
@@ -197,6 +197,23 @@ def _tune_fgdf_parser(sub) -> None:
     tune.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --plot")
     _add_json(tune)
+
+
+def _design_parser(sub) -> None:
+    des = sub.add_parser("design", help="design payload-control and FGDF gains from the model",
+                         description="Designs Eq. 47's k_p, k_d for the best (or a target) "
+                         "swing damping from the linearised closed loop, the FGDF's R* and "
+                         "fading factor from a hover run with the scenario's sensor noise, "
+                         "reports the cascade's stability margins and prints a TOML "
+                         "fragment to paste into the scenario (docs/vehicles.md).")
+    des.add_argument("scenario", metavar="SCENARIO",
+                     help="a case name (lab-quad, case2, ...) or a scenario TOML file")
+    des.add_argument("--target-damping", type=LIMITS["--target-damping"], default=None,
+                     metavar="Z", help="swing damping ratio to reach with the smallest gains "
+                     "(default: the best the search finds)")
+    des.add_argument("--seed", type=LIMITS["--seed"], default=None, metavar="N",
+                     help="noise seed of the hover run (default: the scenario's)")
+    _add_json(des)
 
 
 def _compare_parser(sub) -> None:
@@ -309,7 +326,7 @@ def _export_parser(sub) -> None:
         "README; with a C compiler ($CC, default gcc) it compiles both precisions, replays "
         "the scenario's run against the simulation and measures the step.")
     onboard.add_argument("scenario", metavar="SCENARIO",
-                         help="case1, case2, case3 or a scenario TOML file")
+                         help="case1, case2, case3, lab-quad or a scenario TOML file")
     onboard.add_argument("--out", required=True, metavar="DIR",
                          help="output directory (required)")
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
@@ -322,8 +339,8 @@ def _export_parser(sub) -> None:
 # its own function here (and its handler to main()'s table).
 COMMAND_PARSERS = (
     _linearize_parser, _mass_parser, _run_parser, _animate_parser, _tune_fgdf_parser,
-    _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser, _model_parser,
-    _export_parser,
+    _design_parser, _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser,
+    _model_parser, _export_parser,
 )  # fmt: skip
 
 
@@ -503,6 +520,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    scenario = _with_px4_layout(scenario, args)
     check_plausible(scenario)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
@@ -581,6 +599,24 @@ def _name_list(names: list[str], shown: int = 8) -> str:
     return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
 
 
+def _with_px4_layout(scenario, args: argparse.Namespace):
+    """``scenario`` with its rotor layout from --px4-params when the file holds PX4's
+    rotor geometry (CA_ROTOR_COUNT); says on stderr which parts came from where."""
+    from slungload.control.px4_params import read_parameter_file
+    from slungload.vehicles import px4_rotor_layout
+
+    if getattr(args, "px4_params", None) is None:
+        return scenario
+    params = read_parameter_file(args.px4_params)
+    if "CA_ROTOR_COUNT" not in params:
+        return scenario
+    _, notes = px4_rotor_layout(params, str(args.px4_params))
+    preset = scenario.vehicle.preset or "the scenario's [system] (default: the paper's)"
+    notes.append(f"propeller, motor, mass, inertia and hook from {preset}")
+    _report("note: " + "; ".join(notes))
+    return scenario.updated({"vehicle.px4_params": str(args.px4_params)})
+
+
 def _px4_options(args: argparse.Namespace, scenario) -> dict:
     """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
     checked now (before anything runs or is written); PX4 names given but not modelled
@@ -591,6 +627,8 @@ def _px4_options(args: argparse.Namespace, scenario) -> dict:
     settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
     by_reason: dict[str, list[str]] = {}
     for name, reason in sorted(settings.ignored.items()):
+        if name.startswith("CA_ROTOR") and scenario.vehicle.px4_params is not None:
+            continue  # the rotor layout was built from them
         by_reason.setdefault(reason, []).append(name)
     if by_reason:
         _report("note: PX4 parameters not modelled, not applied: " + "; ".join(
@@ -686,6 +724,31 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         return 0
     for key, value in summary.items():
         print(f"{key:<30} {value}")
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from slungload.sim.scenario import load_scenario
+    from slungload.studies.design import design, margins_table
+
+    scenario = load_scenario(args.scenario)
+    if scenario.estimation.payload_mass_kg is None:
+        raise ParameterError(f"scenario {scenario.name!r}: estimation.payload_mass_kg is not "
+                             "set (the design needs the swing model's payload mass)")
+    result = design(scenario, args.target_damping, seed=args.seed)
+    if args.json:
+        print(json_text(result.to_dict()))
+        return 0
+    print(f"swing mode, PC off: damping {result.damping_off:.3f} at "
+          f"{result.swing_frequency_off_rad_s:.3f} rad/s")
+    print(f"designed: k_p = {result.k_p:.4g} m/(rad s^2), k_d = {result.k_d:.4g} m/(rad s): "
+          f"damping {result.damping_ratio:.3f} at {result.swing_frequency_rad_s:.3f} rad/s"
+          + ("" if result.target_met else " (target not reached: the best found)"))
+    print(f"FGDF: R* = {result.r_star_rad2:.3g} rad^2, beta = {result.beta:.4f}")
+    print("cascade margins (each loop broken at its input, inner loops closed):")
+    print(margins_table(result.margins))
+    print()
+    print(result.fragment(), end="")
     return 0
 
 
@@ -925,7 +988,7 @@ def _run_command(argv: Sequence[str] | None) -> int:
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
-                "calibrate": _cmd_calibrate,
+                "calibrate": _cmd_calibrate, "design": _cmd_design,
                 "animate": _cmd_animate}
     debug = os.environ.get("SLUNGLOAD_DEBUG", "") == "1"
     with warnings.catch_warnings(record=True) as caught:

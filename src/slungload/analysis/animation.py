@@ -105,10 +105,10 @@ class AnimationResult:
 
 
 def _geometry(scenario):
-    from slungload.model.multirotor import octarotor_geometry
+    from slungload.model.multirotor import multirotor_geometry
 
     sy = scenario.system
-    g = octarotor_geometry(sy.vehicle, sy.rotor, sy.propeller, sy.cable)
+    g = multirotor_geometry(sy.vehicle, sy.rotor, sy.propeller, sy.cable)
     return np.asarray(g.hook_b, float), np.asarray(g.rotor_positions_b, float), float(
         sy.propeller.radius_m)
 
@@ -279,7 +279,8 @@ class _Scene:
         self.trail = max(1, round(TRAIL_S / rec.dt_s))
         pts = _enu(np.vstack([s["r1_ned_m"], s["r2_ned_m"], s["r_payload_ned_m"],
                               s["r_ref_ned_m"]]))  # fmt: skip
-        span = rec.rotor_positions_b[:, :2].max() + rec.rotor_radius_m + 1.0
+        # margin about the scene: 1.5 vehicle half-spans (3 m for the paper's octarotor)
+        span = 1.5 * (np.abs(rec.rotor_positions_b[:, :2]).max() + rec.rotor_radius_m)
         lo, hi = pts.min(0) - span, pts.max(0) + span
         ax3.set_xlim(lo[0], hi[0])
         ax3.set_ylim(lo[1], hi[1])
