@@ -34,6 +34,19 @@ BAD_SCENARIO_FILES = {
     "prior_zero.toml": None,  # ... = 0
     "prior_nan.toml": None,  # ... = nan
     "mass_method.toml": None,  # case1 with mass_method = "magic"
+    "typo_px4.toml": None,  # case2 with [px4] MPC_XY_CRUSE = 5.0
+    "change_1e9.toml": None,  # case1 whose payload becomes 1e9 kg at 10 s
+    "prior_1e9.toml": None,  # case1 with payload_mass_prior_kg = 1e9
+    "onboard_1e6.toml": None,  # case1 with the on-board cable_length_m = 1e6
+    "payload_1e6.toml": None,  # case2 with a 1e6 kg payload
+    "wind100.toml": None,  # case2 in a 100 m/s wind
+    "noprior.toml": None,  # case1 without a prior: no swing model, so no payload control
+    "typo.params": b"1\t1\tMPC_XY_CRUSE\t5.0\t9\n",
+    "oneline.params": b"1\t1\tMPC_XY_P\t" + b"9" * 10_000_000 + b"\t9\n",  # 10 MB, one line
+    "long_line.params": b"1\t1\tMPC_XY_P\t0.9\t9 " + b"x" * 5000 + b"\n",
+    "latin1_profile.toml": 'description = "caf\xe9"\n'.encode("latin-1"),
+    "number_px4_profile.toml": b"px4 = 5\n",
+    "number_description_profile.toml": b"description = 5\n",
 }
 CAMPAIGNS = {
     "short.toml": '[campaign]\nname = "c"\nscenario = "case2"\n[campaign.run]\n'
@@ -80,7 +93,11 @@ CASES = [
     (["compare", "case2", "--duration", "nan"], 2, "--duration = nan"),
     (["compare", "case2", "--duration", "0.001"], 2, "Scenario.duration_s = 0.001"),
     (["compare", "case2", "--seeds", "0"], 2, "--seeds = 0"),
-    (["compare", "case1", "--controllers", "pd"], 2, "only 'off' can run"),
+    (["compare", "noprior.toml", "--controllers", "pd"], 2,
+     "scenario 'case1': payload control needs the filter's payload mass"),
+    (["compare", "noprior.toml", "--controllers", "shaper"], 2, "so only 'off' can run"),
+    (["run", "noprior.toml", "--pc", "on"], 2, "payload control needs the filter's payload "
+     "mass"),
     (["compare", "case2", "--controllers", ""], 2, "--controllers = ''"),
     (["compare", "case2", "--controllers", "off,off"], 2, "twice"),
     (["compare", "case2", "--controllers", "pid"], 2, "'pid' is not one of"),
@@ -101,12 +118,58 @@ CASES = [
     (["run", "nosuch.toml"], 2, "neither a packaged case"),
     (["run", "delay.toml"], 2, "Scenario.sensors.delay_s = 1000.0"),
     (["run", "long.toml"], 2, "a run of 1e+14 ticks needs about"),
-    (["run", "short_cable.toml"], 2, "cannot hold this hover"),
-    (["run", "wind.toml"], 2, "cannot hold this hover"),
+    (["run", "short_cable.toml"], 2, "no equilibrium found"),
+    (["run", "wind.toml"], 2, "the point-mass estimate in the 30 m/s wind, its drag included "
+     "asks vehicle 1 for"),
+    (["run", "wind100.toml"], 2, "the point-mass estimate in the 100 m/s wind, its drag "
+     "included asks vehicle 1 for"),
+    # plausibility: what the vehicles can lift and hold, checked before anything is built
+    (["run", "change_1e9.toml"], 2, "payload_changes.0.mass_kg = 1e+09: the vehicles cannot "
+     "lift this payload: holding it in the 2.5 m/s wind asks vehicle"),
+    (["compare", "change_1e9.toml"], 2, "payload_changes.0.mass_kg = 1e+09"),
+    (["run", "prior_1e9.toml"], 2, "estimation.payload_mass_prior_kg = 1e+09: outside "
+     "estimation.mass_bounds_kg = [1, 500]"),
+    (["run", "onboard_1e6.toml"], 2, "estimation.cable_length_m = 1e+06: not a plausible "
+     "on-board cable length"),
+    (["run", "payload_1e6.toml"], 2, "system.payload.mass_kg = 1e+06: the vehicles cannot "
+     "lift this payload"),
+    (["compare", "payload_1e6.toml", "--controllers", "off"], 2, "system.payload.mass_kg"),
     (["run", "prior_neg.toml"], 2, "estimation.payload_mass_prior_kg = -5.0"),
     (["run", "prior_zero.toml"], 2, "estimation.payload_mass_prior_kg = 0.0"),
     (["run", "prior_nan.toml"], 2, "estimation.payload_mass_prior_kg = nan"),
     (["run", "mass_method.toml"], 2, "estimation.mass_method = 'magic'"),
+    # input files: regular, at most 1 MiB, UTF-8, typed; PX4 names checked
+    (["run", "case2", "--px4-params", "/dev/zero"], 2,
+     "--px4-params = '/dev/zero': is not a regular file"),
+    (["run", "case2", "--px4-params", "proj"], 2, "--px4-params = 'proj': is a directory"),
+    (["run", "case2", "--px4-params", "nosuch.params"], 2,
+     "--px4-params = 'nosuch.params': cannot be read"),
+    (["run", "case2", "--px4-params", "oneline.params"], 2,
+     "--px4-params = 'oneline.params': 10000016 bytes, more than the 1048576 B limit"),
+    (["run", "case2", "--px4-params", "long_line.params"], 2,
+     "line 1: '1\\t1\\tMPC_XY_P\\t0.9\\t9 xxxx"),
+    (["run", "case2", "--px4-params", "binary.toml"], 2,
+     "--px4-params = 'binary.toml': not UTF-8"),
+    (["run", "case2", "--px4-params", "typo.params"], 2,
+     "--px4-params.MPC_XY_CRUSE = 5.0: did you mean MPC_XY_CRUISE?"),
+    (["run", "typo_px4.toml"], 2, "Scenario.px4.MPC_XY_CRUSE = 5.0: did you mean MPC_XY_CRUISE?"),
+    (["run", "case2", "--profile", "latin1_profile.toml"], 2,
+     "--profile = 'latin1_profile.toml': not UTF-8"),
+    (["run", "case2", "--profile", "number_px4_profile.toml"], 2,
+     "profile 'number_px4_profile'.px4 = 5: must be a table"),
+    (["run", "case2", "--profile", "number_description_profile.toml"], 2,
+     "profile 'number_description_profile'.description = 5: must be a string"),
+    (["run", "case2", "--profile", "/dev/zero"], 2, "--profile = '/dev/zero': is not a regular"),
+    (["run", "case2", "--profile", ""], 2,
+     "--profile = '': neither a packaged profile (paper-calibrated, px4-default, slungload)"),
+    (["reproduce", "--out", "rep", "--profile", ""], 2,
+     "--profile = '': neither a packaged profile (paper-calibrated, px4-default, slungload)"),
+    (["run", "/dev/zero"], 2, "neither a packaged case"),
+    (["campaign", "/dev/zero"], 2, "neither a file nor a packaged campaign"),
+    # damaged results directories: the damaged file named, never loaded through pickle
+    *[(["animate", f"damaged_{k}", "--out", "a.gif"], 2,
+       f"damaged_{k}': series-pc-off.npz: damaged series file") for k in
+      ("truncated", "random", "pickled")],
     # output paths: checked before any work, never a file slungload did not write
     (["run", "case2", "--duration", "6", "--out", "."], 2, "--out = '.'"),
     (["run", "case2", "--duration", "6", "--out", ".."], 2, "--out = '..'"),
@@ -116,6 +179,16 @@ CASES = [
     (["run", "case2", "--duration", "6", "--out", "sentinel.txt/x"], 2, "not a directory"),
     (["run", "case2", "--duration", "6", "--out", ""], 2, "--out = ''"),
     (["run", "case2", "--duration", "6", "--out", "results"], 2, "pass --overwrite"),
+    (["run", "case2", "--duration", "6", "--out", "/proc/slungload-out"], 2,
+     "--out = '/proc/slungload-out': cannot create a directory in '/proc'"),
+    (["run", "case2", "--duration", "6", "--out", "/proc/self/x/y"], 2,
+     "--out = '/proc/self/x/y': '/proc/self' is not writable"),
+    (["run", "case2", "--duration", "6", "--out", "link", "--overwrite"], 2,
+     "--out = 'link': is a symbolic link (to 'results'); name the directory itself"),
+    (["run", "case2", "--duration", "6", "--out", "newlink"], 2,
+     "--out = 'newlink': is a symbolic link"),
+    (["tune-fgdf", "case2", "--plot", "plotlink.png", "--overwrite"], 2,
+     "--plot = 'plotlink.png': is a symbolic link"),
     (["compare", "case2", "--out", "proj"], 2, "did not write"),
     (["compare", "case2", "--out", "."], 2, "--out = '.'"),
     (["reproduce", "--out", "proj"], 2, "did not write"),
@@ -180,12 +253,40 @@ def tree(tmp_path_factory):
             "payload_mass_prior_kg = 80.0", f"payload_mass_prior_kg = {value}"))
     (work / "mass_method.toml").write_text(case1.replace('mass_method = "pair"',
                                                          'mass_method = "magic"'))
+    c1 = load_scenario("case1")
+    c1.updated({"payload_changes": [{"t_s": 10.0, "mass_kg": 1e9}]}).to_toml(
+        work / "change_1e9.toml")
+    c1.updated({"estimation.payload_mass_prior_kg": 1e9}).to_toml(work / "prior_1e9.toml")
+    c1.updated({"estimation.payload_mass_prior_kg": None}).to_toml(work / "noprior.toml")
+    c1.updated({"estimation.cable_length_m": 1e6}).to_toml(work / "onboard_1e6.toml")
+    case2.updated({"system.payload.mass_kg": 1e6}).to_toml(work / "payload_1e6.toml")
+    case2.updated({"system.environment.wind_ned_m_s": [100.0, 0.0, 0.0]}).to_toml(
+        work / "wind100.toml")
+    (work / "typo_px4.toml").write_text(case2.to_toml() + "\n[px4]\nMPC_XY_CRUSE = 5.0\n")
     for name, text in CAMPAIGNS.items():
         (work / name).write_text(text)
     from slungload.output_dir import results_dir
 
     with results_dir(work / "results", "run") as tmp:  # earlier results of ours
         (tmp / "summary.json").write_text("{}")
+    (work / "link").symlink_to("results")  # a link to them
+    (work / "newlink").symlink_to("nothing-yet")  # a dangling link
+    (work / "plotlink.png").symlink_to("sentinel.txt")
+    import io
+
+    import numpy as np
+
+    good = io.BytesIO()
+    np.savez_compressed(good, t_s=np.arange(1000.0))
+    damaged = {"truncated": good.getvalue()[: len(good.getvalue()) // 2],
+               "random": np.random.default_rng(0).bytes(4096)}
+    pickled = io.BytesIO()
+    np.savez(pickled, t_s=np.array([{"a": 1}], dtype=object))  # needs pickle to load
+    damaged["pickled"] = pickled.getvalue()
+    for name, data in damaged.items():  # results directories with a damaged series file
+        with results_dir(work / f"damaged_{name}", "run") as tmp:
+            case2.to_toml(tmp / "scenario.toml")
+            (tmp / "series-pc-off.npz").write_bytes(data)
     return root
 
 
@@ -312,3 +413,95 @@ def test_readme_states_every_limit():
         assert f"`{option}" in section, option
     for status in ("**0**", "**1**", "**2**", "**130**", "--overwrite"):
         assert status in section
+    from slungload.inputs import MAX_TEXT_BYTES
+
+    assert MAX_TEXT_BYTES == 1024 * 1024 and "**1 MiB**" in section  # the stated limit
+    for rule in ("rotor.max_speed_rad_s", "mass_bounds_kg", "flight envelope",
+                 "mass_estimate_problem", "probe directory", "symbolic link",
+                 "SLUNGLOAD_DEBUG"):  # fmt: skip
+        assert rule in section, rule
+
+
+def test_a_real_px4_dump_loads():
+    """A real QGroundControl dump of a PX4 quadrotor (tests/data/README.md): every name
+    loads; the modelled ones are applied with the file's values, every other name is
+    listed once as not modelled."""
+    from slungload.control.px4_params import (
+        SUPPORTED,
+        flight_settings,
+        px4_parameter_names,
+        read_parameter_file,
+    )
+
+    path = Path(__file__).parent / "data" / "px4_quadrotor.params"
+    lines = [ln.split("\t") for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    dump = read_parameter_file(path)
+    assert len(dump) == len(lines) > 800
+    settings = flight_settings(extra=dump)
+    modelled = {n for n in dump if n in SUPPORTED}
+    assert set(settings.params) >= modelled and len(modelled) >= 20
+    for name in modelled:
+        assert settings.params[name] == dump[name]
+    assert set(settings.ignored) == set(dump) - modelled  # each other name listed once
+    assert settings.gains.pos_xy_p == dump["MPC_XY_P"]
+    known = px4_parameter_names()
+    assert len(known) > 2000
+    assert set(SUPPORTED) - known == {"MPC_Z_ERR_MAX"}  # modelled, but not a v1.16 name
+
+
+def test_misspelt_names_are_caught_with_a_suggestion():
+    from slungload.control.px4_params import check_parameters
+    from slungload.params import ParameterError
+
+    for source, kw in (("scenario.px4", {}), ("--px4-params", {"from_file": True})):
+        with pytest.raises(ParameterError, match="MPC_XY_CRUSE = 5.0: did you mean "
+                           "MPC_XY_CRUISE\\?"):  # fmt: skip
+            check_parameters({"MPC_XY_CRUSE": 5.0}, source, **kw)
+    with pytest.raises(ParameterError, match="not a PX4 v1.16 parameter"):
+        check_parameters({"FOO_BAR": 1.0}, "scenario.px4")
+    assert check_parameters({"BAT_LOW_THR": 0.1}, "scenario.px4")[0] == {}
+
+
+def _interrupted_run(cwd: Path, delay_s: float) -> tuple[int, list[str]] | None:
+    """Exit status and stderr lines of `run case2 --out D` sent SIGINT after ``delay_s``;
+    None when the run ended before (no interrupt delivered)."""
+    proc = subprocess.Popen([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
+                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    time.sleep(delay_s)
+    sent = proc.poll() is None
+    if sent:
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    return (proc.returncode, err.strip().splitlines()) if sent else None
+
+
+@pytest.mark.slow
+def test_interrupts_at_random_moments_end_cleanly(tmp_path):
+    """50 Ctrl-Cs of `run case2 --out D` at moments drawn over a whole run (start-up,
+    imports, build, the compiled loop, writing, shutdown): every one exits 130 with one
+    line and leaves the directory as it was (no D, no temporary beside it). The first
+    0.15 s are left out: the interpreter's own start, before any slungload code runs,
+    is Python's (its KeyboardInterrupt traceback), out of any program's reach."""
+    import random
+
+    t0 = time.monotonic()
+    whole = subprocess.run([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    span = time.monotonic() - t0
+    assert whole.returncode == 0, whole.stderr
+    import shutil
+
+    shutil.rmtree(tmp_path / "D")
+    rng = random.Random(24)
+    delivered = 0
+    while delivered < 50:
+        delay = rng.uniform(0.15, span)
+        got = _interrupted_run(tmp_path, delay)
+        if got is None:  # this run was faster than the first: it ended, remove it
+            shutil.rmtree(tmp_path / "D")
+            continue
+        delivered += 1
+        code, lines = got
+        assert code == 130 and lines == ["slungload: interrupted"], (delay, code, lines)
+        assert list(tmp_path.iterdir()) == [], delay
