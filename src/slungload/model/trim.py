@@ -191,8 +191,8 @@ def trim(
         cable = np.degrees(np.arcsin(min(1.0, span / 2 / p[1])))
         in_wind = "in still air" if not np.any(wind) else (
             f"in the {np.linalg.norm(wind):.3g} m/s wind, its drag included")
-        capacity = plant.n_rotors * hover_solution(sysp.rotor.max_speed_rad_s, 1.2, sysp.propeller,
-                                             sysp.rotor).thrust  # fmt: skip
+        capacity = plant.n_rotors * hover_solution(sysp.rotor.max_speed_rad_s, 1.2,
+                                                   sysp.propeller, sysp.rotor).thrust
         verdict = ("more than" if np.linalg.norm(f_c) > capacity else "less than")  # fmt: skip
         raise TrimError(
             f"no equilibrium found for r1 = {r1.tolist()} m, r2 = {r2.tolist()} m, wind = "
