@@ -112,7 +112,7 @@ def _run_parser(sub) -> None:
                          description="Closed-loop run of a scenario: a case name (case1, "
                          "case2, case3) or a scenario TOML file.")
     run.add_argument("scenario", metavar="SCENARIO",
-                     help="case1, case2, case3 or a scenario TOML file")
+                     help="case1, case2, case3, lab-quad or a scenario TOML file")
     run.add_argument("--pc", choices=("on", "off", "both"), default=None,
                      help="payload control (Eq. 47); default: as the scenario says")
     run.add_argument("--payload-controller", default=None, metavar="NAME",
@@ -186,7 +186,7 @@ def _tune_fgdf_parser(sub) -> None:
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")
     tune.add_argument("scenario", metavar="SCENARIO",
-                      help="case1, case2, case3 or a scenario TOML file")
+                      help="case1, case2, case3, lab-quad or a scenario TOML file")
     tune.add_argument("--betas", type=LIMITS["--betas"], nargs="+", default=None,
                       metavar="BETA", help="fading factors to sweep, each in (0, 1] (default: "
                       "17 values from 0.9 to 0.9999)")
@@ -197,6 +197,23 @@ def _tune_fgdf_parser(sub) -> None:
     tune.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --plot")
     _add_json(tune)
+
+
+def _design_parser(sub) -> None:
+    des = sub.add_parser("design", help="design payload-control and FGDF gains from the model",
+                         description="Designs Eq. 47's k_p, k_d for the best (or a target) "
+                         "swing damping from the linearised closed loop, the FGDF's R* and "
+                         "fading factor from a hover run with the scenario's sensor noise, "
+                         "reports the cascade's stability margins and prints a TOML "
+                         "fragment to paste into the scenario (docs/vehicles.md).")
+    des.add_argument("scenario", metavar="SCENARIO",
+                     help="a case name (lab-quad, case2, ...) or a scenario TOML file")
+    des.add_argument("--target-damping", type=LIMITS["--target-damping"], default=None,
+                     metavar="Z", help="swing damping ratio to reach with the smallest gains "
+                     "(default: the best the search finds)")
+    des.add_argument("--seed", type=LIMITS["--seed"], default=None, metavar="N",
+                     help="noise seed of the hover run (default: the scenario's)")
+    _add_json(des)
 
 
 def _compare_parser(sub) -> None:
@@ -313,7 +330,7 @@ def _export_parser(sub) -> None:
         "README; with a C compiler ($CC, default gcc) it compiles both precisions, replays "
         "the scenario's run against the simulation and measures the step.")
     onboard.add_argument("scenario", metavar="SCENARIO",
-                         help="case1, case2, case3 or a scenario TOML file")
+                         help="case1, case2, case3, lab-quad or a scenario TOML file")
     onboard.add_argument("--out", required=True, metavar="DIR",
                          help="output directory (required)")
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
@@ -326,8 +343,8 @@ def _export_parser(sub) -> None:
 # its own function here (and its handler to main()'s table).
 COMMAND_PARSERS = (
     _linearize_parser, _mass_parser, _run_parser, _animate_parser, _tune_fgdf_parser,
-    _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser, _model_parser,
-    _export_parser,
+    _design_parser, _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser,
+    _model_parser, _export_parser,
 )  # fmt: skip
 
 
@@ -493,6 +510,7 @@ def _with_mpc(scenario, args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     from slungload.analysis.plots import case_figures
     from slungload.output_dir import check_dir
+    from slungload.sim.plausibility import check_plausible, estimate_problem
     from slungload.sim.results import run_and_save
     from slungload.sim.scenario import load_scenario
 
@@ -502,6 +520,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    scenario = _with_px4_layout(scenario, args)
+    check_plausible(scenario)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
         pcs = [False]
@@ -527,6 +547,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
+                "mass_estimate_problem": estimate_problem(
+                    r.mass_estimate_kg, scenario.estimation.mass_bounds_kg),
                 "mass_estimate_sd_kg": r.mass_estimate_sd_kg, "mass_method": r.mass_method,
                 **{key: r.summary[key] for key in ("mass_paper_kg", "mass_pair_kg")},
                 **{key: r.summary[key] for key in ("estimator", "payload_controller", "engine",
@@ -556,10 +578,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for c in cols:
         r = table[c]
         done = "completed" if r.indicators.completed else "stop criterion never met"
+        problem = estimate_problem(r.mass_estimate_kg, scenario.estimation.mass_bounds_kg)
         mass = "" if r.mass_estimate_kg is None else (
             f", mass estimate {r.mass_estimate_kg:.2f} kg ({r.mass_method}"
             + ("" if r.mass_estimate_sd_kg is None else f", sd {r.mass_estimate_sd_kg:.2f} kg")
-            + ")")
+            + ")") if problem is None else f", mass estimate NOT PHYSICAL: {problem}"
         print(f"{'with PC' if c == 'on' else 'without PC'}: {done}{mass}")
         stats = _solver_stats(r).get("solver")
         if stats:
@@ -576,6 +599,24 @@ def _name_list(names: list[str], shown: int = 8) -> str:
     return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
 
 
+def _with_px4_layout(scenario, args: argparse.Namespace):
+    """``scenario`` with its rotor layout from --px4-params when the file holds PX4's
+    rotor geometry (CA_ROTOR_COUNT); says on stderr which parts came from where."""
+    from slungload.control.px4_params import read_parameter_file
+    from slungload.vehicles import px4_rotor_layout
+
+    if getattr(args, "px4_params", None) is None:
+        return scenario
+    params = read_parameter_file(args.px4_params)
+    if "CA_ROTOR_COUNT" not in params:
+        return scenario
+    _, notes = px4_rotor_layout(params, str(args.px4_params))
+    preset = scenario.vehicle.preset or "the scenario's [system] (default: the paper's)"
+    notes.append(f"propeller, motor, mass, inertia and hook from {preset}")
+    _report("note: " + "; ".join(notes))
+    return scenario.updated({"vehicle.px4_params": str(args.px4_params)})
+
+
 def _px4_options(args: argparse.Namespace, scenario) -> dict:
     """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
     checked now (before anything runs or is written); PX4 names given but not modelled
@@ -586,6 +627,8 @@ def _px4_options(args: argparse.Namespace, scenario) -> dict:
     settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
     by_reason: dict[str, list[str]] = {}
     for name, reason in sorted(settings.ignored.items()):
+        if name.startswith("CA_ROTOR") and scenario.vehicle.px4_params is not None:
+            continue  # the rotor layout was built from them
         by_reason.setdefault(reason, []).append(name)
     if by_reason:
         _report("note: PX4 parameters not modelled, not applied: " + "; ".join(
@@ -684,8 +727,35 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_design(args: argparse.Namespace) -> int:
+    from slungload.sim.scenario import load_scenario
+    from slungload.studies.design import design, margins_table
+
+    scenario = load_scenario(args.scenario)
+    if scenario.estimation.payload_mass_kg is None:
+        raise ParameterError(f"scenario {scenario.name!r}: estimation.payload_mass_kg is not "
+                             "set (the design needs the swing model's payload mass)")
+    result = design(scenario, args.target_damping, seed=args.seed)
+    if args.json:
+        print(json_text(result.to_dict()))
+        return 0
+    print(f"swing mode, PC off: damping {result.damping_off:.3f} at "
+          f"{result.swing_frequency_off_rad_s:.3f} rad/s")
+    print(f"designed: k_p = {result.k_p:.4g} m/(rad s^2), k_d = {result.k_d:.4g} m/(rad s): "
+          f"damping {result.damping_ratio:.3f} at {result.swing_frequency_rad_s:.3f} rad/s"
+          + ("" if result.target_met else " (target not reached: the best found)"))
+    print(f"FGDF: R* = {result.r_star_rad2:.3g} rad^2, beta = {result.beta:.4f}")
+    print("cascade margins (each loop broken at its input, inner loops closed):")
+    print(margins_table(result.margins))
+    print()
+    print(result.fragment(), end="")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
+    from slungload.sim.context import check_run_options
+    from slungload.sim.plausibility import check_plausible
     from slungload.sim.scenario import load_scenario
     from slungload.studies.compare import CONTROLLERS, compare, controller_names
 
@@ -693,9 +763,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         check_dir(args.out, "compare", overwrite=args.overwrite)
     scenarios = [_with_mpc(_with_duration(load_scenario(s), args.duration), args)
                  for s in args.scenarios]  # fmt: skip
+    for sc in scenarios:
+        check_plausible(sc)
+    def pc_problem(sc) -> str | None:  # the one rule run and campaign apply too
+        try:
+            check_run_options(sc, True, "paper", None)
+        except ParameterError as exc:
+            return str(exc)
+        return None
+
     if args.controllers is None:
-        filtered = all(s.estimation.payload_mass_kg is not None for s in scenarios)
-        controllers = CONTROLLERS if filtered else ("off",)
+        controllers = (CONTROLLERS if all(pc_problem(s) is None for s in scenarios)
+                       else ("off",))  # fmt: skip
     else:
         controllers = tuple(c.strip() for c in args.controllers.split(","))
         for c in controllers:
@@ -706,10 +785,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             raise ParameterError(f"--controllers = {args.controllers!r}: lists a controller "
                                  "twice")  # fmt: skip
         for sc in scenarios:
-            if sc.estimation.payload_mass_kg is None and set(controllers) - {"off"}:
+            problem = pc_problem(sc) if set(controllers) - {"off"} else None
+            if problem is not None:
                 raise ParameterError(f"--controllers = {args.controllers!r}: scenario "
-                                     f"{sc.name!r} has no filter model (estimation."
-                                     "payload_mass_kg is not set), so only 'off' can run")
+                                     f"{sc.name!r}: {problem}, so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
                      mpc_mode=args.mpc_mode, progress=_progress(args))  # fmt: skip
@@ -879,9 +958,30 @@ def _failure(exc: Exception) -> tuple[str, int]:
     return f"error: {type(exc).__name__}: {exc}", 1  # a failed run: a line, not a traceback
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, _guard=None, _exiting: bool = False) -> int:
     """Run the command line: exit 0 on success, 1 for a run that failed, 2 for bad input,
-    130 when interrupted; every failure is one line on stderr, never a traceback."""
+    130 when interrupted; every failure is one line on stderr, never a traceback
+    (``SLUNGLOAD_DEBUG=1``: a failure re-raises, with its traceback). Ctrl-C at any
+    moment is one line and 130, with whatever the command committed rolled back
+    (:mod:`slungload.interrupts`)."""
+    from slungload.interrupts import finish, install
+
+    guard = _guard or install()
+    try:
+        code = _run_command(argv)
+    except KeyboardInterrupt as exc:
+        guard.disarm()
+        _report(f"interrupted{f': {exc}' if str(exc) else ''}")
+        code = 130
+    return finish(guard, code, _report, exiting=_exiting)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the command; failures become their one line and status."""
+    import os
+
+    from slungload.interrupts import current
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -890,19 +990,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
-                "calibrate": _cmd_calibrate,
+                "calibrate": _cmd_calibrate, "design": _cmd_design,
                 "animate": _cmd_animate}
+    debug = os.environ.get("SLUNGLOAD_DEBUG", "") == "1"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
             code = commands[args.command](args)
-        except KeyboardInterrupt as exc:
-            _report(f"interrupted{f': {exc}' if str(exc) else ''}")
-            return 130
+        except KeyboardInterrupt:
+            raise
         except BrokenPipeError:  # output piped into e.g. `head`
             sys.stderr.close()
             return 0
         except Exception as exc:
+            guard = current()
+            if guard is not None and guard.count:  # an interrupt turned into an error
+                raise KeyboardInterrupt from None
+            if debug:
+                raise
             message, code = _failure(exc)
             _report(message)
             return code
@@ -910,5 +1015,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _report(f"warning: {w.message}")
     return code
 
+
 if __name__ == "__main__":
-    sys.exit(main())
+    from slungload.interrupts import exit_now, install
+
+    exit_now(main(_guard=install(), _exiting=True))

@@ -7,7 +7,7 @@ body torques (the rotor speeds follow from the hover effectiveness matrix, Omega
 E^+ [T; tau]), and the payload position (elastic cables at their static stretch), so that
 every acceleration vanishes: 15 equations, 15 unknowns, solved by Newton's method on the
 CasADi residual. The rotors then deliver exactly the thrust and torques trimmed, whatever
-the airspeed (E is used only to spread them over the eight rotors). In the ``"forces"``
+the airspeed (E is used only to spread them over the rotors). In the ``"forces"``
 test mode the unknowns are the actuator force (NED) and torque (body) at the given
 attitude (level unless stated).
 
@@ -24,19 +24,13 @@ import numpy as np
 
 from slungload.model.linear import equilibrium_force
 from slungload.model.multirotor import effectiveness_matrix
-from slungload.model.plant import (
-    PAYLOAD_R,
-    PAYLOAD_V,
-    STATE_SIZE,
-    Plant,
-    plant_parameters,
-    vehicle_slices,
-)
+from slungload.model.plant import Plant, plant_parameters
 from slungload.model.rotation import euler_to_quat, quat_to_dcm
 from slungload.model.rotor import hover_solution
 from slungload.params import ParameterError, PointMassParams
 
-__all__ = ["TrimError", "TrimResult", "trim", "initial_state", "hover_effectiveness"]
+__all__ = ["TrimError", "TrimResult", "trim", "initial_state", "hover_effectiveness",
+           "wind_thrust_demand", "tilt_from_vertical_deg"]
 
 
 class TrimError(RuntimeError):
@@ -50,8 +44,8 @@ class TrimResult:
 
     Attributes
     ----------
-    x : state (48), at rest
-    u : the input that holds it (16 rotor speeds, rad/s, or 12 force-mode entries)
+    x : state (plant.state_size), at rest
+    u : the input that holds it (2 n rotor speeds, rad/s, or 12 force-mode entries)
     wind_ned_m_s : wind (3)
     p : plant parameters [m_l, L, K, C]
     eta_rad : (2, 3) ZYX attitudes of the vehicles
@@ -67,18 +61,43 @@ class TrimResult:
 
 
 def hover_effectiveness(plant: Plant, rho_kg_m3: float) -> np.ndarray:
-    """E (4x8) with the hover thrust and torque coefficients of the plant's rotor at rho."""
+    """E (4 x n) with the hover thrust and torque coefficients of the plant's rotor at rho."""
     sol = hover_solution(200.0, rho_kg_m3, plant.system.propeller, plant.system.rotor)
     return effectiveness_matrix(plant.geometry, sol.thrust / 200.0**2, sol.torque / 200.0**2)
 
 
-def _acceleration_rows() -> np.ndarray:
+def _drag_n(area_m2: float, rho: float, air_ned_m_s) -> np.ndarray:
+    """Quadratic drag of air moving at ``air_ned_m_s`` on ``area_m2`` (m^2), N, NED."""
+    w = np.asarray(air_ned_m_s, float)
+    return 0.5 * rho * area_m2 * float(np.linalg.norm(w)) * w
+
+
+def wind_thrust_demand(system, u_bar_n, wind_ned_m_s, rho_kg_m3: float) -> np.ndarray:
+    """The thrust vectors (2, 3), NED, N, that hold a hover whose still-air forces are
+    ``u_bar_n`` (Eq. 22, 6 or (2, 3)) in the constant wind ``wind_ned_m_s``: each vehicle
+    also balances its own drag (its drag areas) and half of the payload's."""
+    w = np.asarray(wind_ned_m_s, float)
+    veh, pay = system.vehicle, system.payload
+    area_h = veh.drag_area_x_m2 if abs(w[0]) >= abs(w[1]) else veh.drag_area_y_m2
+    vehicle = (_drag_n(area_h, rho_kg_m3, [w[0], w[1], 0.0])
+               + _drag_n(veh.drag_area_z_m2, rho_kg_m3, [0.0, 0.0, w[2]]))  # fmt: skip
+    payload = _drag_n(pay.reference_area_m2 * pay.drag_coefficient, rho_kg_m3, w)
+    return np.asarray(u_bar_n, float).reshape(2, 3) - vehicle - payload / 2.0
+
+
+def tilt_from_vertical_deg(f_ned) -> float:
+    """Angle between the thrust vector ``f_ned`` (NED) and straight up, deg."""
+    f = np.asarray(f_ned, float)
+    return float(np.degrees(np.arccos(np.clip(-f[2] / np.linalg.norm(f), -1.0, 1.0))))
+
+
+def _acceleration_rows(plant: Plant) -> np.ndarray:
     rows = []
     for i in (1, 2):
-        sl = vehicle_slices(i)
+        sl = plant.vehicle_slices(i)
         rows += list(range(sl["v"].start, sl["v"].stop)) + list(
             range(sl["omega"].start, sl["omega"].stop))
-    rows += list(range(PAYLOAD_V.start, PAYLOAD_V.stop))
+    rows += list(range(plant.payload_v.start, plant.payload_v.stop))
     return np.array(rows)
 
 
@@ -123,14 +142,14 @@ def trim(
     r_l0 = (r1 + r2) / 2 + depth * z_h + np.array([0.0, 0.0, plant.geometry.hook_b[2]])
 
     z = ca.SX.sym("z", 15)
-    x = ca.SX.zeros(STATE_SIZE)
+    x = ca.SX.zeros(plant.state_size)
     u_parts = []
     eta = []
     guess = []
     e_mat = hover_effectiveness(plant, 1.2)
     e_pinv = np.linalg.pinv(e_mat)
     for i, r in ((1, r1), (2, r2)):
-        sl = vehicle_slices(i)
+        sl = plant.vehicle_slices(i)
         zi = z[6 * (i - 1) : 6 * i]
         x[sl["r"]] = r
         if forces:
@@ -152,10 +171,10 @@ def trim(
             guess += [phi0, theta0, np.linalg.norm(f_c), 0.0, 0.0, 0.0]
         x[sl["q"]] = euler_to_quat(eta_i)
         eta.append(eta_i)
-    x[PAYLOAD_R] = z[12:15]
+    x[plant.payload_r] = z[12:15]
     guess += list(r_l0)
     u = ca.vertcat(*u_parts)
-    rows = _acceleration_rows()
+    rows = _acceleration_rows(plant)
     x_dot = plant.derivative(x, u, wind, p)
     residual = x_dot[rows.tolist()]
     fn = ca.Function("trim_residual", [z], [residual])
@@ -165,16 +184,25 @@ def trim(
     z_sol = solver(ca.DM(guess))
     res = np.abs(np.array(fn(z_sol))).max()
     if not np.isfinite(res) or res > 1e-8:
-        f_c = u_bar[0:3]
-        tilt = np.degrees(np.arccos(min(1.0, f_c[2] / np.linalg.norm(f_c))))
+        demand = wind_thrust_demand(sysp, u_bar, wind, 1.2)
+        i = int(np.argmax(np.linalg.norm(demand, axis=1)))
+        f_c = demand[i]
+        tilt = tilt_from_vertical_deg(f_c)
         cable = np.degrees(np.arcsin(min(1.0, span / 2 / p[1])))
+        in_wind = "in still air" if not np.any(wind) else (
+            f"in the {np.linalg.norm(wind):.3g} m/s wind, its drag included")
+        capacity = plant.n_rotors * hover_solution(sysp.rotor.max_speed_rad_s, 1.2,
+                                                   sysp.propeller, sysp.rotor).thrust
+        verdict = ("more than" if np.linalg.norm(f_c) > capacity else "less than")  # fmt: skip
         raise TrimError(
             f"no equilibrium found for r1 = {r1.tolist()} m, r2 = {r2.tolist()} m, wind = "
             f"{wind.tolist()} m/s, cable L = {p[1]:g} m (largest residual acceleration "
-            f"{res:.3g}): the vehicles' rotors cannot hold this hover (the still-air "
-            f"point-mass estimate asks each for {np.linalg.norm(f_c):.0f} N at {tilt:.1f} deg "
-            f"tilt, the cables {cable:.1f} deg from vertical); use a longer cable, a "
-            "narrower formation or less wind"
+            f"{res:.3g}): the point-mass estimate {in_wind} asks vehicle {i + 1} for "
+            f"{np.linalg.norm(f_c):.0f} N at {tilt:.1f} deg from vertical ({verdict} the "
+            f"{capacity:.0f} N its rotors give in hover at full speed), the cables "
+            f"{cable:.1f} deg from vertical, and the full model (rotor inflow, cable "
+            "stretch, drag) has no equilibrium there; use a longer cable, a narrower "
+            "formation or less wind"
         )
     state = ca.Function("trim_state", [z], [x, u, ca.horzcat(*eta).T])
     x_num, u_num, eta_num = (np.array(v) for v in state(z_sol))
@@ -200,21 +228,22 @@ def initial_state(plant: Plant, trimmed: TrimResult, zeta_rad: float | None = No
     speeds stay at their trim values."""
     x = trimmed.x.copy()
     hooks_before = [_hook(plant, x, i) for i in (1, 2)]
-    lengths = [np.linalg.norm(x[PAYLOAD_R] - h) for h in hooks_before]
+    payload_r = plant.payload_r
+    lengths = [np.linalg.norm(x[payload_r] - h) for h in hooks_before]
     if eta_rad is not None:
         eta = np.asarray(eta_rad, float)
         for i in (1, 2):
-            x[vehicle_slices(i)["q"]] = euler_to_quat(eta[i - 1])
+            x[plant.vehicle_slices(i)["q"]] = euler_to_quat(eta[i - 1])
     hooks = [_hook(plant, x, i) for i in (1, 2)]
-    x[PAYLOAD_R] = _place_payload(hooks, lengths, x[PAYLOAD_R] - hooks_before[0] + hooks[0])
+    x[payload_r] = _place_payload(hooks, lengths, x[payload_r] - hooks_before[0] + hooks[0])
     if zeta_rad is not None:
         axis = hooks[0] - hooks[1]
         mid = (hooks[0] + hooks[1]) / 2
-        rest = x[PAYLOAD_R].copy()
+        rest = x[payload_r].copy()
         angle = 0.0
         zeta_fn = _zeta_function(plant)
         for _ in range(20):
-            x[PAYLOAD_R] = mid + _rotate(rest - mid, axis, angle)
+            x[payload_r] = mid + _rotate(rest - mid, axis, angle)
             err = zeta_rad - float(zeta_fn(x))
             if abs(err) < 1e-13:
                 break
@@ -223,7 +252,7 @@ def initial_state(plant: Plant, trimmed: TrimResult, zeta_rad: float | None = No
 
 
 def _hook(plant: Plant, x: np.ndarray, i: int) -> np.ndarray:
-    sl = vehicle_slices(i)
+    sl = plant.vehicle_slices(i)
     return x[sl["r"]] + quat_to_dcm(x[sl["q"]]) @ plant.geometry.hook_b
 
 

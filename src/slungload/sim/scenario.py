@@ -298,7 +298,8 @@ class PayloadControlSpec(Record):
     ----------
     enabled : whether a_PC is added to the set point (Eq. 43). The runner may run a case
         both ways for the paper's with/without comparisons.
-    k_p_m_rad_s2 : k_p, m/(rad s^2) (paper 9).
+    k_p_m_rad_s2 : k_p, m/(rad s^2) (paper 9). Either gain may be negative: which sign
+        damps the swing depends on the vehicle, cable and cascade (``slungload design``).
     k_d_m_rad_s : k_d, m/(rad s) (paper 2).
     controller : which payload controller ``enabled`` switches on, by its name in
         :mod:`slungload.sim.registry`: ``"pd"`` (Eq. 47), ``"mpc"`` (the model-predictive
@@ -314,8 +315,8 @@ class PayloadControlSpec(Record):
     """
 
     enabled: bool = False
-    k_p_m_rad_s2: NonNegative = 9.0
-    k_d_m_rad_s: NonNegative = 2.0
+    k_p_m_rad_s2: Finite = 9.0
+    k_d_m_rad_s: Finite = 2.0
     controller: str = "pd"
     shaper: Literal["zv", "zvd"] = "zvd"
     shaper_frequency_rad_s: Positive | None = None
@@ -557,6 +558,21 @@ class StopCriterion(Record):
     hold_s: NonNegative = 5.0
 
 
+class VehicleChoice(Record):
+    """Where the vehicles' airframe comes from: ``preset`` names a packaged vehicle preset
+    (:func:`slungload.vehicles.list_presets`, e.g. ``"quad-x-450"``) or a preset TOML
+    file; the scenario's ``[system.vehicle]``, ``[system.propeller]``, ``[system.rotor]``
+    and ``[system.cable]`` fields override it field by field. None: the paper's
+    octarotor (the defaults of :mod:`slungload.params`). ``px4_params``: a QGroundControl
+    parameter file whose PX4 control-allocation geometry (``CA_ROTOR_COUNT``,
+    ``CA_ROTOR<n>_PX/PY/PZ/AX/AY/AZ/KM``) replaces the rotor layout
+    (:func:`slungload.vehicles.px4_rotor_layout`); propeller, motor, mass and inertia stay
+    the preset's or the scenario's."""
+
+    preset: Annotated[str, Field(min_length=1)] | None = None
+    px4_params: Annotated[str, Field(min_length=1)] | None = None
+
+
 class Scenario(Record):
     """One closed-loop run (see the module docstring).
 
@@ -567,6 +583,7 @@ class Scenario(Record):
     duration_s : simulated time, s.
     system : the plant's constants (Table 1; wind in ``system.environment``); its
         ``formation`` and ``sampling`` sections are derived (module docstring).
+    vehicle : the vehicle preset under ``system`` (:class:`VehicleChoice`).
     initial, reference, formation, payload_control, estimation, sensors, disturbances,
     payload_changes (the true payload mass changing in flight, :class:`PayloadChange`),
     stop : see their classes.
@@ -586,6 +603,7 @@ class Scenario(Record):
     description: str = ""
     duration_s: Positive
     system: SystemParams = SystemParams()
+    vehicle: VehicleChoice = VehicleChoice()
     initial: InitialState
     reference: Reference
     formation: FormationSpec = FormationSpec()
@@ -621,6 +639,19 @@ class Scenario(Record):
         if not isinstance(system, Mapping):
             return data
         system = dict(system)
+        choice = data.get("vehicle", {})
+        preset = choice.get("preset") if isinstance(choice, Mapping) else getattr(
+            choice, "preset", None)
+        if isinstance(preset, str) and preset:
+            from slungload.vehicles import apply_preset
+
+            system = apply_preset(system, preset)
+        px4_file = choice.get("px4_params") if isinstance(choice, Mapping) else getattr(
+            choice, "px4_params", None)
+        if isinstance(px4_file, str) and px4_file:
+            from slungload.vehicles import apply_px4_layout
+
+            system, _ = apply_px4_layout(system, px4_file)
         given = {k: system.pop(k) for k in _DERIVED_SYSTEM_SECTIONS if k in system}
         derived = _derived_sections(data, system)
         issues = []
@@ -769,6 +800,8 @@ class Scenario(Record):
             d["system"].pop(key, None)
         if not d.get("px4"):
             d.pop("px4", None)
+        if not d.get("vehicle"):
+            d.pop("vehicle", None)
         return d
 
     def scenario_hash(self) -> str:
@@ -865,9 +898,10 @@ def _data_dir():
 
 
 def list_cases() -> list[str]:
-    """Names of the packaged scenarios (``case1``, ``case2``, ``case3``)."""
+    """Names of the packaged scenarios (the paper's ``case1``, ``case2``, ``case3``, and
+    ``lab-quad``)."""
     names = [f.name.removesuffix(".toml") for f in _data_dir().iterdir()
-             if f.name.startswith("case") and f.name.endswith(".toml")]  # fmt: skip
+             if f.name.endswith(".toml") and f.is_file()]  # fmt: skip
     return sorted(names)
 
 
