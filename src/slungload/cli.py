@@ -878,10 +878,11 @@ def _failure(exc: Exception) -> tuple[str, int]:
     """The one line and the exit status for an exception a command raised."""
     from pydantic import ValidationError
 
+    from slungload.inputs import InputFileError
     from slungload.model.simulator import SimulationDiverged
     from slungload.model.trim import TrimError
 
-    if isinstance(exc, ParameterError | ValidationError):
+    if isinstance(exc, ParameterError | ValidationError | InputFileError):
         return f"error: {exc}", 2
     if isinstance(exc, TrimError):  # the scenario asks for a hover that cannot be held
         return f"error: the scenario cannot start: {exc}", 2

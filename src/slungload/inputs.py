@@ -13,8 +13,6 @@ import os
 import stat
 from pathlib import Path
 
-from slungload.params import ParameterError
-
 __all__ = ["MAX_TEXT_BYTES", "MAX_QUOTED_CHARS", "InputFileError", "check_regular_file",
            "load_series", "read_text", "shorten"]  # fmt: skip
 
@@ -28,8 +26,10 @@ MAX_QUOTED_CHARS = 80
 _ZIP_MAGIC = b"PK\x03\x04"
 
 
-class InputFileError(ParameterError):
-    """An input file that is not a regular, readable, small enough UTF-8 text file."""
+class InputFileError(ValueError):
+    """An input file that is not a regular, readable, small enough UTF-8 text file, or a
+    damaged one (bad input: the command line exits 2; :func:`slungload.params.read_toml`
+    turns it into a ParameterError)."""
 
 
 def shorten(value: object, limit: int = MAX_QUOTED_CHARS) -> str:
@@ -85,8 +85,8 @@ def read_text(path: str | Path, what: str | None, limit: int = MAX_TEXT_BYTES) -
 def load_series(path: str | Path, what: str | None = None) -> dict:
     """The arrays of a series file (``series-pc-*.npz``) of a results directory, never
     through pickle. A missing, non-regular, too large (beyond the memory budget),
-    truncated or otherwise damaged file is a ParameterError naming it (``what``: how to
-    name it, default the path)."""
+    truncated or otherwise damaged file is an error naming it (``what``: how to
+    name it, default the path). Raises :class:`InputFileError`."""
     import numpy as np
 
     from slungload.limits import memory_budget_bytes
@@ -101,10 +101,10 @@ def load_series(path: str | Path, what: str | None = None) -> dict:
         with np.load(p, allow_pickle=False) as npz:
             out = {name: npz[name] for name in npz.files}
     except Exception as exc:  # zipfile.BadZipFile, EOFError, ValueError, zlib.error, ...
-        raise ParameterError(f"{shown}: damaged series file, cannot be read "
+        raise InputFileError(f"{shown}: damaged series file, cannot be read "
                              f"({type(exc).__name__}: {str(exc)[:80]})") from None
     for name, arr in out.items():
         if arr.dtype.kind not in "biuf":
-            raise ParameterError(f"{shown}: damaged series file ({name} holds "
+            raise InputFileError(f"{shown}: damaged series file ({name} holds "
                                  f"{arr.dtype} data, not numbers)")  # fmt: skip
     return out

@@ -49,7 +49,7 @@ def read_marker(directory: str | Path) -> dict | None:
 
     try:
         data = json.loads(read_text(Path(directory) / MARKER, None))
-    except (ParameterError, ValueError):
+    except ValueError:  # InputFileError, a JSON error
         return None
     return data if isinstance(data, dict) and data.get("tool") == TOOL else None
 

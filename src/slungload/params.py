@@ -119,9 +119,12 @@ class Record(BaseModel):
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The tables of a TOML file; an unreadable, non-UTF-8 or invalid file is a
     ParameterError naming the path."""
-    from slungload.inputs import read_text
+    from slungload.inputs import InputFileError, read_text
 
-    text = read_text(path, None)
+    try:
+        text = read_text(path, None)
+    except InputFileError as exc:
+        raise ParameterError(str(exc)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

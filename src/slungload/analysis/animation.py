@@ -171,10 +171,13 @@ def load_recordings(directory: str | Path, pc: str | None = None, *,
         raise ParameterError(f"{shown}: scenario.toml cannot be read ({exc})") from None
     out = []
     for key in keys:
-        from slungload.inputs import load_series
+        from slungload.inputs import InputFileError, load_series
 
-        series = load_series(path / f"series-pc-{key}.npz",
-                             f"{shown}: series-pc-{key}.npz")  # fmt: skip
+        try:
+            series = load_series(path / f"series-pc-{key}.npz",
+                                 f"{shown}: series-pc-{key}.npz")  # fmt: skip
+        except InputFileError as exc:
+            raise ParameterError(str(exc)) from None
         out.append(recording_from_series(key, series, scenario,
                                          what=f"{shown}: series-pc-{key}.npz"))  # fmt: skip
     return out

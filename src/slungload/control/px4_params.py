@@ -35,7 +35,8 @@ from pathlib import Path
 
 from slungload.control.cascade import CascadeGains
 from slungload.control.px4_trajectory import Px4Trajectory
-from slungload.inputs import read_text, shorten
+from slungload.inputs import InputFileError, shorten
+from slungload.inputs import read_text as _read_text
 from slungload.params import ParameterError
 
 __all__ = ["SUPPORTED", "UNSUPPORTED", "GENERATORS", "DEFAULT_PROFILE", "Px4Profile",
@@ -266,6 +267,14 @@ def read_parameter_file(path: str | Path, what: str = "--px4-params") -> dict[st
             raise ParameterError(f"{where}: {shorten(name)} given twice")
         out[name] = number
     return out
+
+
+def read_text(path, what: str) -> str:
+    """:func:`slungload.inputs.read_text`, its refusal as a :class:`ParameterError`."""
+    try:
+        return _read_text(path, what)
+    except InputFileError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def _profile_dir():
