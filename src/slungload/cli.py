@@ -112,7 +112,7 @@ def _run_parser(sub) -> None:
                          description="Closed-loop run of a scenario: a case name (case1, "
                          "case2, case3) or a scenario TOML file.")
     run.add_argument("scenario", metavar="SCENARIO",
-                     help="case1, case2, case3 or a scenario TOML file")
+                     help="case1, case2, case3, lab-quad or a scenario TOML file")
     run.add_argument("--pc", choices=("on", "off", "both"), default=None,
                      help="payload control (Eq. 47); default: as the scenario says")
     run.add_argument("--payload-controller", default=None, metavar="NAME",
@@ -186,7 +186,7 @@ def _tune_fgdf_parser(sub) -> None:
                           "beta and reports R~(beta) against R*, the estimation error and "
                           "beta* where R~ = R*; compares a Kalman filter with process noise.")
     tune.add_argument("scenario", metavar="SCENARIO",
-                      help="case1, case2, case3 or a scenario TOML file")
+                      help="case1, case2, case3, lab-quad or a scenario TOML file")
     tune.add_argument("--betas", type=LIMITS["--betas"], nargs="+", default=None,
                       metavar="BETA", help="fading factors to sweep, each in (0, 1] (default: "
                       "17 values from 0.9 to 0.9999)")
@@ -197,6 +197,23 @@ def _tune_fgdf_parser(sub) -> None:
     tune.add_argument("--overwrite", action="store_true",
                       help="replace an existing file at --plot")
     _add_json(tune)
+
+
+def _design_parser(sub) -> None:
+    des = sub.add_parser("design", help="design payload-control and FGDF gains from the model",
+                         description="Designs Eq. 47's k_p, k_d for the best (or a target) "
+                         "swing damping from the linearised closed loop, the FGDF's R* and "
+                         "fading factor from a hover run with the scenario's sensor noise, "
+                         "reports the cascade's stability margins and prints a TOML "
+                         "fragment to paste into the scenario (docs/vehicles.md).")
+    des.add_argument("scenario", metavar="SCENARIO",
+                     help="a case name (lab-quad, case2, ...) or a scenario TOML file")
+    des.add_argument("--target-damping", type=LIMITS["--target-damping"], default=None,
+                     metavar="Z", help="swing damping ratio to reach with the smallest gains "
+                     "(default: the best the search finds)")
+    des.add_argument("--seed", type=LIMITS["--seed"], default=None, metavar="N",
+                     help="noise seed of the hover run (default: the scenario's)")
+    _add_json(des)
 
 
 def _compare_parser(sub) -> None:
@@ -224,14 +241,16 @@ def _compare_parser(sub) -> None:
     cmp_.add_argument("--out", metavar="DIR", default=None,
                       help="write comparison.json/.md and plots (default: nothing written)")
     _add_overwrite(cmp_)
+    _add_quiet(cmp_)
     _add_json(cmp_)
 
 
 def _campaign_parser(sub) -> None:
-    add_campaign_arguments(sub.add_parser(
+    parser = add_campaign_arguments(sub.add_parser(
         "campaign", help="run a campaign of closed-loop runs on Dask",
         description="Monte Carlo runs and parameter sweeps of a scenario on Dask "
         "(docs/campaigns.md)."))  # fmt: skip
+    _add_quiet(parser)
 
 
 def _reproduce_parser(sub) -> None:
@@ -249,6 +268,7 @@ def _reproduce_parser(sub) -> None:
     rep.add_argument("--profiles", nargs="*", default=None, metavar="NAME",
                      help="profiles shown side by side at the end of the report (default: "
                      "every packaged profile; none to leave the section out)")
+    _add_quiet(rep)
 
 
 def _calibrate_parser(sub) -> None:
@@ -280,6 +300,7 @@ def _calibrate_parser(sub) -> None:
                      "(default: not written)")
     cal.add_argument("--no-predict", action="store_true",
                      help="skip the predictions of Case 3 and Case 1")
+    _add_quiet(cal)
     _add_json(cal)
 
 
@@ -309,7 +330,7 @@ def _export_parser(sub) -> None:
         "README; with a C compiler ($CC, default gcc) it compiles both precisions, replays "
         "the scenario's run against the simulation and measures the step.")
     onboard.add_argument("scenario", metavar="SCENARIO",
-                         help="case1, case2, case3 or a scenario TOML file")
+                         help="case1, case2, case3, lab-quad or a scenario TOML file")
     onboard.add_argument("--out", required=True, metavar="DIR",
                          help="output directory (required)")
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
@@ -322,8 +343,8 @@ def _export_parser(sub) -> None:
 # its own function here (and its handler to main()'s table).
 COMMAND_PARSERS = (
     _linearize_parser, _mass_parser, _run_parser, _animate_parser, _tune_fgdf_parser,
-    _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser, _model_parser,
-    _export_parser,
+    _design_parser, _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser,
+    _model_parser, _export_parser,
 )  # fmt: skip
 
 
@@ -361,7 +382,7 @@ def _fmt_matrix(name: str, a: np.ndarray) -> str:
 
 
 def _cmd_linearize(args: argparse.Namespace) -> int:
-    from slungload.analysis.linear_analysis import analyse
+    from slungload.analysis.linear_analysis import analyse, format_modes
     from slungload.model.linear import linearize
 
     params = PointMassParams(
@@ -410,11 +431,7 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
     print(_fmt_matrix("B_zeta (Eq. 51)", lin.B_zeta))
     print(_fmt_matrix("Phi (Eq. 52)", lin.Phi))
     print(_fmt_matrix("Psi (Eq. 53)", lin.Psi))
-    print("poles of the full model [1/s]:")
-    for s, wn, z in zip(result.modes.poles, result.modes.wn_rad_s, result.modes.damping,
-                        strict=True):
-        re, im, z = s.real + 0.0, s.imag + 0.0, z + 0.0  # no "-0"
-        print(f"  {re:+.5g} {im:+.5g}j   wn {wn:.5g} rad/s   damping {z:.3g}")
+    print(format_modes(result.modes, "poles of the full model (open loop, no control)"))
     print(f"swing frequency {result.swing_frequency_rad_s:.6g} rad/s, "
           f"period {result.swing_period_s:.6g} s")
     print(f"observability rank of (A_zeta, H): {obs_rank} of 2")
@@ -503,6 +520,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.animate is not None:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
+    scenario = _with_px4_layout(scenario, args)
     check_plausible(scenario)
     choice = args.payload_controller
     if choice == "off" or args.pc == "off":
@@ -581,6 +599,24 @@ def _name_list(names: list[str], shown: int = 8) -> str:
     return ", ".join(names[:shown]) + (f" and {more} more" if more > 0 else "")
 
 
+def _with_px4_layout(scenario, args: argparse.Namespace):
+    """``scenario`` with its rotor layout from --px4-params when the file holds PX4's
+    rotor geometry (CA_ROTOR_COUNT); says on stderr which parts came from where."""
+    from slungload.control.px4_params import read_parameter_file
+    from slungload.vehicles import px4_rotor_layout
+
+    if getattr(args, "px4_params", None) is None:
+        return scenario
+    params = read_parameter_file(args.px4_params)
+    if "CA_ROTOR_COUNT" not in params:
+        return scenario
+    _, notes = px4_rotor_layout(params, str(args.px4_params))
+    preset = scenario.vehicle.preset or "the scenario's [system] (default: the paper's)"
+    notes.append(f"propeller, motor, mass, inertia and hook from {preset}")
+    _report("note: " + "; ".join(notes))
+    return scenario.updated({"vehicle.px4_params": str(args.px4_params)})
+
+
 def _px4_options(args: argparse.Namespace, scenario) -> dict:
     """run_scenario's ``profile`` and ``px4_params`` from --profile and --px4-params,
     checked now (before anything runs or is written); PX4 names given but not modelled
@@ -591,6 +627,8 @@ def _px4_options(args: argparse.Namespace, scenario) -> dict:
     settings = flight_settings(args.profile, scenario.px4, scenario.setpoint_generator, extra)
     by_reason: dict[str, list[str]] = {}
     for name, reason in sorted(settings.ignored.items()):
+        if name.startswith("CA_ROTOR") and scenario.vehicle.px4_params is not None:
+            continue  # the rotor layout was built from them
         by_reason.setdefault(reason, []).append(name)
     if by_reason:
         _report("note: PX4 parameters not modelled, not applied: " + "; ".join(
@@ -689,6 +727,31 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_design(args: argparse.Namespace) -> int:
+    from slungload.sim.scenario import load_scenario
+    from slungload.studies.design import design, margins_table
+
+    scenario = load_scenario(args.scenario)
+    if scenario.estimation.payload_mass_kg is None:
+        raise ParameterError(f"scenario {scenario.name!r}: estimation.payload_mass_kg is not "
+                             "set (the design needs the swing model's payload mass)")
+    result = design(scenario, args.target_damping, seed=args.seed)
+    if args.json:
+        print(json_text(result.to_dict()))
+        return 0
+    print(f"swing mode, PC off: damping {result.damping_off:.3f} at "
+          f"{result.swing_frequency_off_rad_s:.3f} rad/s")
+    print(f"designed: k_p = {result.k_p:.4g} m/(rad s^2), k_d = {result.k_d:.4g} m/(rad s): "
+          f"damping {result.damping_ratio:.3f} at {result.swing_frequency_rad_s:.3f} rad/s"
+          + ("" if result.target_met else " (target not reached: the best found)"))
+    print(f"FGDF: R* = {result.r_star_rad2:.3g} rad^2, beta = {result.beta:.4f}")
+    print("cascade margins (each loop broken at its input, inner loops closed):")
+    print(margins_table(result.margins))
+    print()
+    print(result.fragment(), end="")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from slungload.output_dir import check_dir
     from slungload.sim.context import check_run_options
@@ -728,7 +791,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      f"{sc.name!r}: {problem}, so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
-                     mpc_mode=args.mpc_mode)  # fmt: skip
+                     mpc_mode=args.mpc_mode, progress=_progress(args))  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))
         return 0
@@ -752,7 +815,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     opts = {"pc_law": args.pc_law} | ({"profile": args.profile} if args.profile else {})
     profiles = list_profiles() if args.profiles is None else args.profiles
     report = reproduce(args.out, run_options=opts, overwrite=args.overwrite,
-                       profiles=profiles)  # fmt: skip
+                       profiles=profiles, progress=_progress(args))  # fmt: skip
     print(report)
     return 0
 
@@ -770,11 +833,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         if target.exists() or not target.parent.is_dir():
             raise ParameterError(f"--write-profile = {args.write_profile!r}: must be a new "
                                  "file in an existing directory")  # fmt: skip
-    say = None if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    say = None if args.json or args.quiet else (
+        lambda m: print(m, file=sys.stderr, flush=True))
     cal = calibrate(maxiter=args.maxiter, popsize=args.popsize, refine_evals=args.refine,
                     sweep_points=args.sweep_points, seed=args.seed, scheduler=args.scheduler,
                     workers=args.workers, base_profile=args.base_profile,
-                    predict=not args.no_predict, progress=say)  # fmt: skip
+                    predict=not args.no_predict, progress=say,
+                    bar=_progress(args))  # fmt: skip
     if target is not None:
         target.write_text(cal.profile_toml(), encoding="utf-8")
     out = cal.to_json()
@@ -926,7 +991,7 @@ def _run_command(argv: Sequence[str] | None) -> int:
     commands = {"linearize": _cmd_linearize, "mass": _cmd_mass, "model": _cmd_model,
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
-                "calibrate": _cmd_calibrate,
+                "calibrate": _cmd_calibrate, "design": _cmd_design,
                 "animate": _cmd_animate}
     debug = os.environ.get("SLUNGLOAD_DEBUG", "") == "1"
     with warnings.catch_warnings(record=True) as caught:
