@@ -141,12 +141,12 @@ def px4_rotor_layout(params: dict[str, float], source: str) -> tuple[list[dict],
     return rotors, notes
 
 
-def apply_px4_layout(system: dict[str, Any], path: str | Path) -> tuple[dict[str, Any], list[str]]:
-    """``system`` with its rotor layout built from the PX4 parameter file ``path``
-    (:func:`px4_rotor_layout`); the other rotor fields stay the preset's or scenario's."""
-    from slungload.control.px4_params import read_parameter_file
-
-    rotors, notes = px4_rotor_layout(read_parameter_file(path), str(path))
+def apply_px4_layout(system: dict[str, Any], params: dict[str, float],
+                     source: str) -> tuple[dict[str, Any], list[str]]:
+    """``system`` with its rotor layout built from the PX4 parameters ``params`` read from
+    ``source`` (:func:`px4_rotor_layout`); the other rotor fields stay the preset's or
+    scenario's."""
+    rotors, notes = px4_rotor_layout(params, source)
     out = dict(system)
     out["rotor"] = {**dict(system.get("rotor", {})), "layout": "explicit", "rotors": rotors}
     out["rotor"].pop("first_azimuth_deg", None)

@@ -649,9 +649,10 @@ class Scenario(Record):
         px4_file = choice.get("px4_params") if isinstance(choice, Mapping) else getattr(
             choice, "px4_params", None)
         if isinstance(px4_file, str) and px4_file:
+            from slungload.control.px4_params import read_parameter_file
             from slungload.vehicles import apply_px4_layout
 
-            system, _ = apply_px4_layout(system, px4_file)
+            system, _ = apply_px4_layout(system, read_parameter_file(px4_file), px4_file)
         given = {k: system.pop(k) for k in _DERIVED_SYSTEM_SECTIONS if k in system}
         derived = _derived_sections(data, system)
         issues = []
