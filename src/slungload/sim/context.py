@@ -24,7 +24,7 @@ from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
 from slungload.model.environment import wind_series
 from slungload.model.linear import LinearModel, equilibrium_force, equilibrium_force_affine
-from slungload.model.plant import Plant, plant_parameters, vehicle_slices
+from slungload.model.plant import Plant, plant_parameters
 from slungload.model.trim import TrimResult, initial_state
 from slungload.params import ParameterError
 from slungload.sim.onboard_model import OnboardModel, onboard_linearization, onboard_model
@@ -181,7 +181,7 @@ def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None,
     zeta0 = None if ini.zeta_deg is None else math.radians(ini.zeta_deg)
     x = initial_state(plant, trimmed, zeta_rad=zeta0, eta_rad=eta0)
     for i, v0 in ((1, ini.v1_ned_m_s), (2, ini.v2_ned_m_s)):
-        x[vehicle_slices(i)["v"]] = v0
+        x[plant.vehicle_slices(i)["v"]] = v0
     noise = draw_sensor_noise(scenario.sensors, n, seed)
     winds = wind_series(sysp.environment, n, dt, airspeed_m_s=float(np.linalg.norm(wind)),
                         altitude_m=-float(ini.r1_ned_m[2]))  # fmt: skip

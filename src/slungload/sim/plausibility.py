@@ -4,7 +4,8 @@ Before anything is built or simulated, :func:`check_plausible` asks whether the 
 of ``scenario.system`` can lift and hold what the scenario demands. Every limit comes from
 the scenario, none is a fixed number:
 
-- thrust capacity of one vehicle, N: its rotors (``N_ROTORS``) at ``rotor.max_speed_rad_s``
+- thrust capacity of one vehicle, N: its rotors (the layout's count, canted ones by their
+  vertical component) at ``rotor.max_speed_rad_s``
   in hover at the site's air density (ISA at the site's altitude plus the start altitude);
 - the demand on vehicle i, N (NED): the point-mass hover force u_bar_i (Eq. 22) with the
   payload mass in question, minus the wind's drag on the vehicle (its drag areas) and half
@@ -50,13 +51,14 @@ def _air_density(scenario) -> float:
 
 def thrust_capacity_n(scenario) -> float:
     """Largest thrust one vehicle's rotors give in hover at the site's air, N."""
-    from slungload.model.multirotor import N_ROTORS
+    from slungload.model.multirotor import multirotor_geometry
     from slungload.model.rotor import hover_solution
 
     sysp = scenario.system
     one = hover_solution(sysp.rotor.max_speed_rad_s, _air_density(scenario), sysp.propeller,
                          sysp.rotor)  # fmt: skip
-    return N_ROTORS * one.thrust
+    geometry = multirotor_geometry(sysp.vehicle, sysp.rotor, sysp.propeller, sysp.cable)
+    return float(np.sum(-geometry.rotor_axes_b[:, 2])) * one.thrust
 
 
 def hover_demand_n(scenario, payload_kg: float) -> np.ndarray:
