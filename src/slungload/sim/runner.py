@@ -44,11 +44,12 @@ from slungload.sim.indicators import (
     measurement_noise_variance,
     rms_error_deg,
 )
-from slungload.sim.mpc_prediction import prediction_for
+from slungload.sim.loop_modes import OnboardLoop
+from slungload.sim.run_files import write_results
 from slungload.sim.scenario import Scenario
 
-__all__ = ["RunResult", "run_scenario", "finish_run", "mass_figures", "final_indicators_watch",
-           "resolve_plugin", "warm_build"]
+__all__ = ["RunResult", "run_scenario", "check_run_start", "finish_run", "mass_figures",
+           "final_indicators_watch", "resolve_plugin", "warm_build"]
 
 TRANSIENT_S = 5.0  # the estimator's transient left out of its error figures
 STOP_CHECK_S = 1.0  # how often (simulated time) stop_at_final looks at the log
@@ -132,15 +133,12 @@ class RunResult:
                     cols[f"{k}_{j}"] = v[:, j]
         return pd.DataFrame(cols).set_index("t_s")
 
-    def save(self, directory: str | Path) -> Path:
-        """Write ``series.npz`` and ``summary.json`` into ``directory``."""
-        import json
-
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(d / "series.npz", **self.series)
-        (d / "summary.json").write_text(json.dumps(self.summary, indent=2))
-        return d
+    def save(self, directory: str | Path, *, overwrite: bool = False) -> Path:
+        """Write this run as a results directory (``summary.json``, ``scenario.toml``,
+        ``series-pc-on.npz`` or ``-off``), atomically and marked as slungload's, through
+        :func:`~slungload.sim.run_files.write_results` like the command line; ``overwrite``
+        replaces earlier slungload results there."""
+        return write_results([self], directory, overwrite=overwrite)
 
 
 def finish_run(scenario: Scenario, pc: bool, seed: int, m_ff: float, series: dict,
@@ -294,6 +292,29 @@ def resolve_plugin(kind: PluginKind, choice) -> tuple[Plugin, object | None]:
                          "Plugin or an object with step(inputs)")
 
 
+def check_run_start(scenario: Scenario, duration_s: float | None = None, *, estimator=None,
+                    payload_controller=None) -> None:  # fmt: skip
+    """What a scenario's validation leaves to the start of a run (a scenario file is valid
+    on every machine and in every process): the run must fit in the memory free now, and
+    the plug-ins it names (the scenario's ``estimation.estimator`` and
+    ``payload_control.controller``, or the names given instead) must be registered now.
+    One-line ParameterErrors naming the field, the value and the choices."""
+    d = scenario.duration_s if duration_s is None else duration_s
+    problem = scenario.run_length_problem(d)
+    if problem is not None:
+        label = "Scenario.duration_s" if duration_s is None else "duration_s"
+        raise ParameterError(f"{label} = {d!r}: {problem}")
+    for kind, path, name, given in (
+            ("estimator", "estimation.estimator", scenario.estimation.estimator, estimator),
+            ("payload_controller", "payload_control.controller",
+             scenario.payload_control.controller, payload_controller)):  # fmt: skip
+        if isinstance(given, str):
+            registry.lookup(kind, given)
+        if given is None and name not in registry.names(kind):
+            raise ParameterError(f"Scenario.{path} = {name!r}: must be one of "
+                                 f"{', '.join(registry.names(kind))}")  # fmt: skip
+
+
 def run_scenario(
     scenario: Scenario,
     payload_control: bool | None = None,
@@ -301,7 +322,7 @@ def run_scenario(
     seed: int | None = None,
     gains: CascadeGains | None = None,
     smoother: SetpointSmoother | None = None,
-    pc_law: str = "paper",
+    pc_law: str | None = None,
     estimator=None,
     payload_controller=None,
     engine: str | None = None,
@@ -328,13 +349,21 @@ def run_scenario(
     compiled unless a plug-in is plain Python. ``pc_law``: ``"paper"`` adds a_PC to Eq. 43
     (the position and velocity loops see it as a disturbance to reject);
     ``"feedforward"`` feeds it through each agent's set-point generator, so r_sp, v_sp and
-    the acceleration feed-forward carry it consistently. ``smoother``: the set-point
-    generator's settings (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw
-    reference). ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward at
-    the start (default the on-board mass, or with the mass unknown the prior
+    the acceleration feed-forward carry it consistently; None (default): the payload
+    controller's own (its plug-in's ``pc_law``: ``"feedforward"`` for the MPC in
+    ``transport`` mode), ``"paper"`` otherwise and with payload control off.
+
+    Each active plug-in prepares itself before the first tick (its ``prepare``, e.g. the
+    shaper's tuning to the closed loop's swing mode, the MPC's prediction model), from the
+    run's context and the scenario's on-board model; the scenario is not changed.
+
+    ``smoother``: the set-point generator's settings
+    (``SetpointSmoother(bandwidth_rad_s=inf)`` for the raw reference).
+    ``feedforward_payload_kg``: the payload mass in the u_bar feed-forward at the start
+    (default the on-board mass, or with the mass unknown the prior
     ``estimation.payload_mass_prior_kg``, or 0; with adaptation on it then follows the
-    estimate; never the true mass). ``progress``:
-    optional callable(k, n) called every 100 ticks.
+    estimate; never the true mass). ``progress``: optional callable(k, n) called every 100
+    ticks.
 
     ``stop_at_final``: end the run once every indicator is final (:func:`finish_run`):
     the loop looks at its log once per simulated second (:data:`STOP_CHECK_S`) and stops
@@ -357,10 +386,16 @@ def run_scenario(
     from slungload.model.simulator import SimulationDiverged
     from slungload.sim.plausibility import check_plausible, envelope, series_envelope_violation
 
+    check_run_start(scenario, duration_s, estimator=estimator,
+                    payload_controller=payload_controller)  # fmt: skip
     check_plausible(scenario)  # what the vehicles can lift and hold, before any build
     est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
     pc_choice = payload_controller or scenario.payload_control.controller
     pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)
+    if pc_law is None:
+        pc_on = scenario.payload_control.enabled if payload_control is None else payload_control
+        pc_law = (pc_plugin.pc_law(scenario) if pc_on and pc_obj is None
+                  and pc_plugin.pc_law is not None else "paper")  # fmt: skip
     if engine is None:
         engine = ("stepped" if est_plugin.component is None or pc_plugin.component is None
                   else "compiled")  # fmt: skip
@@ -389,10 +424,16 @@ def run_scenario(
     if engine == "compiled" and (est_plugin.component is None or pc_plugin.component is None):
         raise ParameterError("a plain-Python plug-in runs in the stepped engine only "
                              "(engine='stepped')")  # fmt: skip
+    ctx = replace(ctx, closed_loop=OnboardLoop(ctx.onboard, gains))
+    ctx = replace(ctx, prepared={
+        kind: plugin.prepare(ctx) for kind, plugin, obj, active in (
+            ("estimator", est_plugin, est_obj, ctx.has_estimator),
+            ("payload_controller", pc_plugin, pc_obj, ctx.pc))
+        if active and obj is None and plugin.prepare is not None})  # fmt: skip
     if est_obj is None and est_plugin.component is None and ctx.has_estimator:
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
-        pc_obj = pc_plugin.python(replace(ctx, closed_loop_model=prediction_for))
+        pc_obj = pc_plugin.python(ctx)
     watch = None
     if stop_at_final and scenario.estimation.payload_mass_kg is not None:
         watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))
