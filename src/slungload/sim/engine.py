@@ -298,6 +298,8 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     values = {f"{n}.first": 1.0 for n in ("dl_to_agent1", "dl_own1", "dl_to_agent2")}
     for i in (1, 2):
         values[f"smoother_{i}.r"], values[f"smoother_{i}.v"] = r_mid0, v_mid0
+        if f"smoother_{i}.a" in fs.state:  # PX4's generator: it starts unaccelerated
+            values[f"smoother_{i}.a"] = np.zeros(3)
         v0_i = x0[plant.vehicle_slices(i)["v"]]
         values[f"cascade_{i}.state"] = np.concatenate([np.zeros(3), v0_i,
                                                        np.zeros(len(CASCADE_STATE_NAMES) - 6)])

@@ -309,7 +309,7 @@ class Calibration:
         base = load_profile(self.base_profile)
         params = dict(base.params) | self.fitted
         for name, spec in SUPPORTED.items():  # the generator's other settings: PX4's defaults
-            kind, attr = spec.targets[-1].split(".")
+            kind, attr = spec.targets[-1].split(".")[:2]  # a target may index: "a.b.0"
             if kind == "trajectory" and name not in params:
                 params[name] = getattr(Px4Trajectory(), attr)
         lines = ['description = """Calibrated against Table 2 of the paper (Case 2 without '
