@@ -3,7 +3,7 @@
 Each cold sample runs in a fresh Python process (so CasADi's derivation is not cached):
 it times the imports, the symbolic build (K, U -> M, C mu, G, f, Jacobians, RK4) and the
 first linearisation about the paper's Case 2 hover. Prints medians; ``--json`` prints one
-JSON object. Target (issue 2): cold build + linearise under 2 s on this machine.
+JSON object. Target: cold build + linearise under 2 s on this machine.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ every 10 s (the restarts are timed too). Then runs the same plant's tick uncompi
 (CasADi's virtual machine, same buffers) for a few seconds and prints the ratio. The
 compile time is measured with an empty cache (a temporary directory). Medians of
 ``--repeats`` runs; ``--json`` prints one JSON object.
-Target (issue 3): compiled plant >= 500 times real time.
+Target: compiled plant >= 500 times real time.
 """
 
 from __future__ import annotations
