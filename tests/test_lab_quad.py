@@ -115,3 +115,34 @@ def test_its_gains_are_the_design_commands(scenario):
     frag = tomllib.loads(res.fragment())
     assert frag["payload_control"]["k_d_m_rad_s"] == pytest.approx(res.k_d, rel=1e-3)
     assert all(m["phase_margin_deg"] > 30 for m in res.margins.values())
+
+
+REAL_DUMP = "tests/data/px4_quadrotor.params"  # a real vehicle's dump (tests/data/README.md)
+
+
+def _ca_rotors(path):
+    """CA_ROTOR_COUNT and each rotor's PX/PY/PZ and KM, read straight from the QGC file."""
+    values = {}
+    for line in open(path, encoding="utf-8"):
+        cols = line.split("\t")
+        if len(cols) == 5 and cols[2].startswith("CA_ROTOR"):
+            values[cols[2]] = float(cols[3])
+    n = int(values["CA_ROTOR_COUNT"])
+    hubs = [[values[f"CA_ROTOR{i}_P{a}"] for a in "XYZ"] for i in range(n)]
+    return hubs, [values[f"CA_ROTOR{i}_KM"] for i in range(n)]
+
+
+def test_a_real_vehicles_dump_builds_its_quad_x_and_flies_lab_quad(capsys):
+    hubs, km = _ca_rotors(REAL_DUMP)
+    sc = load_scenario("lab-quad").updated({"vehicle.px4_params": REAL_DUMP})
+    rotors = sc.system.rotor.rotors
+    # the file's hub positions (body FRD, m) and spins (PX4: KM > 0 counter-clockwise)
+    np.testing.assert_array_equal([r.position_b_m for r in rotors], hubs)
+    assert [r.spin for r in rotors] == [1 if k > 0 else -1 for k in km]
+    # an X frame: the hubs sit on the diagonals, and diagonal rotors spin alike
+    assert all(abs(abs(x) - abs(y)) < 1e-12 for x, y, _ in hubs)
+    assert rotors[0].spin == rotors[1].spin != rotors[2].spin == rotors[3].spin
+    code = main(["run", "lab-quad", "--pc", "on", "--px4-params", REAL_DUMP, "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["runs"]["on"]["completed"]
