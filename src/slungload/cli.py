@@ -125,9 +125,9 @@ def _run_parser(sub) -> None:
     run.add_argument("--engine", choices=("compiled", "stepped"), default=None,
                      help="compiled: one C call per tick; stepped: the same stages one by one "
                      "(default compiled, stepped for plain-Python plug-ins)")
-    run.add_argument("--pc-law", choices=("paper", "feedforward"), default="paper",
+    run.add_argument("--pc-law", choices=("paper", "feedforward"), default=None,
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
-                     "generator (default paper)")
+                     "generator (default paper; feedforward for --payload-controller ocp)")
     run.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"), default=None,
                      help="the mpc payload controller's mode (default: the scenario's "
                      "mpc.mode; transport needs --pc-law feedforward)")
@@ -318,12 +318,36 @@ def _export_parser(sub) -> None:
     _add_json(onboard)
 
 
+def _bound_parser(sub) -> None:
+    b = sub.add_parser("bound", help="the time-optimal swing-free transfer (the bound)",
+                       description="Solves the time-optimal transfer of the scenario on the "
+                       "nonlinear point-mass model (multiple shooting on IPOPT): from the "
+                       "initial hover to the reference's last segment, at rest and without "
+                       "swing, within the vehicles' limits under their PX4 names and "
+                       "|zeta| <= zeta_max (docs/optimal.md).")
+    b.add_argument("scenario", metavar="SCENARIO",
+                   help="case2, case3 or a scenario TOML file")
+    b.add_argument("--zeta-max", type=LIMITS["--zeta-max"], default=2.5, metavar="DEG",
+                   help="swing limit, deg (default 2.5)")
+    b.add_argument("--sweep", default=None, metavar="DEGS",
+                   help="comma-separated swing limits, deg, to solve as well (e.g. "
+                   "1,1.5,2,2.5,3,4; default none)")
+    b.add_argument("--profile", default=None, metavar="NAME",
+                   help="PX4 parameter profile whose limits apply (default slungload)")
+    b.add_argument("--intervals", type=LIMITS["--intervals"], default=60, metavar="N",
+                   help="shooting intervals (default 60)")
+    b.add_argument("--out", default=None, metavar="DIR",
+                   help="write JSON, npz and figures to DIR (default: none)")
+    _add_overwrite(b)
+    _add_json(b)
+
+
 # One function per command, in the order `slungload --help` lists them. A new command adds
 # its own function here (and its handler to main()'s table).
 COMMAND_PARSERS = (
     _linearize_parser, _mass_parser, _run_parser, _animate_parser, _tune_fgdf_parser,
     _compare_parser, _campaign_parser, _reproduce_parser, _calibrate_parser, _model_parser,
-    _export_parser,
+    _export_parser, _bound_parser,
 )  # fmt: skip
 
 
@@ -503,6 +527,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         figures = _animated_figures(args)
     scenario = _with_mpc(_with_duration(load_scenario(args.scenario), args.duration), args)
     choice = args.payload_controller
+    if args.pc_law is None:  # the ocp controller plans through the set-point generator
+        args.pc_law = "feedforward" if (choice or scenario.payload_control.controller) == \
+            "ocp" else "paper"
     if choice == "off" or args.pc == "off":
         pcs = [False]
     elif args.pc == "both":
@@ -720,6 +747,67 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bound(args: argparse.Namespace) -> int:
+    from slungload.control.px4_params import load_profile
+    from slungload.optimal.bound import transfer_bound
+    from slungload.optimal.report import write_bound, write_sweep
+    from slungload.output_dir import check_dir, results_dir
+    from slungload.sim.scenario import load_scenario
+
+    if args.out is not None:
+        check_dir(args.out, "bound", overwrite=args.overwrite)
+    sweep = []
+    if args.sweep is not None:
+        for item in args.sweep.split(","):
+            try:
+                sweep.append(LIMITS["--zeta-max"](item.strip()))
+            except (ValueError, argparse.ArgumentTypeError) as exc:
+                raise ParameterError(f"--sweep = {args.sweep!r}: {item.strip()!r}: {exc}"
+                                     ) from None  # fmt: skip
+    if args.profile is not None:
+        load_profile(args.profile)
+    scenario = load_scenario(args.scenario)
+    opts = {"profile": args.profile, "n_intervals": args.intervals}
+    main_bound = transfer_bound(scenario, args.zeta_max, **opts)
+    bounds = [main_bound] + [transfer_bound(scenario, z, **opts) for z in sweep
+                             if z != args.zeta_max]  # fmt: skip
+    bounds_sorted = sorted(bounds, key=lambda b: b.zeta_max_deg)
+    if args.out is not None:
+        with results_dir(args.out, "bound", overwrite=args.overwrite) as d:
+            write_bound(main_bound, d)
+            if sweep:
+                write_sweep(bounds_sorted, d)
+    if not main_bound.solution.success:
+        _report(f"IPOPT did not converge: {main_bound.solution.status}")
+    if args.json:
+        out = main_bound.summary()
+        if sweep:
+            out["sweep"] = [{k: b.summary()[k] for k in ("zeta_max_deg", "t_star_s", "t_m_s",
+                             "floor_s", "active_constraints", "success")}
+                            for b in bounds_sorted]  # fmt: skip
+        print(json_text(out))
+        return 0 if main_bound.solution.success else 1
+    b = main_bound
+    print(f"scenario {scenario.name}: time-optimal transfer at |zeta| <= {b.zeta_max_deg:g} "
+          f"deg (profile {b.problem.limits.profile}, {b.solution.method}, "
+          f"{b.solution.j_nodes.shape[0]} intervals, IPOPT {b.solution.status})")
+    print(f"T* = {b.t_star_s:.3f} s; counted as t_m (plus the {b.hold_s:g} s hold): "
+          f"{b.t_m_s:.3f} s")
+    if b.floor_s is not None:
+        print(f"analytic floor 2 sqrt(D / (g tan zeta_max)) = {b.floor_s:.3f} s "
+              f"(D = {b.problem.distance_m:g} m)")
+    print("constraints (peak on a 10 ms re-simulation / limit; * active):")
+    for c in b.constraints:
+        print(f"  {'*' if c.active else ' '} {c.name:<14} {c.peak:>10.4g} / {c.limit:<10.4g} "
+              f"{c.unit}")
+    for x in bounds_sorted if sweep else []:
+        print(f"zeta_max {x.zeta_max_deg:>5g} deg: T* = {x.t_star_s:.3f} s"
+              + ("" if x.floor_s is None else f" (floor {x.floor_s:.3f} s)"))
+    if args.out:
+        print(f"results in {args.out}")
+    return 0 if b.solution.success else 1
+
+
 def _campaign(args: argparse.Namespace) -> int:
     from slungload.studies.campaign.command import campaign_command
 
@@ -889,7 +977,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "run": _cmd_run, "reproduce": _cmd_reproduce, "tune-fgdf": _cmd_tune,
                 "compare": _cmd_compare, "campaign": _campaign, "export": _cmd_export,
                 "calibrate": _cmd_calibrate,
-                "animate": _cmd_animate}
+                "animate": _cmd_animate, "bound": _cmd_bound}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:

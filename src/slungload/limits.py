@@ -122,5 +122,7 @@ LIMITS: dict[str, Limit] = {
     "--refine": Limit(0, 10000, integer=True),
     "--sweep-points": Limit(0, 100, integer=True),
     "--mpc-zeta-max": Limit(0.0, 45.0, "deg", lo_open=True),
+    "--zeta-max": Limit(0.0, 45.0, "deg", lo_open=True, hi_open=True),
+    "--intervals": Limit(4, 1000, integer=True),
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

@@ -9,7 +9,8 @@ parts by these names. Built in:
 - payload controllers: ``pd`` (Eq. 47), ``mpc`` (:mod:`slungload.control.payload_mpc`,
   plain Python: stepped engine), ``damper`` (a toy: Eq. 47's rate term reversed),
   ``shaper`` (:mod:`slungload.control.input_shaper`: a ZV / ZVD input shaper on the
-  reference, no feedback).
+  reference, no feedback), ``ocp`` (:mod:`slungload.optimal.controller`: the time-optimal
+  transfer flown through the set-point generators, plain Python).
 
 Add your own with :func:`register` (a :class:`~slungload.core.plugin.Plugin` with a CasADi
 component is compiled into the tick like the built-in ones; one with only a ``python``
@@ -26,6 +27,7 @@ from slungload.core.plugin import Plugin, PluginKind
 from slungload.estimation.fgdf import FGDF_PLUGIN
 from slungload.estimation.ideal import IDEAL_PLUGIN
 from slungload.estimation.kalman import KALMAN_PLUGIN
+from slungload.optimal.controller import OCP_PLUGIN
 from slungload.params import ParameterError
 
 __all__ = ["register", "lookup", "names", "ESTIMATORS", "PAYLOAD_CONTROLLERS"]
@@ -60,7 +62,7 @@ def lookup(kind: PluginKind, name: str) -> Plugin:
 
 
 for _p in (FGDF_PLUGIN, KALMAN_PLUGIN, IDEAL_PLUGIN, PD_PLUGIN, MPC_PLUGIN, DAMPER_PLUGIN,
-           SHAPER_PLUGIN):
+           SHAPER_PLUGIN, OCP_PLUGIN):
     register(_p)
 
 ESTIMATORS = names("estimator")

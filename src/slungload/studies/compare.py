@@ -70,7 +70,7 @@ def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *
         from slungload.analysis.input_shaping import tune_shaper
 
         scenario = tune_shaper(scenario)
-    pc_law = "paper"
+    pc_law = "feedforward" if controller == "ocp" else "paper"
     if controller == "mpc":
         if mpc_mode is not None:
             scenario = scenario.updated({"mpc.mode": mpc_mode})

@@ -117,3 +117,7 @@ register_controller(Controller("mpc-transport", True, "feedforward",
                                description="the long-horizon MPC planning the transfer "
                                "(mpc.mode 'transport', pc_law 'feedforward')",
                                options=_mpc_transport))  # fmt: skip
+register_controller(Controller("ocp", True, "feedforward",
+                               description="the time-optimal transfer flown through the "
+                               "set-point generators (pc_law 'feedforward')",
+                               payload_controller="ocp"))  # fmt: skip

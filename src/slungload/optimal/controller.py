@@ -1,0 +1,177 @@
+"""The ``ocp`` payload controller: the time-optimal transfer flown in the closed loop.
+
+At the start of a run it solves the scenario's time-optimal transfer
+(:mod:`slungload.optimal.bound`) with what the flight software knows (the on-board payload
+mass and cable length, the run's limits: :func:`~slungload.optimal.limits.limits_for_run`,
+the swing limit ``mpc.zeta_max_deg``) and then hands the optimal path to the cascades the
+way the transport MPC does (:mod:`slungload.control.swing_mpc`): with the ``feedforward``
+PC law a_PC enters each agent's set-point generator, and each tick the agent sends the
+a_PC that puts its generator's set point on the planned position of its vehicle
+(a_PC = (r_plan - r_sp) / dt^2, r_sp being where the generator would go this tick without
+payload control). The generator's velocity and acceleration then follow the plan, so the
+cascade receives the plan's velocity and acceleration as feed-forward.
+
+Swing feedback around the plan: Eq. 47's law on the swing error from the plan,
+a_fb = (k_p (zeta_hat - zeta_plan) + k_d (zeta_dot_hat - zeta_dot_plan)) x_H (the
+scenario's k_p, k_d; the estimate compared with the plan at the time its data are from),
+moves each agent's planned set point by an offset that a critically damped wash-out
+(``washout_rad_s``) returns to zero, so no offset is left once the swing is gone.
+The set-point speed never exceeds the generator's limit (it would clip the set point).
+Plans are memoised per problem (a solve takes seconds to a minute).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from slungload.core.plugin import Plugin
+from slungload.params import ParameterError
+
+__all__ = ["OcpController", "OCP_PLUGIN", "WASHOUT_RAD_S", "CONTROLLER_INTERVALS"]
+
+WASHOUT_RAD_S = 0.3
+"""Bandwidth of the feedback offset's wash-out, rad/s (below the swing's ~0.74 rad/s)."""
+CONTROLLER_INTERVALS = 40
+"""Shooting intervals of the controller's plan."""
+
+
+class _Key:
+    """A problem with its hold, hashed and compared by the numbers that define it."""
+
+    def __init__(self, problem, hold_s: float) -> None:
+        self.problem, self.hold_s = problem, hold_s
+        p = problem
+        self.numbers = (p.params.tobytes(), p.x0.tobytes(), p.target_r0_ned_m.tobytes(),
+                        p.target_v_ned_m_s.tobytes(), p.target_t0_s, p.gamma_bar_m.tobytes(),
+                        repr(p.limits), p.zeta_max_rad, p.separation_tol_m,
+                        p.collision_distance_m, p.effort_weight, hold_s)  # fmt: skip
+
+    def __hash__(self) -> int:
+        return hash(self.numbers)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Key) and other.numbers == self.numbers
+
+
+@functools.lru_cache(maxsize=8)
+def _plan(key: _Key):
+    """The bound of ``key``'s problem (memoised per problem)."""
+    from slungload.optimal.bound import bound_from_solution
+    from slungload.optimal.shooting import solve_shooting
+
+    problem, hold_s = key.problem, key.hold_s
+    sol = solve_shooting(problem, CONTROLLER_INTERVALS)
+    if not sol.success:
+        raise ParameterError(f"ocp payload controller: IPOPT did not solve the transfer "
+                             f"({sol.status})")  # fmt: skip
+    return bound_from_solution(problem, sol, hold_s)
+
+
+class OcpController:
+    """The ``ocp`` payload controller (module docstring); plain Python, both agents."""
+
+    def __init__(self, context) -> None:
+        from slungload.optimal.limits import limits_for_run
+        from slungload.optimal.problem import transfer_problem
+
+        if context.pc_law != "feedforward":
+            raise ParameterError(f"payload controller 'ocp' plans the set points through the "
+                                 f"set-point generators: run it with pc_law 'feedforward' "
+                                 f"(the run has {context.pc_law!r})")  # fmt: skip
+        if context.trajectory is not None:
+            raise ParameterError("payload controller 'ocp' places the set points through the "
+                                 "'smoother' set-point generator; the run flies PX4's "
+                                 "('px4'): use setpoint_generator = 'smoother' (profile "
+                                 "'slungload')")  # fmt: skip
+        sc = context.scenario
+        mass = sc.estimation.payload_mass_kg
+        if mass is None:
+            raise ParameterError("payload controller 'ocp' needs the on-board payload mass "
+                                 "(estimation.payload_mass_kg)")  # fmt: skip
+        limits = limits_for_run(context)
+        problem = transfer_problem(sc, zeta_max_deg=sc.mpc.zeta_max_deg, limits=limits,
+                                   payload_mass_kg=mass,
+                                   cable_length_m=context.cable_length_m)  # fmt: skip
+        self.bound = _plan(_Key(problem, float(sc.stop.hold_s)))
+        self.dt_s = context.dt_s
+        self.delay_ticks = context.delay_ticks
+        self.k_p = float(sc.payload_control.k_p_m_rad_s2)
+        self.k_d = float(sc.payload_control.k_d_m_rad_s)
+        self.speed_limit_m_s = context.smoother.speed_xy_max_m_s * (1.0 - 1e-6)
+        self._tabulate(context.n_ticks + 2)
+        self.reset(context)
+
+    def _tabulate(self, n: int) -> None:
+        """The plan at every tick: vehicles' horizontal positions and the swing; after T*
+        the formation moves on along the last reference segment."""
+        tr, pr = self.bound.trajectory, self.bound.problem
+        t = np.arange(n + 1) * self.dt_s
+        t_star = self.bound.t_star_s
+        inside = np.minimum(t, t_star)
+        cols = {}
+        for name, k in (("r1x", 0), ("r1y", 1), ("r2x", 3), ("r2y", 4), ("zeta", 6),
+                        ("zeta_dot", 13)):  # fmt: skip
+            cols[name] = np.interp(inside, tr.t_s, tr.x[:, k])
+        after = np.maximum(t - t_star, 0.0)
+        v = pr.target_v_ned_m_s
+        self._r = {1: np.column_stack([cols["r1x"] + v[0] * after, cols["r1y"] + v[1] * after]),
+                   2: np.column_stack([cols["r2x"] + v[0] * after, cols["r2y"] + v[1] * after])}
+        self._zeta = np.column_stack([cols["zeta"], cols["zeta_dot"]])
+        self._zeta[t > t_star] = 0.0
+
+    def reset(self, context=None) -> None:
+        """Back to before tick 0."""
+        self._k = -1
+        self._sp = {i: self._r[i][0].copy() for i in (1, 2)}
+        self._off = {i: np.zeros(2) for i in (1, 2)}
+        self._off_v = {i: np.zeros(2) for i in (1, 2)}
+
+    def _feedback(self, x_hat, r1, r2, k_data: int) -> np.ndarray:
+        ref = self._zeta[max(min(k_data, len(self._zeta) - 1), 0)]
+        e = np.asarray(x_hat, float) - ref
+        d = np.asarray(r1, float) - np.asarray(r2, float)
+        x_h = np.array([d[1], -d[0]]) / math.hypot(d[0], d[1])
+        return (self.k_p * e[0] + self.k_d * e[1]) * x_h
+
+    def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
+        t_s = float(np.ravel(inputs["t_s"])[0])
+        k = round(t_s / self.dt_s)
+        if k != self._k + 1:
+            raise ParameterError(f"ocp payload controller: t_s = {t_s!r} s is tick {k}, after "
+                                 f"tick {self._k}: it steps every tick in order from tick 0")
+        self._k = k
+        dt, d = self.dt_s, self.delay_ticks
+        fb = {1: self._feedback(inputs["x_hat_1"], inputs["r1_1"], inputs["r2_1"], k - d),
+              2: self._feedback(inputs["x_hat_2"], inputs["r1_2"], inputs["r2_2"], k - 2 * d)}
+        w = WASHOUT_RAD_S
+        out = {}
+        for i in (1, 2):
+            off, off_v = self._off[i], self._off_v[i]
+            off_v = off_v + (fb[i] - 2 * w * off_v - w * w * off) * dt
+            off = off + off_v * dt
+            self._off[i], self._off_v[i] = off, off_v
+            n = min(k + 1, len(self._r[i]) - 1)
+            target = self._r[i][n] + off
+            step = target - self._sp[i]
+            speed = math.hypot(*step) / dt
+            if speed > self.speed_limit_m_s:
+                target = self._sp[i] + step * (self.speed_limit_m_s / speed)
+            r_sp = np.asarray(inputs[f"r_sp_{i}"], float)
+            a = (target - r_sp[0:2]) / (dt * dt)
+            self._sp[i] = target
+            out[f"a_pc_{i}"] = np.array([a[0], a[1], 0.0])
+        return out
+
+
+def _ocp_for_run(context):
+    return OcpController(context)
+
+
+OCP_PLUGIN = Plugin("ocp", "payload_controller",
+                    "the time-optimal transfer (IPOPT on the point-mass model) flown through "
+                    "the set-point generators with Eq. 47 feedback on the swing error (plain "
+                    "Python; pc_law 'feedforward')", python=_ocp_for_run)  # fmt: skip

@@ -1,0 +1,135 @@
+"""The time-optimal transfer: the acceleration-driven model against the point-mass model,
+the analytic floor, a second transcription, and the optimum re-simulated finely."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slungload.model.pointmass import pointmass_model
+from slungload.optimal.model import acceleration_model
+from slungload.optimal.problem import swing_floor_s, transfer_problem
+from slungload.params import ParameterError, PointMassParams
+from slungload.sim.scenario import load_scenario
+
+COARSE = 24  # shooting intervals of the default-suite solve
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return load_scenario("case2")
+
+
+@pytest.fixture(scope="module")
+def coarse_bound(case2):
+    from slungload.optimal.bound import transfer_bound
+
+    return transfer_bound(case2, 2.5, n_intervals=COARSE)
+
+
+def test_acceleration_model_matches_pointmass_forward_model():
+    """The forces of the inverse rows, fed to the model's own y_dot = f(y, u), give back
+    the accelerations and the swing acceleration (random states, drag on)."""
+    rng = np.random.default_rng(3)
+    p = PointMassParams(payload_drag_n_m_s_rad=40.0, payload_mass_kg=80.0).vector()
+    am, pm = acceleration_model(), pointmass_model()
+    for _ in range(5):
+        x = np.zeros(20)
+        x[0:3] = [1.0, 5.0, -20.0] + rng.normal(scale=0.3, size=3)
+        x[3:6] = [0.0, -5.0, -20.0] + rng.normal(scale=0.3, size=3)
+        x[6] = rng.uniform(-0.4, 0.4)
+        x[7:14] = rng.normal(size=7)
+        x[14:20] = rng.normal(size=6)
+        u = np.array(am.forces(x, p)).ravel()
+        y_dot = np.array(pm.dynamics(x[:14], u, p)).ravel()
+        x_dot = np.array(am.dynamics(x, np.zeros(6), p)).ravel()
+        np.testing.assert_allclose(y_dot, x_dot[:14], atol=1e-10)
+
+
+def test_hover_forces_are_eq22(case2):
+    """At rest in the formation the forces are the equilibrium u_bar of Eq. 22."""
+    from slungload.model.linear import equilibrium_force
+
+    pr = transfer_problem(case2)
+    pm = case2.system.pointmass()
+    u = np.array(acceleration_model().forces(pr.x0, pr.params)).ravel()
+    np.testing.assert_allclose(u, equilibrium_force(pm, case2.formation.gamma_bar), atol=1e-9)
+
+
+def test_floor_value_for_case2():
+    """2 sqrt(D / (g tan zeta_max)): 13.67 s for 20 m at 2.5 deg."""
+    f = swing_floor_s(20.0, math.radians(2.5), 9.80665)
+    assert f == pytest.approx(2 * math.sqrt(20 / (9.80665 * math.tan(math.radians(2.5)))))
+    assert 13.6 < f < 13.8
+
+
+def test_limits_under_px4_names(case2):
+    """The default profile flies the smoother: its 2 m/s caps MPC_XY_CRUISE; PX4's
+    generator settings of paper-calibrated come through by name."""
+    from slungload.control.px4_params import load_profile
+    from slungload.optimal.limits import transfer_limits
+
+    lim = transfer_limits(case2)
+    assert lim.speed_xy_m_s == 2.0 and lim.generator == "smoother"
+    cal = load_profile("paper-calibrated").params
+    lim2 = transfer_limits(case2, "paper-calibrated")
+    assert lim2.acc_xy_m_s2 == cal["MPC_ACC_HOR"]
+    assert lim2.jerk_m_s3 == cal["MPC_JERK_AUTO"]
+    assert lim2.speed_xy_m_s == cal["MPC_XY_CRUISE"]
+    assert lim2.tilt_max_deg == cal["MPC_TILTMAX_AIR"]
+    assert 0 < lim2.thrust_min_n < lim2.thrust_max_n
+
+
+def test_bad_swing_limit_named(case2):
+    with pytest.raises(ParameterError, match="zeta_max_deg"):
+        transfer_problem(case2, zeta_max_deg=0.0)
+
+
+@pytest.mark.slow
+def test_bound_above_floor_and_resimulated_within_limits(coarse_bound):
+    """T* is above the analytic floor; the optimal jerks flown again by CVODES every
+    10 ms arrive at rest with no swing and keep every limit: the jerk exactly (held), the
+    others within 3 % of their limit between the nodes (the coarse grid's
+    interpolation error)."""
+    b = coarse_bound
+    assert b.solution.success
+    assert b.floor_s is not None and b.t_star_s > b.floor_s
+    assert b.t_m_s == pytest.approx(b.t_star_s + 5.0)
+    assert b.arrival_error < 1e-3
+    for c in b.constraints:
+        if c.name.startswith("jerk"):
+            assert c.peak <= c.limit * (1 + 1e-6), c
+        else:  # limits < 0 are negated lower bounds (thrust_min, collision)
+            assert c.peak <= c.limit + 0.03 * abs(c.limit), c
+    assert "zeta" in b.active  # the optimum rides the swing limit
+    assert np.max(np.abs(b.trajectory.x[-1, 6])) < 1e-4
+
+
+@pytest.mark.slow
+def test_cvodes_and_rk4_resimulations_agree(coarse_bound):
+    from slungload.optimal.resimulate import resimulate
+
+    b = coarse_bound
+    rk = resimulate(b.problem, b.solution, 0.01, "rk4")
+    np.testing.assert_allclose(rk.x, b.trajectory.x, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_second_transcription_agrees_within_1_percent(case2, coarse_bound):
+    """Trapezoidal collocation on its own grid: T* within 1 % of the shooting's."""
+    from slungload.optimal.collocation import solve_collocation
+
+    col = solve_collocation(coarse_bound.problem, 40)
+    assert col.success
+    assert abs(col.t_f_s - coarse_bound.t_star_s) <= 0.01 * coarse_bound.t_star_s
+
+
+@pytest.mark.slow
+def test_tighter_swing_limit_takes_longer(case2, coarse_bound):
+    from slungload.optimal.bound import transfer_bound
+
+    tight = transfer_bound(case2, 1.5, n_intervals=COARSE)
+    assert tight.t_star_s > coarse_bound.t_star_s
+    assert tight.t_star_s > tight.floor_s
