@@ -133,3 +133,34 @@ def test_tighter_swing_limit_takes_longer(case2, coarse_bound):
     tight = transfer_bound(case2, 1.5, n_intervals=COARSE)
     assert tight.t_star_s > coarse_bound.t_star_s
     assert tight.t_star_s > tight.floor_s
+
+
+def test_cli_bound_bad_input_exits_2(capsys):
+    """Bad swing limits are refused before anything is solved, in one line naming them."""
+    from slungload.cli import main
+
+    assert main(["bound", "case2", "--zeta-max", "0"]) == 2
+    assert "--zeta-max" in capsys.readouterr().err
+    assert main(["bound", "case2", "--sweep", "1,abc"]) == 2
+    assert "--sweep" in capsys.readouterr().err
+    assert main(["bound", "case2", "--sweep", "1,50"]) == 2
+
+
+def test_comparison_carries_the_bound_row():
+    """compare's JSON has ``bound`` (the first scenario's) and the table a bound row."""
+    from slungload.studies.compare import Comparison
+
+    b = {"scenario": "case2", "t_star_s": 16.0, "t_m_s": 21.0, "zeta_max_deg": 2.5}
+    c = Comparison([], [], None, [b])
+    assert c.to_json()["bound"] == b
+    assert "bound (T* 16 s + hold)" in c.markdown() and "| 21 |" in c.markdown()
+    assert "bound" not in Comparison([], [], None).to_json()
+
+
+def test_ocp_controller_refuses_the_paper_law(case2):
+    """The ocp controller plans through the set-point generators: the paper's law is an
+    error naming the law, before any solve."""
+    from slungload.sim.runner import run_scenario
+
+    with pytest.raises(ParameterError, match="feedforward"):
+        run_scenario(case2, True, pc_law="paper", payload_controller="ocp", duration_s=0.1)

@@ -221,6 +221,10 @@ def _compare_parser(sub) -> None:
                       "mpc.zeta_max_deg)")
     cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                       help="simulated seconds of every run (default: each scenario's)")
+    cmp_.add_argument("--bound", action="store_true",
+                      help="add the time-optimal transfer's row (T* plus the stop "
+                      "criterion's hold, at mpc.zeta_max_deg; default: only with the ocp "
+                      "controller)")
     cmp_.add_argument("--out", metavar="DIR", default=None,
                       help="write comparison.json/.md and plots (default: nothing written)")
     _add_overwrite(cmp_)
@@ -739,7 +743,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      "payload_mass_kg is not set), so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
-                     mpc_mode=args.mpc_mode)  # fmt: skip
+                     mpc_mode=args.mpc_mode,
+                     bound=args.bound or "ocp" in controllers)  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))
         return 0

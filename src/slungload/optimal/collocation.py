@@ -2,9 +2,10 @@
 transcription (:mod:`slungload.optimal.shooting` is the first).
 
 Time scaled as in the shooting (t = T tau, N equal intervals); variables: T, the states
-and the jerks at the N + 1 nodes (the jerk piecewise linear). Defects: the trapezoidal
+and the formation's horizontal jerks at the N + 1 nodes (piecewise linear; both
+vehicles fly it, level, as in the shooting). Defects: the trapezoidal
 rule x_{k+1} = x_k + h/2 (f(x_k, j_k) + f(x_{k+1}, j_{k+1})) on the acceleration-driven
-model. The path constraints hold at the nodes, the vehicles hold their altitude; start,
+model. The path constraints hold at the nodes; start,
 arrival and cost as in the shooting. Its own initial guess is the same S-curve on its own
 grid.
 """
@@ -15,10 +16,10 @@ import casadi as ca
 import numpy as np
 
 from slungload.optimal.guess import s_curve_guess
-from slungload.optimal.model import N_INPUTS, N_STATES, acceleration_model
+from slungload.optimal.model import N_STATES, acceleration_model
 from slungload.optimal.nlp import solve_nlp
 from slungload.optimal.problem import TransferProblem
-from slungload.optimal.shooting import jerk_box, path_function
+from slungload.optimal.shooting import formation_jerk, jerk_box, path_function
 from slungload.optimal.solution import Transcribed
 
 __all__ = ["solve_collocation"]
@@ -32,7 +33,8 @@ def solve_collocation(problem: TransferProblem, n_intervals: int = 100) -> Trans
     mdl = acceleration_model()
     t_f = ca.MX.sym("T")
     xs = ca.MX.sym("X", N_STATES, n + 1)
-    js = ca.MX.sym("J", N_INPUTS, n + 1)
+    jh = ca.MX.sym("J", 2, n + 1)
+    js = formation_jerk(jh)
     h = t_f / n
     f_map = mdl.dynamics.map(n + 1)
     fx = f_map(xs, js, ca.repmat(ca.DM(problem.params), 1, n + 1))
@@ -44,10 +46,10 @@ def solve_collocation(problem: TransferProblem, n_intervals: int = 100) -> Trans
     n_eq = N_STATES * n + N_STATES
     lbg = np.concatenate([np.zeros(n_eq), np.full(nc * (n + 1), -np.inf)])
     ubg = np.concatenate([np.zeros(n_eq), np.tile(limits, n + 1)])
-    f = t_f + problem.effort_weight * ca.sumsqr(js[:, :n] / lim.jerk_m_s3) / n
-    w = ca.vertcat(t_f, ca.vec(xs), ca.vec(js))
+    f = t_f + problem.effort_weight * ca.sumsqr(jh[:, :n] / lim.jerk_m_s3) / n
+    w = ca.vertcat(t_f, ca.vec(xs), ca.vec(jh))
     t_lo = max(problem.target_t0_s, 1e-2)
-    j0 = np.vstack([guess.j, guess.j[-1:]])
+    j0 = np.vstack([guess.j, guess.j[-1:]])[:, 0:2]
     j_box = jerk_box(lim.jerk_m_s3, n + 1)
     lbw = np.concatenate([[t_lo], problem.x0, np.full(N_STATES * n, -np.inf), -j_box])
     ubw = np.concatenate([[np.inf], problem.x0, np.full(N_STATES * n, np.inf), j_box])
@@ -57,6 +59,7 @@ def solve_collocation(problem: TransferProblem, n_intervals: int = 100) -> Trans
                                                     exact_hessian=True)  # fmt: skip
     t_star = float(w_opt[0])
     x_opt = w_opt[1:1 + N_STATES * (n + 1)].reshape(n + 1, N_STATES)
-    j_opt = w_opt[1 + N_STATES * (n + 1):].reshape(n + 1, N_INPUTS)
+    j_h = w_opt[1 + N_STATES * (n + 1):].reshape(n + 1, 2)
+    j_opt = np.hstack([j_h, np.zeros((n + 1, 1)), j_h, np.zeros((n + 1, 1))])
     return Transcribed("trapezoidal-collocation", t_star, np.linspace(0.0, t_star, n + 1),
                        x_opt, j_opt, ok, status, iters, wall, obj)  # fmt: skip

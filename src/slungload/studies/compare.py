@@ -88,9 +88,14 @@ class Comparison:
     rows: list[dict]
     table: list[dict]
     mpc_solve_ms: dict | None
+    bounds: list[dict] | None = None
 
     def to_json(self) -> dict:
-        return {"results": self.rows, "mpc_solve_ms": self.mpc_solve_ms, "table": self.table}
+        out = {"results": self.rows, "mpc_solve_ms": self.mpc_solve_ms, "table": self.table}
+        if self.bounds:
+            out["bound"] = self.bounds[0]
+            out["bounds"] = self.bounds
+        return out
 
     def markdown(self) -> str:
         head = ("| scenario | controller | runs | completed | t_m (s) | I_zeta (deg s) | "
@@ -103,6 +108,9 @@ class Comparison:
                 cells.append("-" if mean is None else f"{mean:.4g} +- {sd:.2g}")
             lines.append(f"| {r['scenario']} | {r['controller']} | {r['runs']} | "
                          f"{r['completed']} | " + " | ".join(cells) + " |")
+        for b in self.bounds or []:
+            lines.append(f"| {b['scenario']} | bound (T* {b['t_star_s']:.4g} s + hold) | - | - "
+                         f"| {b['t_m_s']:.4g} | - | - | {b['zeta_max_deg']:.4g} (limit) | - |")
         if self.mpc_solve_ms:
             s = self.mpc_solve_ms
             lines += ["", f"MPC solve time per tick: median {s['median']:.3f} ms, p99 "
@@ -153,11 +161,14 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             duration_s=None, overwrite: bool = False, estimator=None,
-            mpc_mode: str | None = "transport") -> Comparison:  # fmt: skip
+            mpc_mode: str | None = "transport", bound: bool = False) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
     atomically; ``overwrite`` replaces earlier slungload results there. ``mpc_mode``: the
-    ``"mpc"`` controller's mode (:func:`run_with_controller`)."""
+    ``"mpc"`` controller's mode (:func:`run_with_controller`). ``bound``: add each
+    scenario's time-optimal transfer (:func:`slungload.optimal.transfer_bound` at the
+    scenario's ``mpc.zeta_max_deg``): T* and T* counted as t_m (plus the stop criterion's
+    hold)."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -193,7 +204,19 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
         t = np.asarray(solve_ms)
         mpc = {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)),
                "max": float(t.max())}  # fmt: skip
-    comparison = Comparison(rows, _aggregate(rows), mpc)
+    bounds = None
+    if bound:
+        from slungload.optimal.bound import transfer_bound
+
+        bounds = []
+        for spec in scenarios:
+            sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
+            b = transfer_bound(sc, sc.mpc.zeta_max_deg)
+            bounds.append({"scenario": sc.name, "t_star_s": b.t_star_s, "t_m_s": b.t_m_s,
+                           "zeta_max_deg": b.zeta_max_deg, "floor_s": b.floor_s,
+                           "active_constraints": list(b.active),
+                           "success": b.solution.success})  # fmt: skip
+    comparison = Comparison(rows, _aggregate(rows), mpc, bounds)
     if out is not None:
         with results_dir(out, "compare", overwrite=overwrite) as d:
             poles = _pole_section(list(first_runs), scenarios, d)
