@@ -11,11 +11,19 @@ a_PC that puts its generator's set point on the planned position of its vehicle
 payload control). The generator's velocity and acceleration then follow the plan, so the
 cascade receives the plan's velocity and acceleration as feed-forward.
 
-Swing feedback around the plan: Eq. 47's law on the swing error from the plan,
-a_fb = (k_p (zeta_hat - zeta_plan) + k_d (zeta_dot_hat - zeta_dot_plan)) x_H (the
-scenario's k_p, k_d; the estimate compared with the plan at the time its data are from),
-moves each agent's planned set point by an offset that a critically damped wash-out
-(``washout_rad_s``) returns to zero, so no offset is left once the swing is gone.
+What it plans with, measured on Case 2 (seed 0) in the rigid-body loop: the cascades
+follow the plan late, and the swing overshoots the planned one (3.4 deg flying a 2.5 deg
+plan). So the plan's swing limit is :data:`PLAN_SWING_FRACTION` of ``mpc.zeta_max_deg``
+(1.9 of 2.5 deg: 2.4 deg flown), and the set points lead the plan by :data:`LEAD_S`
+(t_m 22.9 s without the lead, 22.6 s with it).
+
+Swing feedback around the plan (``feedback=True``, off by default): Eq. 47's law on the
+swing error from the plan, a_fb = (k_p (zeta_hat - zeta_plan) + k_d (zeta_dot_hat -
+zeta_dot_plan)) x_H (the scenario's k_p, k_d; the estimate compared with the plan at the
+time its data are from), moves each agent's planned set point by an offset that a
+critically damped wash-out (:data:`WASHOUT_RAD_S`) returns to zero. Measured on Case 2 it
+made things worse (t_m 25.9 s, max |zeta| 2.85 deg, against 22.6 s and 2.4 deg without),
+so it is off unless asked for.
 The set-point speed never exceeds the generator's limit (it would clip the set point).
 Plans are memoised per problem (a solve takes seconds to a minute).
 """
@@ -30,10 +38,16 @@ import numpy as np
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["OcpController", "OCP_PLUGIN", "WASHOUT_RAD_S", "CONTROLLER_INTERVALS"]
+__all__ = ["OcpController", "OCP_PLUGIN", "WASHOUT_RAD_S", "CONTROLLER_INTERVALS", "LEAD_S",
+           "PLAN_SWING_FRACTION"]
 
 WASHOUT_RAD_S = 0.3
 """Bandwidth of the feedback offset's wash-out, rad/s (below the swing's ~0.74 rad/s)."""
+LEAD_S = 0.3
+"""How far the set points run ahead of the plan, s (the cascades' lag)."""
+PLAN_SWING_FRACTION = 0.76
+"""The plan's swing limit as a fraction of ``mpc.zeta_max_deg`` (the flown swing
+overshoots the planned one)."""
 CONTROLLER_INTERVALS = 40
 """Shooting intervals of the controller's plan."""
 
@@ -71,9 +85,12 @@ def _plan(key: _Key):
 
 
 class OcpController:
-    """The ``ocp`` payload controller (module docstring); plain Python, both agents."""
+    """The ``ocp`` payload controller (module docstring); plain Python, both agents.
+    ``lead_s``: set points ahead of the plan, s; ``feedback``: Eq. 47 on the swing error
+    from the plan; ``swing_fraction``: the plan's share of ``mpc.zeta_max_deg``."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, *, lead_s: float = LEAD_S, feedback: bool = False,
+                 swing_fraction: float = PLAN_SWING_FRACTION) -> None:
         from slungload.optimal.limits import limits_for_run
         from slungload.optimal.problem import transfer_problem
 
@@ -92,7 +109,8 @@ class OcpController:
             raise ParameterError("payload controller 'ocp' needs the on-board payload mass "
                                  "(estimation.payload_mass_kg)")  # fmt: skip
         limits = limits_for_run(context)
-        problem = transfer_problem(sc, zeta_max_deg=sc.mpc.zeta_max_deg, limits=limits,
+        problem = transfer_problem(sc, zeta_max_deg=swing_fraction * sc.mpc.zeta_max_deg,
+                                   limits=limits,
                                    payload_mass_kg=mass,
                                    cable_length_m=context.cable_length_m)  # fmt: skip
         self.bound = _plan(_Key(problem, float(sc.stop.hold_s)))
@@ -100,6 +118,9 @@ class OcpController:
         self.delay_ticks = context.delay_ticks
         self.k_p = float(sc.payload_control.k_p_m_rad_s2)
         self.k_d = float(sc.payload_control.k_d_m_rad_s)
+        if not feedback:
+            self.k_p = self.k_d = 0.0
+        self.lead_ticks = int(round(lead_s / self.dt_s))
         self.speed_limit_m_s = context.smoother.speed_xy_max_m_s * (1.0 - 1e-6)
         self._tabulate(context.n_ticks + 2)
         self.reset(context)
@@ -125,7 +146,7 @@ class OcpController:
     def reset(self, context=None) -> None:
         """Back to before tick 0."""
         self._k = -1
-        self._sp = {i: self._r[i][0].copy() for i in (1, 2)}
+        self._sp = {i: self._r[i][0].copy() for i in (1, 2)}  # the set point after a tick
         self._off = {i: np.zeros(2) for i in (1, 2)}
         self._off_v = {i: np.zeros(2) for i in (1, 2)}
 
@@ -154,7 +175,7 @@ class OcpController:
             off_v = off_v + (fb[i] - 2 * w * off_v - w * w * off) * dt
             off = off + off_v * dt
             self._off[i], self._off_v[i] = off, off_v
-            n = min(k + 1, len(self._r[i]) - 1)
+            n = min(k + 1 + self.lead_ticks, len(self._r[i]) - 1)
             target = self._r[i][n] + off
             step = target - self._sp[i]
             speed = math.hypot(*step) / dt
@@ -173,5 +194,5 @@ def _ocp_for_run(context):
 
 OCP_PLUGIN = Plugin("ocp", "payload_controller",
                     "the time-optimal transfer (IPOPT on the point-mass model) flown through "
-                    "the set-point generators with Eq. 47 feedback on the swing error (plain "
-                    "Python; pc_law 'feedforward')", python=_ocp_for_run)  # fmt: skip
+                    "the set-point generators (plain Python; pc_law 'feedforward')",
+                    python=_ocp_for_run)  # fmt: skip
