@@ -16,6 +16,7 @@ nav:
       - Closed loop: closed-loop.md
       - PX4 parameters and calibration: px4.md
       - Beyond the paper: beyond-the-paper.md
+      - Optimal control: optimal.md
       - Input shaping and robustness: shaping.md
       - Mass estimation: mass-estimation.md
       - Campaigns: campaigns.md
