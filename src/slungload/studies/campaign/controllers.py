@@ -94,7 +94,8 @@ def controller(name: str) -> Controller:
     if name in CONTROLLERS:
         return CONTROLLERS[name]
     if name in names("payload_controller"):
-        return Controller(name, True, "paper", description=lookup("payload_controller",
+        law = "feedforward" if name == "ocp" else "paper"  # ocp plans through the generator
+        return Controller(name, True, law, description=lookup("payload_controller",
                           name).description, payload_controller=name)  # fmt: skip
     raise ParameterError(f"controller = {name!r}: must be one of {', '.join(controller_names())}")
 
@@ -117,7 +118,3 @@ register_controller(Controller("mpc-transport", True, "feedforward",
                                description="the long-horizon MPC planning the transfer "
                                "(mpc.mode 'transport', pc_law 'feedforward')",
                                options=_mpc_transport))  # fmt: skip
-register_controller(Controller("ocp", True, "feedforward",
-                               description="the time-optimal transfer flown through the "
-                               "set-point generators (pc_law 'feedforward')",
-                               payload_controller="ocp"))  # fmt: skip
