@@ -15,6 +15,7 @@ nav:
       - Plant: plant.md
       - Closed loop: closed-loop.md
       - PX4 parameters and calibration: px4.md
+      - Your own vehicle: vehicles.md
       - Beyond the paper: beyond-the-paper.md
       - Optimal control: optimal.md
       - Input shaping and robustness: shaping.md
@@ -41,6 +42,9 @@ plugins:
         python:
           paths: [src]
           options:
+            # Sphinx roles (:func:`name` ...) in the docstrings become links
+            extensions:
+              - docs_ext/sphinx_roles.py:SphinxRoles
             docstring_style: numpy
             show_source: false
             show_root_heading: false

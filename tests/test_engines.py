@@ -19,7 +19,6 @@ from slungload.model.plant import MONITOR_NAMES, build_plant
 from slungload.model.simulator import PlantSimulator, SimulationDiverged
 from slungload.params import ParameterError
 from slungload.sim import engine as eng
-from slungload.sim.flight_software import PLANT_SIDE
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -35,7 +34,10 @@ def _pair(case: str, pc: bool):
     return a, b, calls
 
 
-@pytest.mark.parametrize("case,pc", [("case1", False), ("case3", False), ("case3", True)])
+# Case 1 (60 s, the slowest) in the slow job; Case 3 with and without PC keep the engines'
+# agreement on full runs in the default one.
+@pytest.mark.parametrize("case,pc", [pytest.param("case1", False, marks=pytest.mark.slow),
+                                     ("case3", False), ("case3", True)])
 def test_full_runs_agree_between_engines(case, pc):
     a, b, calls = _pair(case, pc)
     assert a.series["t_s"][-1] == pytest.approx(a.scenario.duration_s - 0.01)
@@ -97,6 +99,8 @@ class _PythonFGDF:
         return {"x_hat": x, "trace_E": np.array([self.fgdf.trace_E])}
 
 
+@pytest.mark.slow  # the default job keeps plain-Python estimators in the stepped engine:
+# test_extending (alpha_beta, both engines, bit-identical) and test_runner's plug-ins
 def test_plain_python_estimator_plugs_into_the_stepped_engine():
     """The NumPy FGDF as a plug-in gives the compiled FGDF's estimate (without payload
     control the estimate does not feed back, so only the filters' round-off differs)."""
@@ -185,8 +189,9 @@ def test_slack_taut_chatter_check_matches_plant_simulator():
     par = np.zeros(fs.params.size)
     par[fs.params["plant"]] = sim.p
     checker = eng._Checker(fs, par)
-    taut = PLANT_SIDE["taut_prev"]
-    x_prev, x_next = np.zeros(PLANT_SIDE.size), np.zeros(PLANT_SIDE.size)
+    side = fs.plant_side
+    taut = side["taut_prev"]
+    x_prev, x_next = np.zeros(side.size), np.zeros(side.size)
     x_prev[taut] = -1.0
     errors = []
     for k in range(60):

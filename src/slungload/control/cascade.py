@@ -1,6 +1,7 @@
-"""PX4-style cascade of one octarotor (paper Fig. 4), in CasADi.
+"""PX4-style cascade of one multirotor (paper Fig. 4), in CasADi.
 
-One 100 Hz tick, from what the flight computer measures to the eight motor commands:
+One 100 Hz tick, from what the flight computer measures to the n motor commands (n the
+rotor count of the system's layout):
 
 1. position P:  v_sp = v_ff + K_r (r_sp - r), horizontal and vertical speed limits;
 2. velocity PID: a_VC = K_v e_v + K_i int(e_v) + K_d d(e_v)/dt, e_v = v_sp - v, the
@@ -16,7 +17,12 @@ One 100 Hz tick, from what the flight computer measures to the eight motor comma
    specific-thrust set point;
 5. attitude set point from the thrust direction and the yaw set point (PX4's
    bodyzToAttitude); attitude P on the quaternion error gives body-rate set points;
-6. rate PID, torques tau = J (K_w e_w + K_wi int e_w - K_wd d(w)/dt) + w x J w;
+6. rate PID, torques tau = J (K_w e_w + K_wi int e_w - K_wd d(w)/dt) + w x J w; or, with
+   ``px4_rate``, PX4's normalised rate loop (:func:`px4_torque_scale`): the torque set
+   point tau_n = K (P e_w + I int e_w - D d(w)/dt) + FF w_sp (dimensionless, PX4's
+   RateControl with MC_*RATE_K/P/I/D/FF, the integral limited to MC_*_INT_LIM and its
+   gain reduced by 1 - (e_w / 400 deg/s)^2 as PX4 does), scaled to torque by the
+   allocation's maximum torque as PX4's pseudo-inverse allocation normalises it;
 7. allocation: Omega^2 = E^+ [T; tau] (hover effectiveness matrix at the measured
    altitude's air density), clipped to [Omega_min^2, Omega_max^2]: saturation is explicit,
    reported in the outputs.
@@ -28,6 +34,7 @@ standard flight software compiles into the tick with the plant (:func:`cascade_c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -38,12 +45,13 @@ from pydantic import Field
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.model.environment import geopotential_altitude_m, isa_density_kg_m3
-from slungload.model.multirotor import effectiveness_matrix, octarotor_geometry
+from slungload.model.multirotor import effectiveness_matrix, multirotor_geometry
 from slungload.model.rotor import hover_solution
 from slungload.params import NonNegative, Positive, Record, SystemParams
 
 __all__ = [
     "CascadeGains",
+    "px4_torque_scale",
     "CASCADE_STATE_NAMES",
     "CASCADE_OUTPUT_NAMES",
     "cascade_function",
@@ -68,6 +76,12 @@ class CascadeGains(Record):
 
     Units: position gains 1/s; velocity P 1/s, I 1/s^2, D (-); attitude P 1/s; rate P 1/s,
     I 1/s^2, D (-); speeds m/s; accelerations m/s^2; angles deg; rates deg/s.
+
+    ``px4_rate`` switches the rate loop to PX4's normalised form with the ``px4_*rate_*``
+    gains (PX4's names MC_ROLLRATE_P ..., their PX4 defaults; P s/rad, I 1/rad, D s^2/rad,
+    FF s/rad of normalised torque) and ``px4_rate_int_lim`` (MC_RR/PR/YR_INT_LIM); a PX4
+    parameter naming any of them turns it on (slungload.control.px4_params). Off, the
+    ``rate_*`` gains above act in physical units, as before.
     """
 
     pos_xy_p: NonNegative = 0.95
@@ -96,6 +110,32 @@ class CascadeGains(Record):
     rate_yaw_i: NonNegative = 0.5
     rate_integral_limit: Positive = 2.0
     omega_min_rad_s: Positive = 60.0
+    px4_rate: bool = False
+    px4_rollrate_p: NonNegative = 0.15
+    px4_rollrate_i: NonNegative = 0.2
+    px4_rollrate_d: NonNegative = 0.003
+    px4_rollrate_ff: NonNegative = 0.0
+    px4_rollrate_k: Positive = 1.0
+    px4_pitchrate_p: NonNegative = 0.15
+    px4_pitchrate_i: NonNegative = 0.2
+    px4_pitchrate_d: NonNegative = 0.003
+    px4_pitchrate_ff: NonNegative = 0.0
+    px4_pitchrate_k: Positive = 1.0
+    px4_yawrate_p: NonNegative = 0.2
+    px4_yawrate_i: NonNegative = 0.1
+    px4_yawrate_d: NonNegative = 0.0
+    px4_yawrate_ff: NonNegative = 0.0
+    px4_yawrate_k: Positive = 1.0
+    px4_rate_int_lim: tuple[NonNegative, NonNegative, NonNegative] = (0.3, 0.3, 0.3)
+
+    def px4_rate_gains(self) -> dict[str, np.ndarray]:
+        """PX4's rate gains per axis (roll, pitch, yaw): P, I, D already multiplied by K as
+        PX4's mc_rate_control does, FF not."""
+        axes = ("roll", "pitch", "yaw")
+        k = np.array([getattr(self, f"px4_{a}rate_k") for a in axes])
+        out = {n: np.array([getattr(self, f"px4_{a}rate_{n}") for a in axes])
+               for n in ("p", "i", "d", "ff")}  # fmt: skip
+        return {"p": k * out["p"], "i": k * out["i"], "d": k * out["d"], "ff": out["ff"]}
 
 
 CASCADE_STATE_NAMES = (
@@ -151,6 +191,20 @@ def _gain_vector(*values):
     return ca.vertcat(*values)
 
 
+def px4_torque_scale(e_matrix: np.ndarray, omega_max_rad_s: float) -> np.ndarray:
+    """The torque (N m) of a unit normalised torque set point per axis (roll, pitch, yaw),
+    as PX4's pseudo-inverse allocation defines it for rotors whose normalised command
+    u = Omega^2 / Omega_max^2 in [0, 1] gives thrust in proportion: with B = E Omega_max^2
+    (E: [T; tau] per Omega^2, 4 x n) and M = pinv(B), PX4 divides M's roll and pitch
+    columns by s_rp = sqrt(max(|M_roll|^2, |M_pitch|^2) / (n / 2)) and its yaw column by
+    s_y = max(M_yaw); a unit set point then asks for 1 / s of torque."""
+    n = e_matrix.shape[1]
+    mix = np.linalg.pinv(e_matrix * omega_max_rad_s**2)
+    s_rp = math.sqrt(max(mix[:, 1] @ mix[:, 1], mix[:, 2] @ mix[:, 2]) / (n / 2))
+    s_y = float(mix[:, 3].max())
+    return np.array([1.0 / s_rp, 1.0 / s_rp, 1.0 / s_y])
+
+
 def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
                      tunable: tuple[str, ...] = ()) -> ca.Function:  # fmt: skip
     """The cascade's tick as a CasADi Function.
@@ -162,21 +216,22 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
     ``q`` (measured attitude, body-to-NED quaternion), ``omega`` (body rad/s), ``r_sp``
     (NED m), ``v_ff`` (NED m/s, fed forward), ``a_extra`` (NED m/s^2, added to a_VC),
     ``u_ff`` (NED N, equilibrium force fed forward), ``yaw_sp`` (rad).
-    Outputs (:data:`CASCADE_OUTPUT_NAMES`): ``omega_cmd`` (8 rad/s), ``state_next`` (12),
+    Outputs (:data:`CASCADE_OUTPUT_NAMES`): ``omega_cmd`` (n, rad/s), ``state_next`` (12),
     ``a_sp`` (NED m/s^2, Eq. 43 after limits), ``a_vc_i`` (the velocity integral's
     contribution, NED m/s^2), ``thrust_n`` (T~, N), ``q_sp``, ``omega_sp`` (body rad/s),
-    ``saturated`` (1 where a rotor command or the tilt limit was clipped, else 0: 9 flags,
-    the last the tilt).
+    ``saturated`` (1 where a rotor command or the tilt limit was clipped, else 0: n + 1
+    flags, the last the tilt).
     """
     veh = system.vehicle
     m = veh.mass_kg
     inertia = ca.DM(veh.inertia_body_kg_m2())
-    geometry = octarotor_geometry(veh, system.rotor, system.propeller, system.cable)
+    geometry = multirotor_geometry(veh, system.rotor, system.propeller, system.cable)
     omega_max = system.rotor.max_speed_rad_s
     ref = hover_solution(200.0, 1.0, system.propeller, system.rotor)  # per unit density
     e_unit = effectiveness_matrix(geometry, ref.thrust / 200.0**2, ref.torque / 200.0**2)
     e_pinv_unit = ca.DM(np.linalg.pinv(e_unit))
-    t_max_unit = 8 * ref.thrust / 200.0**2 * omega_max**2  # N per unit density
+    # collective thrust of every rotor at full speed, N per unit density
+    t_max_unit = float(np.sum(-geometry.rotor_axes_b[:, 2])) * ref.thrust / 200.0**2 * omega_max**2
 
     st = ca.SX.sym("state", len(CASCADE_STATE_NAMES))
     r, v, q, w = (ca.SX.sym(n, k) for n, k in (("r", 3), ("v", 3), ("q", 4), ("omega", 3)))
@@ -251,13 +306,23 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
     w_sp = ca.fmin(ca.fmax(w_sp, -w_max), w_max)
     # 6. rate PID
     e_w = w_sp - w
-    kw = ca.DM([gains.rate_p, gains.rate_p, gains.rate_yaw_p])
-    kwi = ca.DM([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
-    kwd = ca.DM([gains.rate_d, gains.rate_d, 0.0])
-    alpha = kw * e_w + kwi * rate_int - kwd * (w - w_prev) / dt_s
-    tau = inertia @ alpha + ca.cross(w, inertia @ w)
-    new_rate_int = ca.fmin(ca.fmax(rate_int + e_w * dt_s, -gains.rate_integral_limit),
-                           gains.rate_integral_limit)  # fmt: skip
+    if gains.px4_rate:
+        k = gains.px4_rate_gains()
+        torque_n = (ca.DM(k["p"]) * e_w + rate_int - ca.DM(k["d"]) * (w - w_prev) / dt_s
+                    + ca.DM(k["ff"]) * w_sp)  # fmt: skip
+        tau = ca.DM(px4_torque_scale(e_unit, omega_max)) * rho * torque_n
+        i_factor = ca.fmax(0.0, 1.0 - (e_w / math.radians(400.0)) ** 2)
+        lim = ca.DM(list(gains.px4_rate_int_lim))
+        new_rate_int = ca.fmin(ca.fmax(rate_int + i_factor * ca.DM(k["i"]) * e_w * dt_s, -lim),
+                               lim)  # fmt: skip
+    else:
+        kw = ca.DM([gains.rate_p, gains.rate_p, gains.rate_yaw_p])
+        kwi = ca.DM([gains.rate_i, gains.rate_i, gains.rate_yaw_i])
+        kwd = ca.DM([gains.rate_d, gains.rate_d, 0.0])
+        alpha = kw * e_w + kwi * rate_int - kwd * (w - w_prev) / dt_s
+        tau = inertia @ alpha + ca.cross(w, inertia @ w)
+        new_rate_int = ca.fmin(ca.fmax(rate_int + e_w * dt_s, -gains.rate_integral_limit),
+                               gains.rate_integral_limit)  # fmt: skip
     # 7. allocation with explicit saturation
     omega2 = (e_pinv_unit / rho) @ ca.vertcat(thrust, tau)
     lo, hi = gains.omega_min_rad_s**2, omega_max**2
@@ -276,8 +341,11 @@ def cascade_function(system: SystemParams, gains: CascadeGains, dt_s: float,
 
 _CASCADE_INPUTS = Layout.of(("r", 3), ("v", 3), ("q", 4), ("omega", 3), ("r_sp", 3), ("v_ff", 3),
                             ("a_extra", 3), ("u_ff", 3), ("yaw_sp", 1))
-_CASCADE_OUTPUTS = Layout.of(("omega_cmd", 8), ("a_sp", 3), ("a_vc_i", 3), ("thrust_n", 1),
-                             ("q_sp", 4), ("omega_sp", 3), ("saturated", 9))
+
+
+def _cascade_outputs(n_rotors: int) -> Layout:
+    return Layout.of(("omega_cmd", n_rotors), ("a_sp", 3), ("a_vc_i", 3), ("thrust_n", 1),
+                     ("q_sp", 4), ("omega_sp", 3), ("saturated", n_rotors + 1))
 
 
 def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float,
@@ -295,14 +363,15 @@ def cascade_component(system: SystemParams, gains: CascadeGains, dt_s: float,
         return {"state": out.pop("state_next")}, out
 
     return Component.define("cascade", state=Layout.of(("state", len(CASCADE_STATE_NAMES))),
-                            inputs=_CASCADE_INPUTS, outputs=_CASCADE_OUTPUTS,
+                            inputs=_CASCADE_INPUTS,
+                            outputs=_cascade_outputs(fn.numel_out(0)),
                             params=Layout.of(*((n, 1) for n in tunable)), body=body)  # fmt: skip
 
 
 @dataclass
 class CascadeController:
     """Plain-Python use of :func:`cascade_function`: ``reset()``, then ``step(...)`` once per
-    tick returns the eight motor commands (rad/s); the last outputs stay in ``last``."""
+    tick returns the n motor commands (rad/s); the last outputs stay in ``last``."""
 
     system: SystemParams
     gains: CascadeGains
