@@ -85,15 +85,19 @@ class TransferLimits:
 def max_thrust_n(system, altitude_m: float) -> float:
     """The vehicle's collective thrust with every rotor at its top speed, N, in the ISA
     density at ``altitude_m`` (m above the ground's datum), as the cascade's thrust limit
-    counts it (thrust coefficient from the rotor's hover solution)."""
-    from slungload.control.cascade import hover_solution
+    counts it (the airframe's rotors and their axes; thrust coefficient from the rotor's
+    hover solution)."""
     from slungload.model.environment import geopotential_altitude_m, isa_density_kg_m3
+    from slungload.model.multirotor import multirotor_geometry
+    from slungload.model.rotor import hover_solution
 
+    geometry = multirotor_geometry(system.vehicle, system.rotor, system.propeller,
+                                   system.cable)  # fmt: skip
     ref = hover_solution(200.0, 1.0, system.propeller, system.rotor)  # per unit density
     omega_max = system.rotor.max_speed_rad_s
-    n_rotors = 8
+    axial = float(np.sum(-geometry.rotor_axes_b[:, 2]))  # rotors' thrust along body -z
     rho = isa_density_kg_m3(geopotential_altitude_m(altitude_m))
-    return float(n_rotors * ref.thrust / 200.0**2 * omega_max**2 * rho)
+    return float(axial * ref.thrust / 200.0**2 * omega_max**2 * rho)
 
 
 def transfer_limits(scenario, profile=None, px4_params=None) -> TransferLimits:
