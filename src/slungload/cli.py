@@ -127,10 +127,12 @@ def _run_parser(sub) -> None:
                      "(default compiled, stepped for plain-Python plug-ins)")
     run.add_argument("--pc-law", choices=("paper", "feedforward"), default=None,
                      help="where a_PC enters: Eq. 43 as printed, or through the set-point "
-                     "generator (default paper; feedforward for --payload-controller ocp)")
+                     "generator (default: the payload controller's, feedforward for the "
+                     "mpc in transport mode and for ocp, else paper)")
     run.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"), default=None,
                      help="the mpc payload controller's mode (default: the scenario's "
-                     "mpc.mode; transport needs --pc-law feedforward)")
+                     "mpc.mode, transport unless it says; transport needs the feedforward "
+                     "PC law; 'lq' is retired)")
     run.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                      metavar="DEG", help="the long-horizon MPC's swing limit (default: the "
                      "scenario's mpc.zeta_max_deg)")
@@ -231,8 +233,8 @@ def _compare_parser(sub) -> None:
     cmp_.add_argument("--seeds", type=LIMITS["--seeds"], default=1, metavar="N",
                       help="seeds 0..N-1 (default 1)")
     cmp_.add_argument("--mpc-mode", choices=("lq", "transport", "regulate"),
-                      default="transport", help="the mpc controller's mode (default "
-                      "transport, flown with the feedforward PC law)")
+                      default=None, help="the mpc controller's mode (default: the "
+                      "scenario's mpc.mode, transport unless it says; 'lq' is retired)")
     cmp_.add_argument("--mpc-zeta-max", type=LIMITS["--mpc-zeta-max"], default=None,
                       metavar="DEG", help="the MPC's swing limit (default: the scenario's "
                       "mpc.zeta_max_deg)")
@@ -526,11 +528,11 @@ RUN_KEYS = ("t_m_s", "t_m_window_start_s", "I_zeta_deg_s", "zeta_av_deg", "E_pro
 
 
 def _with_mpc(scenario, args: argparse.Namespace):
-    """``scenario`` with ``--mpc-mode`` (run only) and ``--mpc-zeta-max`` applied."""
+    """``scenario`` with ``--mpc-mode`` and ``--mpc-zeta-max`` applied."""
     update = {}
     if getattr(args, "mpc_zeta_max", None) is not None:
         update["mpc.zeta_max_deg"] = args.mpc_zeta_max
-    if args.command == "run" and args.mpc_mode is not None:
+    if getattr(args, "mpc_mode", None) is not None:
         update["mpc.mode"] = args.mpc_mode
     return scenario.updated(update) if update else scenario
 
@@ -551,9 +553,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = _with_px4_layout(scenario, args)
     check_plausible(scenario)
     choice = args.payload_controller
-    if args.pc_law is None:  # the ocp controller plans through the set-point generator
-        args.pc_law = "feedforward" if (choice or scenario.payload_control.controller) == \
-            "ocp" else "paper"
     if choice == "off" or args.pc == "off":
         pcs = [False]
     elif args.pc == "both":
@@ -562,10 +561,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         pcs = [True]
     else:
         pcs = [scenario.payload_control.enabled]
-    if True in pcs and (choice or scenario.payload_control.controller) == "shaper":
-        from slungload.analysis.input_shaping import tune_shaper
-
-        scenario = tune_shaper(scenario)  # the shaper's swing mode, where the file has none
     options = {"estimator": args.estimator, "engine": args.engine,
                "payload_controller": None if choice == "off" else choice}
     options |= _px4_options(args, scenario)
@@ -575,7 +570,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                         overwrite=args.overwrite, run_options=options)  # fmt: skip
     table = {("on" if r.payload_control else "off"): r for r in runs}
     if args.json:
-        out = {"scenario": scenario.name, "pc_law": args.pc_law, "runs": {
+        out = {"scenario": scenario.name, "pc_law": runs[-1].summary["pc_law"], "runs": {
             k: {**{key: r.indicators.to_dict()[key] for key in RUN_KEYS},
                 "mass_estimate_kg": r.mass_estimate_kg,
                 "mass_estimate_problem": estimate_problem(
@@ -595,7 +590,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cols = list(table)
     first = runs[-1].summary
     print(f"scenario {scenario.name} (estimator {first['estimator']}, payload controller "
-          f"{first['payload_controller']}, PC law {args.pc_law}, {first['engine']} engine)")
+          f"{first['payload_controller']}, PC law {first['pc_law']}, {first['engine']} engine)")
     header = f"{'index':<24}" + "".join(f"{'with PC' if c == 'on' else 'without PC':>14}"
                                          for c in cols)  # fmt: skip
     print(header + (f"{'change [%]':>12}" if len(cols) == 2 else ""))
@@ -822,7 +817,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                      f"{sc.name!r}: {problem}, so only 'off' can run")
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
-                     mpc_mode=args.mpc_mode, progress=_progress(args),
+                     progress=_progress(args),
                      bound=args.bound or "ocp" in controllers)  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))

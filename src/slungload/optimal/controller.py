@@ -195,4 +195,4 @@ def _ocp_for_run(context):
 OCP_PLUGIN = Plugin("ocp", "payload_controller",
                     "the time-optimal transfer (IPOPT on the point-mass model) flown through "
                     "the set-point generators (plain Python; pc_law 'feedforward')",
-                    python=_ocp_for_run)  # fmt: skip
+                    python=_ocp_for_run, pc_law=lambda _scenario: "feedforward")  # fmt: skip

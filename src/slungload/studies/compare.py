@@ -8,12 +8,13 @@ plots per scenario (seed 0): swing angle, formation error and agent 1's shaft po
 
 Controllers: ``"off"`` (no payload control) and every payload controller of the registry
 (:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
-(:mod:`slungload.control.swing_mpc`, plain Python, in its ``transport`` mode: it plans
-the set points through the ``feedforward`` law), ``"shaper"``
-(a ZV / ZVD input shaper on the reference, :mod:`slungload.control.input_shaper`, tuned
-from the linearised closed loop at the on-board model where the scenario does not give
-its mode: :func:`slungload.analysis.input_shaping.tune_shaper`), ``"damper"`` and any you
-registered. The others use the paper's law of where a_PC enters (Eq. 43). Each row also
+(:mod:`slungload.control.swing_mpc`, plain Python, in the scenario's ``mpc.mode``, by
+default ``transport``: it plans the set points through the ``feedforward`` law),
+``"shaper"`` (a ZV / ZVD input shaper on the reference,
+:mod:`slungload.control.input_shaper`, which tunes itself to the linearised closed loop
+at the on-board model where the scenario does not give its mode), ``"damper"`` and any
+you registered. Each sets itself up and flies its own PC law (its plug-in's ``prepare``
+and ``pc_law``; the paper's Eq. 43 unless it says otherwise). Each row also
 holds ``max_zeta_deg``, the largest |zeta| over the samples the indicators judge (up to
 t_m when the maneuver completed), deg.
 """
@@ -54,30 +55,17 @@ def controller_names() -> tuple[str, ...]:
 
 
 def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
-                        estimator=None, mpc_mode: str | None = "transport",
-                        progress=None):  # fmt: skip
-    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller``.
-    ``mpc_mode``: the ``"mpc"`` controller's ``mpc.mode`` (default ``"transport"``, flown
-    with the ``feedforward`` PC law it needs; None: the scenario's own). ``progress``:
-    run_scenario's callable(k, n)."""
+                        estimator=None, progress=None):  # fmt: skip
+    """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller`` (``"off"``
+    or a registered payload controller, which sets itself up and picks its PC law:
+    :func:`~slungload.sim.runner.run_scenario`). ``progress``: run_scenario's
+    callable(k, n)."""
     from slungload.sim.runner import run_scenario
 
-    if controller not in controller_names():
-        raise ParameterError(f"controller = {controller!r}: must be one of "
-                             f"{', '.join(controller_names())}")  # fmt: skip
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
                             estimator=estimator, progress=progress), None
-    if controller == "shaper":
-        from slungload.analysis.input_shaping import tune_shaper
-
-        scenario = tune_shaper(scenario)
-    pc_law = "feedforward" if controller == "ocp" else "paper"
-    if controller == "mpc":
-        if mpc_mode is not None:
-            scenario = scenario.updated({"mpc.mode": mpc_mode})
-        pc_law = "feedforward" if scenario.mpc.mode == "transport" else "paper"
-    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s, pc_law=pc_law,
+    result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
                           payload_controller=controller, estimator=estimator,
                           progress=progress)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
@@ -171,16 +159,14 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             duration_s=None, overwrite: bool = False, estimator=None,
-            mpc_mode: str | None = "transport", progress: bool = False,
-            bound: bool = False) -> Comparison:  # fmt: skip
+            progress: bool = False, bound: bool = False) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
-    atomically; ``overwrite`` replaces earlier slungload results there. ``mpc_mode``: the
-    ``"mpc"`` controller's mode (:func:`run_with_controller`). ``progress``: a bar on
-    stderr of simulated seconds over all runs, naming the run being done. ``bound``: add
-    each scenario's time-optimal transfer (:func:`slungload.optimal.transfer_bound` at the
-    scenario's ``mpc.zeta_max_deg``): T* and T* counted as t_m (plus the stop criterion's
-    hold)."""
+    atomically; ``overwrite`` replaces earlier slungload results there. ``progress``: a
+    bar on stderr of simulated seconds over all runs, naming the run being done. ``bound``:
+    add each scenario's time-optimal transfer (:func:`slungload.optimal.transfer_bound` at
+    the scenario's ``mpc.zeta_max_deg``): T* and T* counted as t_m (plus the stop
+    criterion's hold)."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -194,8 +180,11 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             raise ParameterError(f"controller = {c!r}: must be one of "
                                  f"{', '.join(controller_names())}")  # fmt: skip
     from slungload.progress import progress_bar
+    from slungload.sim.runner import check_run_start
 
     loaded = [spec if isinstance(spec, Scenario) else load_scenario(spec) for spec in scenarios]
+    for sc in loaded:  # names and memory, once, before anything runs
+        check_run_start(sc, duration_s, estimator=estimator)
     planned = [(sc, c, seed) for sc in loaded for c in controllers
                if c == "off" or sc.estimation.payload_mass_kg is not None  # Case 1: off only
                for seed in range(seeds)]  # fmt: skip
@@ -216,7 +205,7 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                 bar.update(start + span * k / max(n, 1) - bar.n)
 
             result, stats = run_with_controller(sc, controller, seed, duration_s,
-                                                estimator=estimator, mpc_mode=mpc_mode,
+                                                estimator=estimator,
                                                 progress=tick if progress else None)  # fmt: skip
             bar.update(start + span - bar.n)
             ind = result.indicators.to_dict()
@@ -257,24 +246,25 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
 
 def _pole_section(names, specs, directory: Path) -> str:
     """Markdown table (and a pole plot per scenario) of the swing mode of the linear model
-    under no PC, PD and the MPC's LQ gain (:func:`payload_control_modes`)."""
+    under no PC and PD (:func:`payload_control_modes`)."""
     from slungload.analysis.linear_analysis import (
         payload_control_modes,
         plot_payload_control_poles,
     )
-    from slungload.control.payload_mpc import linear_model_for
+    from slungload.sim.onboard_model import onboard_model
     from slungload.sim.scenario import Scenario, load_scenario
 
     directory.mkdir(parents=True, exist_ok=True)
-    lines = ["", "Swing mode of the linear model (the MPC's prediction model) closed by each "
-             "law:", "", "| scenario | law | swing pole (1/s) | damping | w_n (rad/s) |",
+    lines = ["", "Swing mode of the linear model with the cascade closed by each law:", "",
+             "| scenario | law | swing pole (1/s) | damping | w_n (rad/s) |",
              "|---|---|---|---|---|"]  # fmt: skip
     for spec in specs:
         sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
         if sc.name not in names or sc.estimation.payload_mass_kg is None:
             continue
-        modes = payload_control_modes(linear_model_for(sc), sc.payload_control.k_p_m_rad_s2,
-                                      sc.payload_control.k_d_m_rad_s, sc.mpc)  # fmt: skip
+        modes = payload_control_modes(onboard_model(sc).linearization(),
+                                      sc.payload_control.k_p_m_rad_s2,
+                                      sc.payload_control.k_d_m_rad_s)  # fmt: skip
         plot_payload_control_poles(modes, directory / f"poles-{sc.name}.png")
         for m in modes:
             p = m.swing_pole
