@@ -17,6 +17,7 @@ nav:
       - PX4 parameters and calibration: px4.md
       - Your own vehicle: vehicles.md
       - Beyond the paper: beyond-the-paper.md
+      - Optimal control: optimal.md
       - Input shaping and robustness: shaping.md
       - Mass estimation: mass-estimation.md
       - Campaigns: campaigns.md
