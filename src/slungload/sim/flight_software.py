@@ -51,7 +51,7 @@ from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_
 from slungload.control.px4_params import GENERATORS
 from slungload.control.px4_trajectory import px4_trajectory_component, with_extra_acceleration
 from slungload.control.setpoint import smoother_component
-from slungload.core.component import Component
+from slungload.core.component import Component, stack
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 from slungload.estimation.forces import reconstruction_component
@@ -59,7 +59,7 @@ from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.estimation.mass_observer import mass_guard_component, pair_mass_component
 from slungload.estimation.payload_mass import mass_component
 from slungload.estimation.swing_measurement import swing_measurement_component
-from slungload.model.plant import Plant
+from slungload.model.plant import MONITOR_NAMES, PARAM_NAMES, Plant
 from slungload.model.rotation import euler_to_dcm, quat_to_dcm
 from slungload.sim.disturbance import disturbance_component
 from slungload.sim.scenario import MAX_PAYLOAD_CHANGES
@@ -71,8 +71,36 @@ from slungload.sim.sensors import (
 )
 
 __all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "plant_side",
+           "DELAY_TO_AGENT1", "DELAY_OWN1", "DELAY_TO_AGENT2", "SWING_LAYOUT", "per_agent",
            "FlightSoftware", "Stage", "build_flight_software", "own_acceleration_ned",
            "plant_parameters_at"]
+
+
+def per_agent(width: int) -> Layout:
+    """Both agents' values of one quantity stacked, [v_1; v_2] (``width`` each)."""
+    return Layout.of(("agent_1", width), ("agent_2", width))
+
+
+_PAIR3 = per_agent(3)
+_PAIR1 = per_agent(1)
+
+SWING_LAYOUT = Layout.of(("zeta", 1), ("zeta_dot", 1))
+"""A swing state [zeta (rad), zeta_dot (rad/s)]: the estimate x_hat and the true swing."""
+
+DELAY_TO_AGENT1 = Layout.of(("r_2", 3), ("u_hat_2", 3), ("eta_2", 3))
+"""What agent 2 sends agent 1 over the t_d delay line: its measured position (NED m),
+reconstructed input force u^_2 (NED N) and measured attitude (ZYX rad)."""
+DELAY_OWN1 = Layout.of(("a_1", 3), ("r_1", 3), ("u_hat_1", 3), ("swing_true", 2), ("eta_1", 3))
+"""Agent 1's own data, delayed t_d to match agent 2's: its acceleration for Eq. 38 (NED
+m/s^2), measured position (NED m), reconstructed input force u^_1 (NED N), the
+simulation's true swing (:data:`SWING_LAYOUT`, for the ``ideal`` estimator only) and its
+measured attitude (ZYX rad)."""
+DELAY_TO_AGENT2 = Layout.of(("x_hat", 2), ("r_1", 3))
+"""What agent 1 sends agent 2 over the t_d delay line: the swing estimate
+(:data:`SWING_LAYOUT`) and its measured position (NED m)."""
+
+_PLANT_PARAMS = Layout.of(*[(name, 1) for name in PARAM_NAMES])
+_MONITOR = Layout.of(*[(name, 1) for name in MONITOR_NAMES])
 
 LOG_FIELDS: tuple[tuple[str, int], ...] = (
     ("t_s", 1), ("zeta_rad", 1), ("zeta_dot_rad_s", 1), ("zeta_m_rad", 1),
@@ -113,7 +141,8 @@ def plant_side(plant: Plant) -> Layout:
                      ("taut_prev", 2))
 
 _OWN_PARAMS = Layout.of(
-    ("plant", 4), ("g_fc", 1), ("u_ff", 6), ("yaw", 2), ("has_estimator", 1), ("pc_on", 1),
+    ("plant", _PLANT_PARAMS.size), ("g_fc", 1), ("u_ff", _PAIR3.size), ("yaw", _PAIR1.size),
+    ("has_estimator", 1), ("pc_on", 1),
     ("pc_feedforward", 1), ("offset_1", 3), ("offset_2", 3), ("gamma_bar_m", 3),
     ("mass_kg", 1), ("lim_swing", 1), ("lim_tilt_cos", 1), ("lim_stretch", 1))
 """The composition's own parameters: plant p = [m_l, L, K, C], the flight computer's
@@ -129,7 +158,7 @@ the model built at that mass, 5-400 kg). Only a build with ``adapts_model`` has 
 _MASS_PARAMS = Layout.of(
     ("change_t_s", MAX_PAYLOAD_CHANGES), ("change_kg", MAX_PAYLOAD_CHANGES), ("mass_adapt", 1),
     ("mass_pair", 1),
-    ("u_ff_base", 6), ("u_ff_per_kg", 6))
+    ("u_ff_base", _PAIR3.size), ("u_ff_per_kg", _PAIR3.size))
 """The payload-mass parameters: the plant's payload changes (times s, masses kg; unused
 slots at t = inf), whether the flight software adapts to its mass estimate (mass unknown
 on board, adaptation on: then u_bar and, in a build that adapts its model, the swing
@@ -140,10 +169,11 @@ swing model's mass grid ``model_grid_kg`` (kg) and its table ``model_table``."""
 
 def plant_parameters_at(p_plant, p: dict, t_s):
     """The plant's p = [m_l, L, K, C] at time t_s with the scenario's payload changes."""
-    m_l = p_plant[0]
-    for j in range(4):
+    mass = _PLANT_PARAMS["payload_mass_kg"]
+    m_l = p_plant[mass]
+    for j in range(MAX_PAYLOAD_CHANGES):
         m_l = ca.if_else(t_s >= p["change_t_s"][j], p["change_kg"][j], m_l)
-    return ca.vertcat(m_l, p_plant[1:])
+    return ca.vertcat(m_l, p_plant[mass.stop :])
 
 
 def _model_weights(grid, m):
@@ -278,31 +308,32 @@ def _sense(plant: Plant, c: dict[str, Component], model_rows: int):
         st_next, ref = c["ref"].apply(st, {"t_s": b["t_s"]}, par)
         upd = _updates("ref", c["ref"], st_next)
         st, _ = blocks("dl_to_agent1")
-        st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": ca.vertcat(m["r_2"], s["u_hat_2"],
-                                                                        m["eta_2"])},
-                                               ca.SX(0, 1))  # fmt: skip
+        sent = stack(DELAY_TO_AGENT1, {"r_2": m["r_2"], "u_hat_2": s["u_hat_2"],
+                                       "eta_2": m["eta_2"]})  # fmt: skip
+        st_next, rx1 = c["dl_to_agent1"].apply(st, {"value": sent}, ca.SX(0, 1))
         upd |= _updates("dl_to_agent1", c["dl_to_agent1"], st_next)
-        r2_rx, u2_rx = rx1["value"][0:3], rx1["value"][3:6]
+        rx = DELAY_TO_AGENT1.split(rx1["value"])
+        r2_rx, u2_rx = rx["r_2"], rx["u_hat_2"]
         a1_ned = own_acceleration_ned(m["eta_1"], m["f_1"], p["g_fc"])
-        swing = ca.vertcat(y["zeta"], y["zeta_dot"])
+        swing = stack(SWING_LAYOUT, {"zeta": y["zeta"], "zeta_dot": y["zeta_dot"]})
         st, _ = blocks("dl_own1")
-        st_next, own = c["dl_own1"].apply(st, {"value": ca.vertcat(a1_ned, m["r_1"], s["u_hat_1"],
-                                                                   swing, m["eta_1"])},
-                                          ca.SX(0, 1))  # fmt: skip
+        kept = stack(DELAY_OWN1, {"a_1": a1_ned, "r_1": m["r_1"], "u_hat_1": s["u_hat_1"],
+                                  "swing_true": swing, "eta_1": m["eta_1"]})  # fmt: skip
+        st_next, own = c["dl_own1"].apply(st, {"value": kept}, ca.SX(0, 1))
         upd |= _updates("dl_own1", c["dl_own1"], st_next)
-        own_d = own["value"]
-        a1_d, r1_d, u1_d, swing_d = own_d[0:3], own_d[3:6], own_d[6:9], own_d[9:11]
-        u_both = ca.vertcat(u1_d, u2_rx)
+        own_d = DELAY_OWN1.split(own["value"])
+        a1_d, r1_d, u1_d = own_d["a_1"], own_d["r_1"], own_d["u_hat_1"]
+        u_both = stack(_PAIR3, {"agent_1": u1_d, "agent_2": u2_rx})
         eq38_p = _model_block(s, p, blocks("eq38")[1], 0, c["eq38"].params.size, model_rows)
         _, z = c["eq38"].apply(ca.SX(0, 1), {"a1_ned_m_s2": a1_d, "r1_ned_m": r1_d,
                                              "r2_ned_m": r2_rx, "u_ned_n": u_both},
                                eq38_p)  # fmt: skip
         est_in = {"t_s": b["t_s"], "z_rad": z["z_rad"], "u_ned_n": u_both, "a1_ned_m_s2": a1_d,
-                  "r1_ned_m": r1_d, "r2_ned_m": r2_rx, "swing_true": swing_d}
+                  "r1_ned_m": r1_d, "r2_ned_m": r2_rx, "swing_true": own_d["swing_true"]}
         bus = {"y": y_all, "r_ref": ref["r_ned_m"], "v_ref": ref["v_ned_m_s"]}
         bus |= {f"meas.{k}": v for k, v in m.items()}
         bus |= {f"est_in.{k}": v for k, v in est_in.items()}
-        bus |= {"mass_in.eta_1": own_d[11:14], "mass_in.eta_2": rx1["value"][6:9]}
+        bus |= {"mass_in.eta_1": own_d["eta_1"], "mass_in.eta_2": rx["eta_2"]}
         return upd, bus
 
     return body
@@ -344,8 +375,9 @@ def _exchange(c: dict[str, Component]):
     def body(s, b, p, blocks):
         st, _ = blocks("dl_to_agent2")
         x_hat = b["est_out.x_hat"]
-        st_next, rx2 = c["dl_to_agent2"].apply(st, {"value": ca.vertcat(x_hat, b["meas.r_1"])},
-                                               ca.SX(0, 1))  # fmt: skip
+        sent = stack(DELAY_TO_AGENT2, {"x_hat": x_hat, "r_1": b["meas.r_1"]})
+        st_next, rx2 = c["dl_to_agent2"].apply(st, {"value": sent}, ca.SX(0, 1))
+        rx = DELAY_TO_AGENT2.split(rx2["value"])
         sp, upd = [], {}
         gen = c["smoother"]
         for agent in (1, 2):  # the set points this tick without payload control
@@ -356,8 +388,8 @@ def _exchange(c: dict[str, Component]):
             if _steps_once(gen):  # its step is taken here; the command stage adds a_PC
                 upd |= _updates(f"smoother_{agent}", gen, gen_next)
         pc_in = {"t_s": b["t_s"], "x_hat_1": x_hat, "r1_1": b["meas.r_1"],
-                 "r2_1": b["est_in.r2_ned_m"], "x_hat_2": rx2["value"][0:2],
-                 "r2_2": b["meas.r_2"], "r1_2": rx2["value"][2:5],
+                 "r2_1": b["est_in.r2_ned_m"], "x_hat_2": rx["x_hat"],
+                 "r2_2": b["meas.r_2"], "r1_2": rx["r_1"],
                  "r_sp_1": sp[0]["r_sp"] + p["offset_1"], "r_sp_2": sp[1]["r_sp"] + p["offset_2"],
                  "v_sp": sp[0]["v_sp"], "r_ref": b["r_ref"], "v_ref": b["v_ref"]}
         return upd | _updates("dl_to_agent2", c["dl_to_agent2"], st_next), {
@@ -414,7 +446,8 @@ def _command(plant: Plant, c: dict[str, Component]):
                 "r": meas[f"r_{agent}"], "v": meas[f"v_{agent}"], "q": meas[f"q_{agent}"],
                 "omega": meas[f"omega_{agent}"], "r_sp": sm["r_sp"] + p[f"offset_{agent}"],
                 "v_ff": sm["v_sp"], "a_extra": a_extra,
-                "u_ff": u_ff[3 * agent - 3 : 3 * agent], "yaw_sp": p["yaw"][agent - 1]},
+                "u_ff": u_ff[_PAIR3[f"agent_{agent}"]],
+                "yaw_sp": p["yaw"][_PAIR1[f"agent_{agent}"]]},
                 blocks("cascade")[1])  # fmt: skip
             upd |= _updates(f"cascade_{agent}", c["cascade"], st_next)
             if agent == 1:
@@ -441,9 +474,10 @@ def _command(plant: Plant, c: dict[str, Component]):
             "estimate_kg": estimate, "sd_kg": ca.if_else(use_pair, pair["sd_kg"], 0.0)},
             blocks("mguard")[1])  # fmt: skip
         upd |= _updates("mguard", c["mguard"], st_next)
+        p_true = plant_parameters_at(p["plant"], p, b["t_s"])
         masses = {"mass_paper_kg": mass["mass_kg"], "mass_pair_kg": pair["mass_kg"],
                   "mass_sd_kg": sd, "mass_used_kg": guard["used_kg"], "mass_guard": guard["guard"],
-                  "payload_mass_true_kg": plant_parameters_at(p["plant"], p, b["t_s"])[0]}
+                  "payload_mass_true_kg": p_true[_PLANT_PARAMS["payload_mass_kg"]]}
         log = _log_row(plant, b, p, u_hat[1], f_d[1], estimate, cascade_1, masses)
         return upd, {"u_cmd": ca.vertcat(*cmds), "log": log}
 
@@ -469,7 +503,8 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1, masses):
     row = {
         "t_s": b["t_s"], "zeta_rad": y["zeta"], "zeta_dot_rad_s": y["zeta_dot"],
         "zeta_m_rad": ca.if_else(has, b["est_in.z_rad"], ca.SX(math.nan)),
-        "zeta_hat_rad": x_hat[0], "zeta_dot_hat_rad_s": x_hat[1],
+        "zeta_hat_rad": x_hat[SWING_LAYOUT["zeta"]],
+        "zeta_dot_hat_rad_s": x_hat[SWING_LAYOUT["zeta_dot"]],
         "trace_E": b["est_out.trace_E"],
         "e_r": ca.norm_2(ca.vertcat(delta1, eps1, delta2, eps2)),
         "e_rs": ca.norm_2(ca.vertcat(eps1, eps2)),
@@ -482,7 +517,7 @@ def _log_row(plant: Plant, b, p, u_hat_1, f_d_1, mass_kg, cascade_1, masses):
         "eta_2_rad": y["eta_2"], "r_payload_ned_m": y["r_l"], "r_ref_ned_m": r_r,
         "onboard_eta_1_rad": b["meas.eta_1"], "onboard_f_1_b_m_s2": b["meas.f_1"],
         "onboard_r_1_ned_m": b["meas.r_1"], "onboard_r2_rx_ned_m": b["est_in.r2_ned_m"],
-        "onboard_u2_rx_ned_n": b["est_in.u_ned_n"][3:6],
+        "onboard_u2_rx_ned_n": b["est_in.u_ned_n"][_PAIR3["agent_2"]],
         "onboard_thrust_1_n": cascade_1["thrust_n"],
         "onboard_a_vc_i_1_ned_m_s2": cascade_1["a_vc_i"], "a_pc_1_ned_m_s2": b["pc_out.a_pc_1"],
     } | masses  # fmt: skip
@@ -501,21 +536,25 @@ def _plant_step(plant: Plant, P: Layout) -> ca.Function:
     t = ca.MX.sym("t")
     xs, ps = side.split(xp), P.split(par)
     p_plant = plant_parameters_at(ps["plant"], ps, t)
-    x_next, energy, lam_next, mon = plant.tick(xs["x"], u_cmd, wind, p_plant, xs["lam"])
-    taut = ca.vertcat(mon[1] > 0, mon[2] > 0)
+    x_next, energy, lam_next, mon_col = plant.tick(xs["x"], u_cmd, wind, p_plant, xs["lam"])
+    def mon(name):  # indexed where used, in the order the checks read them
+        return mon_col[_MONITOR[name]]
+
+    taut = ca.vertcat(mon("stretch_1") > 0, mon("stretch_2") > 0)
     prev = xs["taut_prev"]
     switched = ca.logic_and(prev[0] >= 0, ca.logic_or(taut[0] != prev[0], taut[1] != prev[1]))
-    limit = ps["lim_stretch"] * p_plant[1]
-    finite = [ca.fabs(ca.sum1(v)) < ca.inf for v in (u_cmd, wind, mon[5])]
+    limit = ps["lim_stretch"] * p_plant[_PLANT_PARAMS["cable_length_m"]]
+    finite = [ca.fabs(ca.sum1(v)) < ca.inf for v in (u_cmd, wind, mon("state_sum"))]
     bad = [ca.logic_not(f) for f in finite] + [
-        ca.fabs(mon[0]) > ps["lim_swing"], mon[3] < ps["lim_tilt_cos"],
-        mon[4] < ps["lim_tilt_cos"], mon[1] > limit, mon[2] > limit, switched]  # fmt: skip
+        ca.fabs(mon("zeta")) > ps["lim_swing"], mon("cos_tilt_1") < ps["lim_tilt_cos"],
+        mon("cos_tilt_2") < ps["lim_tilt_cos"], mon("stretch_1") > limit,
+        mon("stretch_2") > limit, switched]  # fmt: skip
     alarm = bad[0]
     for flag in bad[1:]:
         alarm = ca.logic_or(alarm, flag)
     xp_next = ca.vertcat(x_next, lam_next, u_cmd, xs["energy_j"] + energy[0], taut)
     return ca.Function("plant_step", [xp, u_cmd, wind, par, t],
-                       [xp_next, ca.vertcat(mon, alarm)],
+                       [xp_next, ca.vertcat(mon_col, alarm)],
                        ["Xp", "u_cmd", "wind", "P", "t"], ["Xp_next", "monitor"])  # fmt: skip
 
 
@@ -555,9 +594,9 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
     d = delay_ticks
     c: dict[str, Component] = {
         "meas": measurement_component(), "ref": shaped_reference_component(),
-        "dl_to_agent1": delay_line_component("delay_to_agent1", 9, d),
-        "dl_own1": delay_line_component("delay_own1", 14, d),
-        "dl_to_agent2": delay_line_component("delay_to_agent2", 5, d),
+        "dl_to_agent1": delay_line_component("delay_to_agent1", DELAY_TO_AGENT1.size, d),
+        "dl_own1": delay_line_component("delay_own1", DELAY_OWN1.size, d),
+        "dl_to_agent2": delay_line_component("delay_to_agent2", DELAY_TO_AGENT2.size, d),
         "eq38": swing_measurement_component(),
         "smoother": smoother_component() if generator == "smoother" else px4_trajectory_component(),
         "cac": collision_avoidance_component(), "dist": disturbance_component(),
