@@ -12,8 +12,9 @@ One call per 100 Hz tick k, on what agent 1 has at that tick (:data:`ONBOARD_INP
    mass estimate stays NaN, as in the simulation's tick 0;
 2. tick k: agent 1's acceleration in NED
    (:func:`~slungload.sim.flight_software.own_acceleration_ned`), its position and u^_1
-   through the t_d delay line (:func:`~slungload.sim.sensors.delay_line_component`, the 9
-   real values: the simulation's line also carries the true swing for the ``ideal``
+   through the t_d delay line (:func:`~slungload.sim.sensors.delay_line_component`
+   holding :data:`~slungload.sim.flight_software.DELAY_OWN1_ONBOARD`, the leading fields
+   of the simulation's line, which also carries the true swing for the ``ideal``
    estimator), Eq. 38 with agent 2's position and u^_2 as received
    (:func:`~slungload.estimation.swing_measurement.swing_measurement_component`), the
    scenario's estimator (its registry component) and agent 1's share of the payload
@@ -49,7 +50,12 @@ from slungload.params import ParameterError
 from slungload.sim import registry
 from slungload.sim.context import RunContext, prepare_run
 from slungload.sim.engine import flight_parameters, get_build, initial_loop_state
-from slungload.sim.flight_software import own_acceleration_ned
+from slungload.sim.flight_software import (
+    DELAY_OWN1_ONBOARD,
+    SWING_LAYOUT,
+    own_acceleration_ned,
+    per_agent,
+)
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import delay_line_component
 
@@ -187,7 +193,8 @@ def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
     _check_estimator(est, f"estimation.estimator = {est_name!r}")
     _check_depends(pc, "a_pc_1", _PC_OWN_SHARE,
                    f"payload_control.controller = {pc_name!r}")
-    delay = delay_line_component("delay_own1_onboard", 9, fs.delay_ticks)
+    delay = delay_line_component("delay_own1_onboard", DELAY_OWN1_ONBOARD.size,
+                                 fs.delay_ticks)  # fmt: skip
     state = (_OWN_STATE + delay.state.prefixed("dl_own1.") + est.state.prefixed("est.")
              + pc.state.prefixed("pc.") + c["mass"].state.prefixed("mass."))  # fmt: skip
     params = Layout.of(*[(n, fs.params.width(n)) for n in _SWITCHES]) + Layout.of(
@@ -247,10 +254,11 @@ def _body(c: dict[str, Component], delay: Component, S: Layout, P: Layout):
         mass_state = ca.if_else(started, mass_next, state("mass"))
         # this tick: _sense (agent 1's part), _estimate, agent 1's share of _control
         a1_ned = own_acceleration_ned(u["eta_rad"], u["f_b_m_s2"], p["g_fc"])
-        dl_next, own = delay.apply(state("dl_own1"), {
-            "value": ca.vertcat(a1_ned, u["r_ned_m"], u_hat_1)}, ca.SX(0, 1))  # fmt: skip
-        a1_d, r1_d, u1_d = own["value"][0:3], own["value"][3:6], own["value"][6:9]
-        u_both = ca.vertcat(u1_d, u["u2_rx_ned_n"])
+        kept = stack(DELAY_OWN1_ONBOARD, {"a_1": a1_ned, "r_1": u["r_ned_m"], "u_hat_1": u_hat_1})
+        dl_next, own = delay.apply(state("dl_own1"), {"value": kept}, ca.SX(0, 1))
+        own_d = DELAY_OWN1_ONBOARD.split(own["value"])
+        a1_d, r1_d, u1_d = own_d["a_1"], own_d["r_1"], own_d["u_hat_1"]
+        u_both = stack(per_agent(3), {"agent_1": u1_d, "agent_2": u["u2_rx_ned_n"]})
         _, z = eq38.apply(ca.SX(0, 1), {"a1_ned_m_s2": a1_d, "r1_ned_m": r1_d,
                                         "r2_ned_m": u["r2_rx_ned_m"], "u_ned_n": u_both},
                           param("eq38"))  # fmt: skip
@@ -273,10 +281,12 @@ def _body(c: dict[str, Component], delay: Component, S: Layout, P: Layout):
         for prefix, comp, col in (("dl_own1", delay, dl_next), ("est", est, est_state),
                                   ("pc", pc, pc_state), ("mass", mass, mass_state)):
             s_next |= {f"{prefix}.{n}": col[sl] for n, sl in comp.state.slices.items()}
-        y = {"zeta_hat_rad": x_hat[0], "zeta_dot_hat_rad_s": x_hat[1], "trace_E": trace_e,
+        swing = SWING_LAYOUT.split(x_hat)
+        y = {"zeta_hat_rad": swing["zeta"], "zeta_dot_hat_rad_s": swing["zeta_dot"],
+             "trace_E": trace_e,
              "zeta_m_rad": ca.if_else(has, z["z_rad"], ca.SX(math.nan)),
              "a_pc_ned_m_s2": a_pc, "u_hat_prev_ned_n": u_hat_1,
-             "mass_estimate_prev_kg": mass_state[0]}
+             "mass_estimate_prev_kg": mass.state.split(mass_state)["mass_lp_kg"]}
         return s_next, y
 
     return body

@@ -71,7 +71,8 @@ from slungload.sim.sensors import (
 )
 
 __all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "plant_side",
-           "DELAY_TO_AGENT1", "DELAY_OWN1", "DELAY_TO_AGENT2", "SWING_LAYOUT", "per_agent",
+           "DELAY_TO_AGENT1", "DELAY_OWN1", "DELAY_OWN1_ONBOARD", "DELAY_TO_AGENT2",
+           "SWING_LAYOUT", "per_agent",
            "FlightSoftware", "Stage", "build_flight_software", "own_acceleration_ned",
            "plant_parameters_at"]
 
@@ -90,11 +91,15 @@ SWING_LAYOUT = Layout.of(("zeta", 1), ("zeta_dot", 1))
 DELAY_TO_AGENT1 = Layout.of(("r_2", 3), ("u_hat_2", 3), ("eta_2", 3))
 """What agent 2 sends agent 1 over the t_d delay line: its measured position (NED m),
 reconstructed input force u^_2 (NED N) and measured attitude (ZYX rad)."""
-DELAY_OWN1 = Layout.of(("a_1", 3), ("r_1", 3), ("u_hat_1", 3), ("swing_true", 2), ("eta_1", 3))
-"""Agent 1's own data, delayed t_d to match agent 2's: its acceleration for Eq. 38 (NED
-m/s^2), measured position (NED m), reconstructed input force u^_1 (NED N), the
-simulation's true swing (:data:`SWING_LAYOUT`, for the ``ideal`` estimator only) and its
-measured attitude (ZYX rad)."""
+DELAY_OWN1_ONBOARD = Layout.of(("a_1", 3), ("r_1", 3), ("u_hat_1", 3))
+"""What agent 1 delays of its own for Eq. 38 and its estimator, t_d to match agent 2's
+data: its acceleration (NED m/s^2), measured position (NED m) and reconstructed input
+force u^_1 (NED N). The leading fields of :data:`DELAY_OWN1`; agent 1's on-board chain
+(:mod:`slungload.onboard.chain`) delays exactly these."""
+DELAY_OWN1 = DELAY_OWN1_ONBOARD + Layout.of(("swing_true", 2), ("eta_1", 3))
+"""Agent 1's own data in the simulation's delay line: :data:`DELAY_OWN1_ONBOARD`, then
+the simulation's true swing (:data:`SWING_LAYOUT`, for the ``ideal`` estimator only) and
+agent 1's measured attitude (ZYX rad, for the pair mass method)."""
 DELAY_TO_AGENT2 = Layout.of(("x_hat", 2), ("r_1", 3))
 """What agent 1 sends agent 2 over the t_d delay line: the swing estimate
 (:data:`SWING_LAYOUT`) and its measured position (NED m)."""
