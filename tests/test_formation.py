@@ -8,7 +8,8 @@ from slungload.control.formation import (
     potential,
     potential_gradient,
 )
-from slungload.control.payload_pd import payload_pd, x_h
+from slungload.control.payload_pd import payload_pd
+from slungload.model.pointmass import x_h
 
 GAMMA_BAR = np.array([4.0, 0.0, 0.0])
 
@@ -52,3 +53,19 @@ def test_payload_pd_is_horizontal_along_x_h():
     s1, s2 = ca.SX.sym("r1", 3), ca.SX.sym("r2", 3)
     f = ca.Function("pc", [s1, s2], [payload_pd(0.1, -0.2, s1, s2)])
     assert np.allclose(np.array(f(r1, r2)).ravel(), a)
+
+
+def test_x_h_is_the_horizontal_unit_normal_of_the_baseline_in_every_form(rng):
+    # Eq. 3: x_H is horizontal, of unit length, normal to r1 - r2, and x_H x (r1 - r2)
+    # projected on the horizontal points down (+z in NED)
+    r1, r2 = rng.normal(0, 5, (50, 3)), rng.normal(0, 5, (50, 3))
+    batch = x_h(r1, r2)
+    assert np.allclose(batch[:, 2], 0) and np.allclose(np.linalg.norm(batch, axis=1), 1)
+    assert np.allclose(np.sum(batch * (r1 - r2), axis=1), 0)
+    level = (r1 - r2) * [1, 1, 0]
+    assert np.all(np.cross(batch, level)[:, 2] > 0)
+    s1, s2 = ca.SX.sym("r1", 3), ca.SX.sym("r2", 3)
+    f = ca.Function("x_h", [s1, s2], [x_h(s1, s2)])
+    for k in range(5):  # one sample, the batch and the CasADi form agree
+        assert np.array_equal(x_h(r1[k], r2[k]), batch[k])
+        assert np.allclose(np.array(f(r1[k], r2[k])).ravel(), batch[k], rtol=1e-15, atol=0)

@@ -11,10 +11,10 @@ line, and it is compiled, stepped and linearised with the rest.
 from __future__ import annotations
 
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
-from slungload.control.payload_pd import x_h
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
+from slungload.model.pointmass import x_h
 
 __all__ = ["DAMPER_PLUGIN", "damper_component"]
 

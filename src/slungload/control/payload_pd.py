@@ -9,24 +9,13 @@ x_H(r1, r2) of Eq. 3 built from the exchanged positions, from the swing estimate
 
 from __future__ import annotations
 
-import casadi as ca
-import numpy as np
-
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_OUTPUTS
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
+from slungload.model.pointmass import x_h
 
-__all__ = ["x_h", "payload_pd", "both_agents", "pd_component", "PD_PLUGIN"]
-
-
-def x_h(r1_ned_m, r2_ned_m):
-    """x_H = [r_y1 - r_y2, r_x2 - r_x1, 0] / beta (NumPy or CasADi; beta by hypot)."""
-    d = r1_ned_m - r2_ned_m
-    if isinstance(d, (ca.SX, ca.MX)):
-        return ca.vertcat(d[1], -d[0], 0) / ca.hypot(d[0], d[1])
-    d = np.asarray(d, dtype=float)
-    return np.array([d[1], -d[0], 0.0]) / np.hypot(d[0], d[1])
+__all__ = ["payload_pd", "both_agents", "pd_component", "PD_PLUGIN"]
 
 
 def payload_pd(zeta_rad, zeta_dot_rad_s, r1_ned_m, r2_ned_m, k_p: float = 9.0,

@@ -25,16 +25,9 @@ import numpy as np
 from slungload.core.component import Component
 from slungload.core.layout import Layout
 from slungload.model.linear import LinearModel
+from slungload.model.pointmass import x_h
 
-__all__ = ["SwingMeasurement", "current_x_h", "swing_measurement_component",
-           "swing_measurement_parameters"]
-
-
-def current_x_h(r1_ned_m: np.ndarray, r2_ned_m: np.ndarray) -> np.ndarray:
-    """x_H of Eq. 3 for positions of shape (..., 3) (NED, unit vectors)."""
-    d = np.asarray(r1_ned_m, float) - np.asarray(r2_ned_m, float)
-    x_h = np.stack([d[..., 1], -d[..., 0], np.zeros_like(d[..., 0])], axis=-1)
-    return x_h / np.linalg.norm(x_h, axis=-1, keepdims=True)
+__all__ = ["SwingMeasurement", "swing_measurement_component", "swing_measurement_parameters"]
 
 
 @dataclass(frozen=True)
@@ -61,12 +54,12 @@ class SwingMeasurement:
         r = np.concatenate([np.asarray(r1_ned_m, float), np.asarray(r2_ned_m, float)], axis=-1)
         u = np.asarray(u_ned_n, float)
         if self.form == "paper":
-            x_h = lin.x_h_bar
+            x_dir = lin.x_h_bar
             residual = a1 - r @ lin.alpha1.T - u @ lin.beta1.T
         else:
-            x_h = current_x_h(r1_ned_m, r2_ned_m)
+            x_dir = x_h(r1_ned_m, r2_ned_m)
             residual = a1 - (r - lin.y_bar[0:6]) @ lin.alpha1.T - (u - lin.u_bar) @ lin.beta1.T
-        zeta_m = self.gain_rad_per_m_s2 * np.sum(x_h * residual, axis=-1)
+        zeta_m = self.gain_rad_per_m_s2 * np.sum(x_dir * residual, axis=-1)
         return float(zeta_m) if np.ndim(zeta_m) == 0 else zeta_m
 
 

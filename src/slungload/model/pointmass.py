@@ -27,6 +27,7 @@ __all__ = [
     "PointMassModel",
     "pointmass_model",
     "payload_position_expr",
+    "x_h",
     "Trajectory",
     "simulate",
 ]
@@ -37,6 +38,18 @@ STATE_NAMES = (
 )  # fmt: skip
 INPUT_NAMES = ("u1_x", "u1_y", "u1_z", "u2_x", "u2_y", "u2_z")
 PARAM_NAMES = ("m", "m_l", "L", "g", "d")
+
+
+def x_h(r1_ned_m, r2_ned_m):
+    """x_H of Eq. 3, the horizontal unit vector normal to the vehicles' baseline:
+    [r_y1 - r_y2, r_x2 - r_x1, 0] / beta (NED, unit; beta by hypot). CasADi columns, or
+    NumPy positions of shape (..., 3) (leading axes broadcast)."""
+    if isinstance(r1_ned_m, (ca.SX, ca.MX)) or isinstance(r2_ned_m, (ca.SX, ca.MX)):
+        d = r1_ned_m - r2_ned_m
+        return ca.vertcat(d[1], -d[0], 0) / ca.hypot(d[0], d[1])
+    d = np.asarray(r1_ned_m, float) - np.asarray(r2_ned_m, float)
+    normal = np.stack([d[..., 1], -d[..., 0], np.zeros_like(d[..., 0])], axis=-1)
+    return normal / np.hypot(d[..., 0], d[..., 1])[..., None]
 
 
 def payload_position_expr(lam: ca.SX, L: ca.SX) -> ca.SX:
