@@ -370,11 +370,24 @@ def test_tune_fgdf_json_is_strict(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.png"]
 
 
+def _wait_for_cpu_seconds(pid: int, seconds: float, timeout_s: float = 120.0) -> None:
+    """Wait until process ``pid`` has spent ``seconds`` of CPU time (user + system, from
+    /proc), so a signal reaches it past its start-up however loaded the machine is."""
+    tick = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        if (int(fields[11]) + int(fields[12])) / tick >= seconds:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"process {pid} did not reach {seconds} s of CPU in {timeout_s} s")
+
+
 def test_interrupt_is_one_line_and_exit_130(tmp_path):
     proc = subprocess.Popen(CLI + ["run", "case2", "--duration", "20000", "--out", "res"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # a 35 s run  # fmt: skip
-    time.sleep(5)  # imported, building or running
+    _wait_for_cpu_seconds(proc.pid, 2.0)  # imported, building or running, whatever the load
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
