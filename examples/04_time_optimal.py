@@ -18,20 +18,22 @@
 import numpy as np
 from _common import options
 
+from slungload.analysis.transfer_report import plot_sweep
 from slungload.optimal.bound import transfer_bound
-from slungload.optimal.report import plot_sweep
+from slungload.sim.scenario import load_scenario
 from slungload.studies.compare import compare
 
 args = options("04_time_optimal", "T* against the swing limit, with every controller's point")
 limits = (1.5, 2.5, 4.0) if args.short else (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 intervals = 30 if args.short else 60
 controllers = ("mpc", "ocp") if args.short else ("pd", "shaper", "mpc", "ocp")
+case2 = load_scenario("case2")
 
 # %% [markdown]
 # ## T* at each swing limit
 
 # %%
-bounds = [transfer_bound("case2", z, n_intervals=intervals) for z in limits]
+bounds = [transfer_bound(case2, z, n_intervals=intervals) for z in limits]
 for b in bounds:
     print(f"zeta_max {b.zeta_max_deg:4g} deg: T* = {b.t_star_s:6.2f} s, floor "
           f"{b.floor_s:6.2f} s, active: {', '.join(b.active)}")

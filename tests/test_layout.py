@@ -33,10 +33,11 @@ LAYERS = {
     "model": ("core",),
     "estimation": ("core", "model"),
     "control": ("core", "model"),
-    "sim": ("core", "model", "estimation", "control"),
-    "onboard": ("core", "model", "estimation", "control", "sim"),
-    "analysis": ("core", "model", "estimation", "control", "sim"),
-    "studies": ("core", "model", "estimation", "control", "sim", "analysis"),
+    "optimal": ("core", "model", "estimation", "control"),
+    "sim": ("core", "model", "estimation", "control", "optimal"),
+    "onboard": ("core", "model", "estimation", "control", "optimal", "sim"),
+    "analysis": ("core", "model", "estimation", "control", "optimal", "sim"),
+    "studies": ("core", "model", "estimation", "control", "optimal", "sim", "analysis"),
 }
 """Each folder of the package and the folders it may import."""
 

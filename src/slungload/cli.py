@@ -827,9 +827,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_bound(args: argparse.Namespace) -> int:
+    from slungload.analysis.transfer_report import write_bound, write_sweep
     from slungload.control.px4_params import load_profile
     from slungload.optimal.bound import transfer_bound
-    from slungload.optimal.report import write_bound, write_sweep
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import load_scenario
 

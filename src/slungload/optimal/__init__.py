@@ -10,7 +10,7 @@
 - :mod:`~slungload.optimal.resimulate`: the optimal jerks flown again finely, constraints
   judged there;
 - :mod:`~slungload.optimal.bound`: :func:`transfer_bound`, :class:`TransferBound`, sweeps;
-- :mod:`~slungload.optimal.report`: JSON, npz and figures;
+- :mod:`~slungload.analysis.transfer_report`: its JSON, npz and figures;
 - :mod:`~slungload.optimal.controller`: the ``ocp`` payload controller.
 """
 

@@ -102,11 +102,10 @@ def bound_from_solution(problem: TransferProblem, sol: Transcribed, hold_s: floa
 def transfer_bound(scenario, zeta_max_deg: float = 2.5, *, profile=None, px4_params=None,
                    n_intervals: int = DEFAULT_INTERVALS, effort_weight: float = 0.0,
                    separation_tol_m: float = 0.2) -> TransferBound:  # fmt: skip
-    """The time-optimal transfer of ``scenario`` (a Scenario or a case name) at the swing
-    limit ``zeta_max_deg`` with ``profile``'s limits (module docstring)."""
-    from slungload.sim.scenario import Scenario, load_scenario
-
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    """The time-optimal transfer of ``scenario`` (a :class:`~slungload.sim.scenario.Scenario`,
+    e.g. ``load_scenario("case2")``) at the swing limit ``zeta_max_deg`` with ``profile``'s
+    limits (module docstring)."""
+    sc = scenario
     problem = transfer_problem(sc, zeta_max_deg=zeta_max_deg, profile=profile,
                                px4_params=px4_params, separation_tol_m=separation_tol_m,
                                effort_weight=effort_weight)  # fmt: skip
