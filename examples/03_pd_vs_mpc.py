@@ -22,8 +22,9 @@ from slungload.studies.compare import compare
 
 args = options("03_pd_vs_mpc", "PD against MPC")
 CONTROLLERS = ("off", "pd", "mpc")
-# Both sections fly the same MPC: the long-horizon transport mode (mpc.mode "transport",
-# with the feedforward PC law it needs); the campaign names it "mpc-transport".
+# Both sections fly the same MPC: `mpc` is the long-horizon transport MPC (mpc.mode
+# "transport", the default, with the feedforward PC law it declares); the campaign names
+# it "mpc-transport".
 MPC_MODE = "transport"
 CAMPAIGN_CONTROLLERS = ("off", "pd", "mpc-transport")
 duration = 60.0 if args.short else None  # s; None: each case's own duration
@@ -42,7 +43,7 @@ print(f"MPC: mode {MPC_MODE} (pc_law feedforward) in the comparison and in the c
 # %%
 start = time.perf_counter()
 result = compare(["case2", "case3"], CONTROLLERS, seeds, duration_s=duration,
-                 out=args.out / "compare", overwrite=True, mpc_mode=MPC_MODE)
+                 out=args.out / "compare", overwrite=True)
 print(f"compared in {time.perf_counter() - start:.1f} s")
 print(result.markdown())
 for entry in result.table:
