@@ -23,7 +23,8 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["InterruptGuard", "install", "current", "committed", "finish", "exit_now"]
+__all__ = ["InterruptGuard", "install", "current", "committed", "finish", "exit_now",
+           "raise_if_interrupted"]
 
 
 class InterruptGuard:
@@ -78,6 +79,15 @@ def current() -> InterruptGuard | None:
     except ValueError:  # pragma: no cover - not the main interpreter
         return None
     return handler if isinstance(handler, InterruptGuard) else None
+
+
+def raise_if_interrupted() -> None:
+    """Raise :class:`KeyboardInterrupt` if the installed guard, still armed, has counted an
+    interrupt: one that a library swallowed would otherwise leave a long loop running to its
+    end. Long loops (the simulation's ticks) call it now and then; cheap, no guard no-op."""
+    guard = current()
+    if guard is not None and guard.armed and guard.count:
+        raise KeyboardInterrupt
 
 
 def committed(out: Path, replaced: Path | None) -> bool:

@@ -43,6 +43,7 @@ from slungload.estimation.mass_observer import (
 )
 from slungload.estimation.payload_mass import mass_parameters
 from slungload.estimation.swing_measurement import swing_measurement_parameters
+from slungload.interrupts import raise_if_interrupted
 from slungload.model.plant import build_plant, plant_parameters
 from slungload.model.simulator import (
     MAX_SLACK_SWITCHES_PER_S,
@@ -436,8 +437,9 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
 
 
 class _Watch:
-    """After each tick: the progress call every 100 ticks, and the stop look every
-    ``every`` ticks (``stop = (every, fn)``; ``fn(log, ticks)`` True ends the run)."""
+    """After each tick: the interrupt look and the progress call every 100 ticks, and the
+    stop look every ``every`` ticks (``stop = (every, fn)``; ``fn(log, ticks)`` True ends
+    the run)."""
 
     def __init__(self, n: int, progress, stop) -> None:
         self.n, self.progress = n, progress
@@ -445,8 +447,10 @@ class _Watch:
         self.check_at = self.every - 1
 
     def done(self, k: int, log: np.ndarray) -> bool:
-        if self.progress is not None and k % 100 == 0:
-            self.progress(k, self.n)
+        if k % 100 == 0:
+            raise_if_interrupted()  # a Ctrl-C that a library swallowed still ends the run
+            if self.progress is not None:
+                self.progress(k, self.n)
         if k != self.check_at:
             return False
         self.check_at += self.every
