@@ -37,6 +37,7 @@ def test_compare_rejects_unknown_controllers():
         compare(["case2"], seeds=0)
 
 
+@pytest.mark.slow  # the API's run (test_compare_rows_table_and_solve_times) stays default
 def test_cli_compare_tune_and_mpc_run(capsys):
     # durations at the stop criterion's 5 s hold: a shorter run is refused, as in a TOML
     assert main(["compare", "case2", "--controllers", "off,pd", "--duration", "5",

@@ -34,10 +34,12 @@ def _pair(case: str, pc: bool):
     return a, b, calls
 
 
-# Case 1 (60 s, the slowest) in the slow job; Case 3 with and without PC keep the engines'
-# agreement on full runs in the default one.
+# Case 1 (60 s, the slowest) and Case 3 without PC in the slow job; Case 3 with PC keeps
+# the engines' agreement on a full run in the default one (beside the agreement tests of
+# the shaper, PX4's generator and the payload change).
 @pytest.mark.parametrize("case,pc", [pytest.param("case1", False, marks=pytest.mark.slow),
-                                     ("case3", False), ("case3", True)])
+                                     pytest.param("case3", False, marks=pytest.mark.slow),
+                                     ("case3", True)])
 def test_full_runs_agree_between_engines(case, pc):
     a, b, calls = _pair(case, pc)
     assert a.series["t_s"][-1] == pytest.approx(a.scenario.duration_s - 0.01)

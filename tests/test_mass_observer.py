@@ -265,6 +265,7 @@ def test_adaptation_keeps_the_pc_reductions(case, prior_kg):
     assert np.max(np.abs(_reductions(unknown) - _reductions(known))) < 5.0
 
 
+@pytest.mark.slow  # the payload change flies in the default job (payload_drop_is_followed)
 def test_engines_agree_with_a_payload_change_and_adaptation():
     """The stepped engine (the plant step told the time) and the compiled tick run the
     same arithmetic, payload change and adapted model included."""
