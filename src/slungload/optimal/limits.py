@@ -117,17 +117,7 @@ def transfer_limits(scenario, profile=None, px4_params=None) -> TransferLimits:
     speed = traj.MPC_XY_CRUISE
     if settings.generator == "smoother":
         speed = min(speed, SetpointSmoother().speed_xy_max_m_s)
-    altitude = scenario.system.environment.ground_altitude_m - float(
-        scenario.initial.r1_ned_m[2])
-    t_max = max_thrust_n(scenario.system, altitude)
-    return TransferLimits(
-        tilt_max_deg=float(gains.tilt_max_deg), acc_xy_m_s2=float(traj.MPC_ACC_HOR),
-        acc_up_m_s2=float(traj.MPC_ACC_UP_MAX), acc_down_m_s2=float(traj.MPC_ACC_DOWN_MAX),
-        jerk_m_s3=float(traj.MPC_JERK_AUTO), speed_xy_m_s=float(speed),
-        speed_up_m_s=float(traj.MPC_Z_V_AUTO_UP), speed_down_m_s=float(traj.MPC_Z_V_AUTO_DN),
-        thrust_min_n=float(gains.thrust_min_fraction * t_max),
-        thrust_max_n=float(gains.thrust_max_fraction * t_max),
-        profile=settings.profile, generator=settings.generator)
+    return _limits(scenario, gains, traj, speed, settings.profile, settings.generator)
 
 
 def limits_for_run(context) -> TransferLimits:
@@ -142,13 +132,21 @@ def limits_for_run(context) -> TransferLimits:
     generator = "px4" if context.trajectory is not None else "smoother"
     if context.trajectory is None:
         speed = min(speed, context.smoother.speed_xy_max_m_s)
-    altitude = sc.system.environment.ground_altitude_m - float(sc.initial.r1_ned_m[2])
-    t_max = max_thrust_n(sc.system, altitude)
+    return _limits(sc, gains, traj, speed, "", generator)
+
+
+def _limits(scenario, gains, traj, speed_xy_m_s: float, profile: str,
+            generator: str) -> TransferLimits:
+    """The limits from a cascade's ``gains`` (tilt, thrust fractions), a PX4 generator's
+    settings ``traj`` and the horizontal speed limit, at the scenario's start altitude."""
+    altitude = scenario.system.environment.ground_altitude_m - float(
+        scenario.initial.r1_ned_m[2])
+    t_max = max_thrust_n(scenario.system, altitude)
     return TransferLimits(
         tilt_max_deg=float(gains.tilt_max_deg), acc_xy_m_s2=float(traj.MPC_ACC_HOR),
         acc_up_m_s2=float(traj.MPC_ACC_UP_MAX), acc_down_m_s2=float(traj.MPC_ACC_DOWN_MAX),
-        jerk_m_s3=float(traj.MPC_JERK_AUTO), speed_xy_m_s=float(speed),
+        jerk_m_s3=float(traj.MPC_JERK_AUTO), speed_xy_m_s=float(speed_xy_m_s),
         speed_up_m_s=float(traj.MPC_Z_V_AUTO_UP), speed_down_m_s=float(traj.MPC_Z_V_AUTO_DN),
         thrust_min_n=float(gains.thrust_min_fraction * t_max),
         thrust_max_n=float(gains.thrust_max_fraction * t_max),
-        profile="", generator=generator)
+        profile=profile, generator=generator)
