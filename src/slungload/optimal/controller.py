@@ -38,7 +38,8 @@ import numpy as np
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["OcpController", "OCP_PLUGIN", "WASHOUT_RAD_S", "CONTROLLER_INTERVALS", "LEAD_S",
+__all__ = ["OcpController", "OCP_PLUGIN", "place_setpoint", "ProblemKey", "run_problem",
+           "WASHOUT_RAD_S", "CONTROLLER_INTERVALS", "LEAD_S",
            "PLAN_SWING_FRACTION"]
 
 WASHOUT_RAD_S = 0.3
@@ -52,7 +53,7 @@ CONTROLLER_INTERVALS = 40
 """Shooting intervals of the controller's plan."""
 
 
-class _Key:
+class ProblemKey:
     """A problem with its hold, hashed and compared by the numbers that define it."""
 
     def __init__(self, problem, hold_s: float) -> None:
@@ -67,11 +68,11 @@ class _Key:
         return hash(self.numbers)
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, _Key) and other.numbers == self.numbers
+        return isinstance(other, ProblemKey) and other.numbers == self.numbers
 
 
 @functools.lru_cache(maxsize=8)
-def _plan(key: _Key):
+def _plan(key: ProblemKey):
     """The bound of ``key``'s problem (memoised per problem)."""
     from slungload.optimal.bound import bound_from_solution
     from slungload.optimal.shooting import solve_shooting
@@ -91,29 +92,9 @@ class OcpController:
 
     def __init__(self, context, *, lead_s: float = LEAD_S, feedback: bool = False,
                  swing_fraction: float = PLAN_SWING_FRACTION) -> None:
-        from slungload.optimal.limits import limits_for_run
-        from slungload.optimal.problem import transfer_problem
-
-        if context.pc_law != "feedforward":
-            raise ParameterError(f"payload controller 'ocp' plans the set points through the "
-                                 f"set-point generators: run it with pc_law 'feedforward' "
-                                 f"(the run has {context.pc_law!r})")  # fmt: skip
-        if context.trajectory is not None:
-            raise ParameterError("payload controller 'ocp' places the set points through the "
-                                 "'smoother' set-point generator; the run flies PX4's "
-                                 "('px4'): use setpoint_generator = 'smoother' (profile "
-                                 "'slungload')")  # fmt: skip
         sc = context.scenario
-        mass = sc.estimation.payload_mass_kg
-        if mass is None:
-            raise ParameterError("payload controller 'ocp' needs the on-board payload mass "
-                                 "(estimation.payload_mass_kg)")  # fmt: skip
-        limits = limits_for_run(context)
-        problem = transfer_problem(sc, zeta_max_deg=swing_fraction * sc.mpc.zeta_max_deg,
-                                   limits=limits,
-                                   payload_mass_kg=mass,
-                                   cable_length_m=context.cable_length_m)  # fmt: skip
-        self.bound = _plan(_Key(problem, float(sc.stop.hold_s)))
+        problem = run_problem(context, "ocp", swing_fraction * sc.mpc.zeta_max_deg)
+        self.bound = _plan(ProblemKey(problem, float(sc.stop.hold_s)))
         self.dt_s = context.dt_s
         self.delay_ticks = context.delay_ticks
         self.k_p = float(sc.payload_control.k_p_m_rad_s2)
@@ -176,16 +157,55 @@ class OcpController:
             off = off + off_v * dt
             self._off[i], self._off_v[i] = off, off_v
             n = min(k + 1 + self.lead_ticks, len(self._r[i]) - 1)
-            target = self._r[i][n] + off
-            step = target - self._sp[i]
-            speed = math.hypot(*step) / dt
-            if speed > self.speed_limit_m_s:
-                target = self._sp[i] + step * (self.speed_limit_m_s / speed)
-            r_sp = np.asarray(inputs[f"r_sp_{i}"], float)
-            a = (target - r_sp[0:2]) / (dt * dt)
-            self._sp[i] = target
-            out[f"a_pc_{i}"] = np.array([a[0], a[1], 0.0])
+            out[f"a_pc_{i}"], self._sp[i] = place_setpoint(
+                self._r[i][n] + off, self._sp[i], inputs[f"r_sp_{i}"], dt,
+                self.speed_limit_m_s)  # fmt: skip
         return out
+
+
+def place_setpoint(target_ned_m, previous_ned_m, r_sp_ned_m, dt_s: float,
+                   speed_limit_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a_PC (3,), the set point after this tick (2,)) that puts an agent's ``feedforward``
+    set-point generator on the horizontal ``target_ned_m`` (NED m) this tick: a_PC =
+    (target - r_sp) / dt^2, ``r_sp_ned_m`` being where the generator would go without
+    payload control. The step from ``previous_ned_m`` (the set point after the last tick)
+    is shortened to ``speed_limit_m_s`` (the generator would clip it)."""
+    target = target_ned_m
+    step = target - previous_ned_m
+    speed = math.hypot(*step) / dt_s
+    if speed > speed_limit_m_s:
+        target = previous_ned_m + step * (speed_limit_m_s / speed)
+    r_sp = np.asarray(r_sp_ned_m, float)
+    a = (target - r_sp[0:2]) / (dt_s * dt_s)
+    return np.array([a[0], a[1], 0.0]), target
+
+
+def run_problem(context, controller: str, zeta_max_deg: float):
+    """The transfer problem a payload controller named ``controller`` plans in a run
+    (:class:`~slungload.sim.context.RunContext`): the scenario's start and arrival, the
+    run's limits (:func:`~slungload.optimal.limits.limits_for_run`), the on-board payload
+    mass and cable length, the swing limit ``zeta_max_deg``. It needs the ``feedforward``
+    PC law and the smoother set-point generator (the set points are placed through it)."""
+    from slungload.optimal.limits import limits_for_run
+    from slungload.optimal.problem import transfer_problem
+
+    if context.pc_law != "feedforward":
+        raise ParameterError(f"payload controller {controller!r} plans the set points through "
+                             f"the set-point generators: run it with pc_law 'feedforward' "
+                             f"(the run has {context.pc_law!r})")  # fmt: skip
+    if context.trajectory is not None:
+        raise ParameterError(f"payload controller {controller!r} places the set points "
+                             "through the 'smoother' set-point generator; the run flies "
+                             "PX4's ('px4'): use setpoint_generator = 'smoother' (profile "
+                             "'slungload')")  # fmt: skip
+    sc = context.scenario
+    mass = sc.estimation.payload_mass_kg
+    if mass is None:
+        raise ParameterError(f"payload controller {controller!r} needs the on-board payload "
+                             "mass (estimation.payload_mass_kg)")  # fmt: skip
+    return transfer_problem(sc, zeta_max_deg=zeta_max_deg, limits=limits_for_run(context),
+                            payload_mass_kg=mass,
+                            cable_length_m=context.cable_length_m)  # fmt: skip
 
 
 def _ocp_for_run(context):

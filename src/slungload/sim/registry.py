@@ -10,7 +10,9 @@ parts by these names. Built in:
   plain Python: stepped engine), ``damper`` (a toy: Eq. 47's rate term reversed),
   ``shaper`` (:mod:`slungload.control.input_shaper`: a ZV / ZVD input shaper on the
   reference, no feedback), ``ocp`` (:mod:`slungload.optimal.controller`: the time-optimal
-  transfer flown through the set-point generators, plain Python).
+  transfer flown through the set-point generators, plain Python), ``nmpc``
+  (:mod:`slungload.optimal.nmpc`: a nonlinear MPC on the point-mass model, real-time
+  iteration, flown the same way).
 
 Add your own with :func:`register` (a :class:`~slungload.core.plugin.Plugin` with a CasADi
 component is compiled into the tick like the built-in ones; one with only a ``python``
@@ -28,6 +30,7 @@ from slungload.estimation.fgdf import FGDF_PLUGIN
 from slungload.estimation.ideal import IDEAL_PLUGIN
 from slungload.estimation.kalman import KALMAN_PLUGIN
 from slungload.optimal.controller import OCP_PLUGIN
+from slungload.optimal.nmpc import NMPC_PLUGIN
 from slungload.params import ParameterError
 
 __all__ = ["register", "lookup", "names"]
@@ -63,5 +66,5 @@ def lookup(kind: PluginKind, name: str) -> Plugin:
 
 
 for _p in (FGDF_PLUGIN, KALMAN_PLUGIN, IDEAL_PLUGIN, PD_PLUGIN, MPC_PLUGIN, DAMPER_PLUGIN,
-           SHAPER_PLUGIN, OCP_PLUGIN):
+           SHAPER_PLUGIN, OCP_PLUGIN, NMPC_PLUGIN):
     register(_p)

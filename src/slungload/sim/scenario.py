@@ -40,6 +40,7 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from slungload.control.payload_mpc import MPCSpec
+from slungload.optimal.nmpc_spec import NMPCSpec
 from slungload.estimation.kalman import DEFAULT_Q_RAD2_S4
 from slungload.limits import RUN_BYTES_PER_TICK, memory_problem
 from slungload.params import (
@@ -586,6 +587,9 @@ class Scenario(Record):
     mpc : the model-predictive payload controller's horizon, weights and bounds
         (:class:`slungload.control.payload_mpc.MPCSpec`), used with ``--payload-controller
         mpc``.
+    nmpc : the nonlinear MPC's horizon, weights and solver settings
+        (:class:`slungload.optimal.nmpc_spec.NMPCSpec`), used with ``--payload-controller
+        nmpc`` (its swing limit is ``mpc.zeta_max_deg``).
     px4 : PX4 parameters (name -> value, :data:`slungload.control.px4_params.SUPPORTED`)
         overriding the run's profile: the cascade's gains and limits and the trajectory
         generator's constraints. Unknown names are errors; known but unmodelled ones
@@ -610,6 +614,7 @@ class Scenario(Record):
     payload_changes: tuple[PayloadChange, ...] = ()
     stop: StopCriterion = StopCriterion()
     mpc: MPCSpec = MPCSpec()
+    nmpc: NMPCSpec = NMPCSpec()
     px4: dict[str, Any] = {}
     setpoint_generator: Literal["smoother", "px4"] | None = None
     seed: Annotated[int, Field(ge=0)] = 0

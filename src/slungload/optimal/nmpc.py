@@ -1,0 +1,225 @@
+"""The ``nmpc`` payload controller: a nonlinear MPC on the point-mass model.
+
+Every ``nmpc.interval_s`` (default 0.25 s) it plans the formation's horizontal jerk over
+``nmpc.horizon_s`` (default 10 s) on the nonlinear point-mass model, with the run's
+vehicle limits and the swing limit ``nmpc.swing_fraction * mpc.zeta_max_deg`` (soft),
+tracking the reference point r_r(t) (its position and velocity over the horizon) and
+bringing the swing to rest: one SQP step per solve, warm-started from the last plan
+shifted by one interval (real-time iteration, :mod:`slungload.optimal.rti`). The first
+solve iterates to convergence from rest (the plan a run starts with).
+
+The plan reaches the cascades the way the ``ocp`` controller's does
+(:mod:`slungload.optimal.controller`): with the ``feedforward`` PC law each agent sends the
+a_PC that puts its set-point generator's output on its vehicle's planned position
+(:func:`~slungload.optimal.controller.place_setpoint`), ``nmpc.lead_s`` ahead of the plan;
+the generator's velocity and acceleration follow, so the cascade gets them as feed-forward.
+
+What the plan starts from at each solve: the vehicles' part (the midpoint's position,
+velocity and acceleration) is the last plan's at this time (the set points follow the plan,
+the vehicles the set points); the swing is agent 1's estimate, t_d old, carried forward by
+the model over t_d. A steady push on the payload (wind drag) is estimated from the swing the
+last plan did not predict (time constant ``nmpc.disturbance_time_s``) and enters the
+model's swing. Agent 2 receives each plan over the link: it follows the plan solved at or
+before t - t_d. A solve whose QP fails (no usable iterate) keeps the last plan, counted as
+a fallback.
+
+Solve statistics are :class:`~slungload.control.payload_mpc.MPCStats` (``solve_s``: the
+whole SQP step, linearisation and QP; ``iterations``: OSQP's), as the linear MPC's.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from slungload.control.payload_mpc import MPCStats
+from slungload.core.cache import BoundedCache
+from slungload.core.plugin import Plugin
+from slungload.model.pointmass import x_h
+from slungload.optimal.controller import ProblemKey, place_setpoint, run_problem
+from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
+from slungload.params import ParameterError
+
+__all__ = ["NmpcController", "NMPC_PLUGIN", "FIRST_SOLVE_ITERATIONS"]
+
+LOGGER = logging.getLogger(__name__)
+FIRST_SOLVE_ITERATIONS = 30
+"""SQP iterations of a run's first solve (from rest, no previous plan)."""
+_PROBLEMS: BoundedCache = BoundedCache("nonlinear MPC problems", 4)
+"""(problem, spec) -> the RTI's NLP (its CasADi functions take about a second to build)."""
+
+
+def _rti_problem(problem, spec) -> RtiProblem:
+    key = (ProblemKey(problem, 0.0), spec)
+    return _PROBLEMS.get_or_make(key, lambda: RtiProblem(problem, spec))
+
+
+class NmpcController:
+    """The ``nmpc`` payload controller (module docstring); plain Python, both agents."""
+
+    def __init__(self, context) -> None:
+        sc = context.scenario
+        self.spec = spec = sc.nmpc
+        every = spec.interval_s / context.dt_s
+        if abs(every - round(every)) > 1e-9:
+            raise ParameterError(f"nmpc.interval_s = {spec.interval_s!r}: must be a multiple "
+                                 f"of the run's tick ({context.dt_s!r} s)")  # fmt: skip
+        self.every = int(round(every))
+        if self.every <= context.delay_ticks:
+            raise ParameterError(f"nmpc.interval_s = {spec.interval_s!r}: must exceed the "
+                                 f"link delay ({context.delay_ticks} ticks)")  # fmt: skip
+        self.problem = run_problem(context, "nmpc", spec.swing_fraction * sc.mpc.zeta_max_deg)
+        self.nlp = _rti_problem(self.problem, spec)
+        self.dt_s = context.dt_s
+        self.delay_ticks = context.delay_ticks
+        self.lead_ticks = int(round(spec.lead_s / self.dt_s))
+        self.speed_limit_m_s = context.smoother.speed_xy_max_m_s * (1.0 - 1e-6)
+        x0 = self.problem.x0
+        mid0 = self.nlp.mid0_ned_m
+        self._offsets = {1: x0[0:2] - mid0[0:2], 2: x0[3:5] - mid0[0:2]}
+        self._x_h = x_h(x0[0:3], x0[3:6])[0:2]
+        self._reference = sc.reference
+        self._omega2 = self._swing_stiffness()
+        self.reset(context)
+
+    def _swing_stiffness(self) -> float:
+        """-d zeta_ddot / d zeta at rest, 1/s^2 (how a push shows in one interval's swing)."""
+        x = np.zeros(NX)
+        x[6] = 1e-4
+        zdd = float(self.nlp.dynamics(x, np.zeros(NU), np.zeros(2))[7])
+        return max(-zdd / 1e-4, 1e-3)
+
+    def reset(self, context=None) -> None:
+        """Back to before tick 0."""
+        self.solver = RtiSolver(self.nlp)
+        self._k = -1
+        mid0 = self.nlp.mid0_ned_m
+        self._sp = {i: mid0[0:2] + self._offsets[i] for i in (1, 2)}
+        self._plans: dict[int, np.ndarray] = {}  # solve tick -> plan (w)
+        self._w = None
+        self._push_rad = 0.0  # the steady push as the swing angle it holds, rad
+        self.stats = MPCStats()
+        self.swing_slack_deg: list[float] = []
+        self.push_deg: list[float] = []
+
+    @property
+    def fallback_count(self) -> int:
+        return len(self.stats.fallback_ticks)
+
+    def _push(self) -> np.ndarray:
+        """The push on the payload, NED m/s^2 (horizontal)."""
+        g = float(self.problem.params[3])
+        return g * math.tan(self._push_rad) * self._x_h
+
+    def _target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        t = t_s + np.arange(self.nlp.n + 1) * self.nlp.h_s
+        return self._reference.position(t)[:, 0:2], self._reference.velocity(t)[:, 0:2]
+
+    def _estimate(self, inputs, predicted: np.ndarray | None) -> np.ndarray:
+        """The plan's start: the vehicles' part from the last plan (or the start), the
+        swing from agent 1's estimate carried over the link delay by the model."""
+        x = np.zeros(NX)
+        if predicted is None:
+            x[0:2] = self.nlp.mid0_ned_m[0:2]
+        else:
+            x[0:6] = predicted[0:6]
+        x[6:8] = np.asarray(inputs["x_hat_1"], float)
+        tau = self.delay_ticks * self.dt_s
+        if tau > 0:  # the vehicles' part is this tick's: its acceleration stands for t_d ago
+            ahead = np.asarray(self.nlp.step(x, np.zeros(NU), self._push(), tau)).ravel()
+            x[6:8] = ahead[6:8]
+        if predicted is not None:
+            gain = self.spec.swing_feedback
+            x[6:8] = predicted[6:8] + gain * (x[6:8] - predicted[6:8])
+        return x
+
+    def _solve(self, k: int, t_s: float, inputs) -> None:
+        t0 = time.perf_counter()
+        push = self._push()
+        first = self._w is None
+        w_bar = None if first else self.solver.shift(self._w, push)
+        predicted = None if first else self.nlp.split(w_bar)[0][0]
+        x_est = self._estimate(inputs, predicted)
+        if not first and self.spec.disturbance_time_s > 0:
+            # the swing the last plan did not predict, as the steady angle that explains it
+            miss = x_est[6] - predicted[6]
+            h = self.nlp.h_s
+            gain = min(h / self.spec.disturbance_time_s, 1.0)
+            self._push_rad += gain * 2.0 * miss / (self._omega2 * h * h)
+            self._push_rad = float(np.clip(self._push_rad, -0.5, 0.5))
+            push = self._push()
+        target = self.nlp.target(*self._target(t_s))
+        iterations, status, ok, slack = 0, "", True, 0.0
+        if first:
+            w_bar = self.nlp.rest(x_est)
+            for _ in range(FIRST_SOLVE_ITERATIONS):
+                step = self.solver.solve(w_bar, x_est, push, target)
+                iterations += step.iterations
+                w_bar = step.w
+        else:
+            step = self.solver.solve(w_bar, x_est, push, target)
+            iterations = step.iterations
+        status, ok, slack = step.status, step.ok, step.max_slack_deg
+        if not ok:
+            self.stats.fallback_ticks.append(k)
+            LOGGER.warning("nonlinear MPC: OSQP status %r at tick %d (t = %.2f s): the last "
+                           "plan kept (fallback %d)", status, k, t_s, self.fallback_count)
+        self._w = step.w if ok else w_bar
+        self._plans[k] = self._w
+        self._plans.pop(k - 3 * self.every, None)
+        self.swing_slack_deg.append(slack)
+        self.push_deg.append(math.degrees(self._push_rad))
+        self.stats.solve_s.append(time.perf_counter() - t0)
+        self.stats.iterations.append(iterations)
+        self.stats.status.append(status)
+        self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard
+        self.stats.bound_violation.append(0.0)  # the jerk box is a row of the QP
+
+    def _plan_at(self, k_plan: int, tick: int) -> np.ndarray:
+        """The midpoint's planned horizontal position (NED m) at ``tick`` from the plan
+        solved at ``k_plan`` (the jerk held in each interval: exact cubics)."""
+        X, U, _ = self.nlp.split(self._plans[k_plan])
+        h = self.nlp.h_s
+        tau = (tick - k_plan) * self.dt_s
+        i = min(int(tau // h), self.nlp.n - 1)
+        s = tau - i * h
+        x, u = X[i], U[i]
+        return x[0:2] + x[2:4] * s + x[4:6] * (s * s / 2) + u * (s**3 / 6)
+
+    def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
+        t0 = time.perf_counter()
+        t_s = float(np.ravel(inputs["t_s"])[0])
+        k = round(t_s / self.dt_s)
+        if k != self._k + 1:
+            raise ParameterError(f"nmpc payload controller: t_s = {t_s!r} s is tick {k}, after "
+                                 f"tick {self._k}: it steps every tick in order from tick 0")
+        self._k = k
+        if k % self.every == 0:
+            self._solve(k, t_s, inputs)
+        last = k // self.every * self.every
+        seen_2 = max(k - self.delay_ticks, 0) // self.every * self.every
+        out, ahead = {}, k + 1 + self.lead_ticks
+        for i, k_plan in ((1, last), (2, seen_2)):
+            mid = self._plan_at(k_plan, ahead)
+            out[f"a_pc_{i}"], self._sp[i] = place_setpoint(
+                mid + self._offsets[i], self._sp[i], inputs[f"r_sp_{i}"], self.dt_s,
+                self.speed_limit_m_s)  # fmt: skip
+        a1, a2 = out["a_pc_1"], out["a_pc_2"]
+        self.stats.u_applied.append((a1[0], a1[1], a2[0], a2[1]))
+        self.stats.call_s.append(time.perf_counter() - t0)
+        return out
+
+
+def _nmpc_for_run(context):
+    return NmpcController(context)
+
+
+NMPC_PLUGIN = Plugin("nmpc", "payload_controller",
+                     "nonlinear MPC on the point-mass model (one SQP step per solve on OSQP) "
+                     "flown through the set-point generators (plain Python; pc_law "
+                     "'feedforward')", python=_nmpc_for_run,
+                     pc_law=lambda _scenario: "feedforward")  # fmt: skip
