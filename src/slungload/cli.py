@@ -240,6 +240,9 @@ def _compare_parser(sub) -> None:
                       "mpc.zeta_max_deg)")
     cmp_.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                       help="simulated seconds of every run (default: each scenario's)")
+    cmp_.add_argument("--profile", default=None, metavar="NAME",
+                      help="PX4 parameter profile of every run and of the bound: slungload "
+                      "(default), px4-default, paper-calibrated, or a profile TOML file")
     cmp_.add_argument("--bound", action="store_true",
                       help="add the time-optimal transfer's row (T* plus the stop "
                       "criterion's hold, at mpc.zeta_max_deg; default: only with the ocp "
@@ -815,9 +818,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             if problem is not None:
                 raise ParameterError(f"--controllers = {args.controllers!r}: scenario "
                                      f"{sc.name!r}: {problem}, so only 'off' can run")
+    if args.profile is not None:
+        from slungload.control.px4_params import load_profile
+
+        load_profile(args.profile)  # an unknown profile is an error before anything runs
     result = compare(scenarios, controllers, args.seeds, out=args.out,
                      overwrite=args.overwrite, estimator=args.estimator,
-                     progress=_progress(args),
+                     progress=_progress(args), profile=args.profile,
                      bound=args.bound or "ocp" in controllers)  # fmt: skip
     if args.json:
         print(json_text(result.to_json()))

@@ -11,15 +11,15 @@ solve iterates to convergence from rest (the plan a run starts with).
 The plan reaches the cascades the way the ``ocp`` controller's does
 (:mod:`slungload.optimal.controller`): with the ``feedforward`` PC law each agent sends the
 a_PC that puts its set-point generator's output on its vehicle's planned position
-(:func:`~slungload.optimal.controller.place_setpoint`), ``nmpc.lead_s`` ahead of the plan;
-the generator's velocity and acceleration follow, so the cascade gets them as feed-forward.
+(:func:`~slungload.optimal.controller.place_setpoint`), ``nmpc.lead_s`` ahead of the plan
+(less the reference point's own distance over the lead, smoothed, so a formation on a
+moving reference is not flown ahead of it); the generator's velocity and acceleration
+follow, so the cascade gets them as feed-forward.
 
 What the plan starts from at each solve: the vehicles' part (the midpoint's position,
 velocity and acceleration) is the last plan's at this time (the set points follow the plan,
 the vehicles the set points); the swing is agent 1's estimate, t_d old, carried forward by
-the model over t_d. A steady push on the payload (wind drag) is estimated from the swing the
-last plan did not predict (time constant ``nmpc.disturbance_time_s``) and enters the
-model's swing. Agent 2 receives each plan over the link: it follows the plan solved at or
+the model over t_d. Agent 2 receives each plan over the link: it follows the plan solved at or
 before t - t_d. A solve whose QP fails (no usable iterate) keeps the last plan, counted as
 a fallback.
 
@@ -30,7 +30,6 @@ whole SQP step, linearisation and QP; ``iterations``: OSQP's), as the linear MPC
 from __future__ import annotations
 
 import logging
-import math
 import time
 
 import numpy as np
@@ -38,7 +37,6 @@ import numpy as np
 from slungload.control.payload_mpc import MPCStats
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
-from slungload.model.pointmass import x_h
 from slungload.optimal.controller import ProblemKey, place_setpoint, run_problem
 from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
 from slungload.params import ParameterError
@@ -48,6 +46,11 @@ __all__ = ["NmpcController", "NMPC_PLUGIN", "FIRST_SOLVE_ITERATIONS"]
 LOGGER = logging.getLogger(__name__)
 FIRST_SOLVE_ITERATIONS = 30
 """SQP iterations of a run's first solve (from rest, no previous plan)."""
+_NO_PUSH = np.zeros(2)
+"""The model's steady push on the payload: none (an estimate of the wind's drag from the
+swing the plan did not predict made Cases 2 and 3 slower)."""
+LEAD_SMOOTHING_S = 1.0
+"""Time constant of the reference's distance over the lead taken off the set points, s."""
 _PROBLEMS: BoundedCache = BoundedCache("nonlinear MPC problems", 4)
 """(problem, spec) -> the RTI's NLP (its CasADi functions take about a second to build)."""
 
@@ -80,17 +83,8 @@ class NmpcController:
         x0 = self.problem.x0
         mid0 = self.nlp.mid0_ned_m
         self._offsets = {1: x0[0:2] - mid0[0:2], 2: x0[3:5] - mid0[0:2]}
-        self._x_h = x_h(x0[0:3], x0[3:6])[0:2]
         self._reference = sc.reference
-        self._omega2 = self._swing_stiffness()
         self.reset(context)
-
-    def _swing_stiffness(self) -> float:
-        """-d zeta_ddot / d zeta at rest, 1/s^2 (how a push shows in one interval's swing)."""
-        x = np.zeros(NX)
-        x[6] = 1e-4
-        zdd = float(self.nlp.dynamics(x, np.zeros(NU), np.zeros(2))[7])
-        return max(-zdd / 1e-4, 1e-3)
 
     def reset(self, context=None) -> None:
         """Back to before tick 0."""
@@ -100,19 +94,15 @@ class NmpcController:
         self._sp = {i: mid0[0:2] + self._offsets[i] for i in (1, 2)}
         self._plans: dict[int, np.ndarray] = {}  # solve tick -> plan (w)
         self._w = None
-        self._push_rad = 0.0  # the steady push as the swing angle it holds, rad
+        v0 = self._reference.velocity(np.array([0.0]))[0, 0:2]
+        self._lead_off = self.lead_ticks * self.dt_s * v0
         self.stats = MPCStats()
         self.swing_slack_deg: list[float] = []
-        self.push_deg: list[float] = []
+        self.parts_s: list[tuple[float, float]] = []  # per solve: (linearisation, QP), s
 
     @property
     def fallback_count(self) -> int:
         return len(self.stats.fallback_ticks)
-
-    def _push(self) -> np.ndarray:
-        """The push on the payload, NED m/s^2 (horizontal)."""
-        g = float(self.problem.params[3])
-        return g * math.tan(self._push_rad) * self._x_h
 
     def _target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         t = t_s + np.arange(self.nlp.n + 1) * self.nlp.h_s
@@ -129,7 +119,7 @@ class NmpcController:
         x[6:8] = np.asarray(inputs["x_hat_1"], float)
         tau = self.delay_ticks * self.dt_s
         if tau > 0:  # the vehicles' part is this tick's: its acceleration stands for t_d ago
-            ahead = np.asarray(self.nlp.step(x, np.zeros(NU), self._push(), tau)).ravel()
+            ahead = np.asarray(self.nlp.step(x, np.zeros(NU), _NO_PUSH, tau)).ravel()
             x[6:8] = ahead[6:8]
         if predicted is not None:
             gain = self.spec.swing_feedback
@@ -138,19 +128,11 @@ class NmpcController:
 
     def _solve(self, k: int, t_s: float, inputs) -> None:
         t0 = time.perf_counter()
-        push = self._push()
+        push = _NO_PUSH
         first = self._w is None
         w_bar = None if first else self.solver.shift(self._w, push)
         predicted = None if first else self.nlp.split(w_bar)[0][0]
         x_est = self._estimate(inputs, predicted)
-        if not first and self.spec.disturbance_time_s > 0:
-            # the swing the last plan did not predict, as the steady angle that explains it
-            miss = x_est[6] - predicted[6]
-            h = self.nlp.h_s
-            gain = min(h / self.spec.disturbance_time_s, 1.0)
-            self._push_rad += gain * 2.0 * miss / (self._omega2 * h * h)
-            self._push_rad = float(np.clip(self._push_rad, -0.5, 0.5))
-            push = self._push()
         target = self.nlp.target(*self._target(t_s))
         iterations, status, ok, slack = 0, "", True, 0.0
         if first:
@@ -162,6 +144,7 @@ class NmpcController:
         else:
             step = self.solver.solve(w_bar, x_est, push, target)
             iterations = step.iterations
+        self.parts_s.append((step.linearise_s, step.qp_s))
         status, ok, slack = step.status, step.ok, step.max_slack_deg
         if not ok:
             self.stats.fallback_ticks.append(k)
@@ -171,7 +154,6 @@ class NmpcController:
         self._plans[k] = self._w
         self._plans.pop(k - 3 * self.every, None)
         self.swing_slack_deg.append(slack)
-        self.push_deg.append(math.degrees(self._push_rad))
         self.stats.solve_s.append(time.perf_counter() - t0)
         self.stats.iterations.append(iterations)
         self.stats.status.append(status)
@@ -203,8 +185,13 @@ class NmpcController:
         last = k // self.every * self.every
         seen_2 = max(k - self.delay_ticks, 0) // self.every * self.every
         out, ahead = {}, k + 1 + self.lead_ticks
+        # the lead makes up for the cascades' lag, not for the reference's own motion: its
+        # distance over the lead, smoothed (the reference's speed may step), is taken off
+        v_ref = self._reference.velocity(np.array([t_s]))[0, 0:2]
+        lead_m = self.lead_ticks * self.dt_s * v_ref
+        self._lead_off += min(self.dt_s / LEAD_SMOOTHING_S, 1.0) * (lead_m - self._lead_off)
         for i, k_plan in ((1, last), (2, seen_2)):
-            mid = self._plan_at(k_plan, ahead)
+            mid = self._plan_at(k_plan, ahead) - self._lead_off
             out[f"a_pc_{i}"], self._sp[i] = place_setpoint(
                 mid + self._offsets[i], self._sp[i], inputs[f"r_sp_{i}"], self.dt_s,
                 self.speed_limit_m_s)  # fmt: skip

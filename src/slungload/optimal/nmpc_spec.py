@@ -45,8 +45,8 @@ class NMPCSpec(Record):
     swing_feedback : how much of the measured swing's departure from the last plan's
         prediction the next plan starts from (1: the measurement; 0: the plan alone, open
         loop).
-    disturbance_time_s : time constant of the estimate of a steady push on the payload
-        (wind drag) from the swing the model did not predict, s; 0: no estimate.
+    compiled : generate and compile C for the linearisation (about 3x faster per solve;
+        compiling takes a minute per problem, cached on disk).
     """
 
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
@@ -66,7 +66,7 @@ class NMPCSpec(Record):
     eps_abs: Positive = 1e-4
     eps_rel: Positive = 1e-4
     swing_feedback: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
-    disturbance_time_s: Annotated[float, Field(ge=0.0, le=1e3)] = 5.0
+    compiled: bool = False
 
     @model_validator(mode="after")
     def _grid(self) -> NMPCSpec:

@@ -232,7 +232,11 @@ class RtiSolver:
                           u=np.full(nlp.n_g, 1.0), verbose=False, warm_starting=True,
                           polishing=False, max_iter=spec.qp_max_iter, eps_abs=spec.eps_abs,
                           eps_rel=spec.eps_rel, adaptive_rho=True)  # fmt: skip
-        self._fresh = True
+        self._linearise = nlp.linearise
+        if spec.compiled:
+            from slungload.core.codegen import compile_function
+
+            self._linearise = compile_function(nlp.linearise, flags=("-O1",)).function
 
     def solve(self, w_bar: np.ndarray, x_est: np.ndarray, push: np.ndarray,
               target: np.ndarray) -> RtiStep:  # fmt: skip
@@ -240,7 +244,7 @@ class RtiSolver:
         ``push`` (2, NED m/s^2) and the cost's target (:meth:`RtiProblem.target`)."""
         nlp = self.nlp
         t0 = time.perf_counter()
-        g, jac = nlp.linearise(w_bar, np.concatenate([x_est, push]))
+        g, jac = self._linearise(w_bar, np.concatenate([x_est, push]))
         g = np.asarray(g).ravel()
         self._a.data = np.asarray(jac.nonzeros(), float)
         shift = self._a @ w_bar - g

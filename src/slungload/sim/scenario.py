@@ -40,9 +40,9 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from slungload.control.payload_mpc import MPCSpec
-from slungload.optimal.nmpc_spec import NMPCSpec
 from slungload.estimation.kalman import DEFAULT_Q_RAD2_S4
 from slungload.limits import RUN_BYTES_PER_TICK, memory_problem
+from slungload.optimal.nmpc_spec import NMPCSpec
 from slungload.params import (
     CableParams,
     Finite,

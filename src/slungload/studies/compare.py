@@ -2,7 +2,8 @@
 
 :func:`compare` runs every scenario with every controller over a number of seeds (sensor
 noise) and returns one row per run with the Sec. 4.4 indicators, a table of their mean
-and spread per scenario and controller, and the MPC's OSQP solve-time statistics over
+and spread per scenario and controller, and the solve statistics of each controller that
+keeps them (the MPC's and the nonlinear MPC's: solve time, iterations, failed solves) over
 all its runs. With ``out`` it writes ``comparison.json``, ``comparison.md`` and overlay
 plots per scenario (seed 0): swing angle, formation error and agent 1's shaft power.
 
@@ -55,34 +56,38 @@ def controller_names() -> tuple[str, ...]:
 
 
 def run_with_controller(scenario, controller: str, seed: int, duration_s=None, *,
-                        estimator=None, progress=None):  # fmt: skip
+                        estimator=None, progress=None, profile=None):  # fmt: skip
     """(RunResult, the MPC's stats or None) of ``scenario`` under ``controller`` (``"off"``
     or a registered payload controller, which sets itself up and picks its PC law:
     :func:`~slungload.sim.runner.run_scenario`). ``progress``: run_scenario's
-    callable(k, n)."""
+    callable(k, n); ``profile``: the PX4 parameter profile (default the packaged
+    ``slungload``)."""
     from slungload.sim.runner import run_scenario
 
     if controller == "off":
         return run_scenario(scenario, False, seed=seed, duration_s=duration_s,
-                            estimator=estimator, progress=progress), None
+                            estimator=estimator, progress=progress, profile=profile), None
     result = run_scenario(scenario, True, seed=seed, duration_s=duration_s,
                           payload_controller=controller, estimator=estimator,
-                          progress=progress)  # fmt: skip
+                          progress=progress, profile=profile)  # fmt: skip
     return result, getattr(result.plugins.get("payload_controller"), "stats", None)
 
 
 @dataclass
 class Comparison:
-    """Rows (one per scenario, controller and seed), the aggregate table and the MPC's
-    solve times (ms: median, p99, max over all its ticks; None without MPC runs)."""
+    """Rows (one per scenario, controller and seed), the aggregate table, the MPC's
+    solve times (ms: median, p99, max over all its solves; None without MPC runs) and, per
+    controller that keeps them (mpc, nmpc), its solve statistics (``solver_stats``)."""
 
     rows: list[dict]
     table: list[dict]
     mpc_solve_ms: dict | None
     bounds: list[dict] | None = None
+    solver_stats: dict | None = None
 
     def to_json(self) -> dict:
-        out = {"results": self.rows, "mpc_solve_ms": self.mpc_solve_ms, "table": self.table}
+        out = {"results": self.rows, "mpc_solve_ms": self.mpc_solve_ms, "table": self.table,
+               "solver_stats": self.solver_stats or {}}
         if self.bounds:
             out["bound"] = self.bounds[0]
             out["bounds"] = self.bounds
@@ -102,10 +107,14 @@ class Comparison:
         for b in self.bounds or []:
             lines.append(f"| {b['scenario']} | bound (T* {b['t_star_s']:.4g} s + hold) | - | - "
                          f"| {b['t_m_s']:.4g} | - | - | {b['zeta_max_deg']:.4g} (limit) | - |")
-        if self.mpc_solve_ms:
-            s = self.mpc_solve_ms
-            lines += ["", f"MPC solve time per tick: median {s['median']:.3f} ms, p99 "
-                      f"{s['p99']:.3f} ms, max {s['max']:.3f} ms."]  # fmt: skip
+        if self.solver_stats:
+            lines.append("")
+        for controller, st in (self.solver_stats or {}).items():
+            ms = st["solve_ms"]
+            lines.append(f"{controller} solve time: median {ms['median']:.3f} ms, p99 "
+                         f"{ms['p99']:.3f} ms, max {ms['max']:.3f} ms over {st['solves']} "
+                         f"solves; OSQP iterations median {st['iterations_median']:.0f}; "
+                         f"failed solves {st['fallbacks']}.")  # fmt: skip
         return "\n".join(lines) + "\n"
 
 
@@ -159,14 +168,16 @@ def _overlay(name: str, runs: dict, directory: Path) -> Path:
 
 def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             duration_s=None, overwrite: bool = False, estimator=None,
-            progress: bool = False, bound: bool = False) -> Comparison:  # fmt: skip
+            progress: bool = False, bound: bool = False,
+            profile=None) -> Comparison:  # fmt: skip
     """Run each scenario (case name, path or Scenario) with each controller for seeds
     0 .. seeds-1 (see the module docstring). ``out`` is checked before running and written
     atomically; ``overwrite`` replaces earlier slungload results there. ``progress``: a
     bar on stderr of simulated seconds over all runs, naming the run being done. ``bound``:
     add each scenario's time-optimal transfer (:func:`slungload.optimal.transfer_bound` at
     the scenario's ``mpc.zeta_max_deg``): T* and T* counted as t_m (plus the stop
-    criterion's hold)."""
+    criterion's hold) with the same profile's limits. ``profile``: the PX4 parameter profile
+    of every run (name or path; default ``slungload``)."""
     from slungload.output_dir import check_dir, results_dir
     from slungload.sim.scenario import Scenario, load_scenario
 
@@ -194,7 +205,7 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
 
     bar = progress_bar(sum(span_s(sc) for sc, _, _ in planned), "compare", " simulated s",
                        enabled=progress)  # fmt: skip
-    rows, solve_ms, first_runs = [], [], {}
+    rows, solve_ms, first_runs = [], {}, {}
     with bar:
         for i, (sc, controller, seed) in enumerate(planned):
             bar.set_description(f"{sc.name} {controller} seed {seed} (run {i + 1} of "
@@ -205,7 +216,7 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                 bar.update(start + span * k / max(n, 1) - bar.n)
 
             result, stats = run_with_controller(sc, controller, seed, duration_s,
-                                                estimator=estimator,
+                                                estimator=estimator, profile=profile,
                                                 progress=tick if progress else None)  # fmt: skip
             bar.update(start + span - bar.n)
             ind = result.indicators.to_dict()
@@ -213,14 +224,15 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
                          **{k: ind[k] for k in INDICATOR_KEYS},
                          "max_zeta_deg": max_zeta_deg(result)})  # fmt: skip
             if stats is not None:
-                solve_ms += list(np.asarray(stats.solve_s) * 1e3)
+                entry = solve_ms.setdefault(controller, {"ms": [], "iterations": [],
+                                                         "fallbacks": 0})  # fmt: skip
+                entry["ms"] += list(np.asarray(stats.solve_s) * 1e3)
+                entry["iterations"] += list(stats.iterations)
+                entry["fallbacks"] += len(stats.fallback_ticks)
             if seed == 0:
                 first_runs.setdefault(sc.name, {})[controller] = result
-    mpc = None
-    if solve_ms:
-        t = np.asarray(solve_ms)
-        mpc = {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)),
-               "max": float(t.max())}  # fmt: skip
+    solvers = {c: _solver_summary(e) for c, e in solve_ms.items() if e["ms"]}
+    mpc = solvers["mpc"]["solve_ms"] if "mpc" in solvers else None
     bounds = None
     if bound:
         from slungload.optimal.bound import transfer_bound
@@ -228,12 +240,12 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
         bounds = []
         for spec in scenarios:
             sc = spec if isinstance(spec, Scenario) else load_scenario(spec)
-            b = transfer_bound(sc, sc.mpc.zeta_max_deg)
+            b = transfer_bound(sc, sc.mpc.zeta_max_deg, profile=profile)
             bounds.append({"scenario": sc.name, "t_star_s": b.t_star_s, "t_m_s": b.t_m_s,
                            "zeta_max_deg": b.zeta_max_deg, "floor_s": b.floor_s,
                            "active_constraints": list(b.active),
                            "success": b.solution.success})  # fmt: skip
-    comparison = Comparison(rows, _aggregate(rows), mpc, bounds)
+    comparison = Comparison(rows, _aggregate(rows), mpc, bounds, solvers)
     if out is not None:
         with results_dir(out, "compare", overwrite=overwrite) as d:
             poles = _pole_section(list(first_runs), scenarios, d)
@@ -242,6 +254,16 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
             for name, runs in first_runs.items():
                 _overlay(name, runs, d)
     return comparison
+
+
+def _solver_summary(entry: dict) -> dict:
+    """A controller's solves over all its runs: time (ms: median, p99, max), OSQP's
+    iterations (median), how many, how many failed (fallbacks)."""
+    t = np.asarray(entry["ms"])
+    return {"solve_ms": {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)),
+                         "max": float(t.max())},
+            "iterations_median": float(np.median(entry["iterations"])),
+            "solves": int(t.size), "fallbacks": int(entry["fallbacks"])}  # fmt: skip
 
 
 def _pole_section(names, specs, directory: Path) -> str:

@@ -1,0 +1,89 @@
+"""Solve time and closed-loop speed of the nonlinear MPC (``nmpc``) over a Case 2 run.
+
+A first short run builds what a process builds once (the flight software's stage
+functions, the RTI's CasADi functions: ``setup_s``). The timed run records every solve
+of :class:`~slungload.optimal.nmpc.NmpcController`: the whole SQP step (``solve_ms``:
+linearisation plus QP, the first solve, iterated from rest, left out and reported as
+``first_solve_ms``), its two parts, OSQP's iterations and failed solves, and gives
+``closed_loop_real_time_factor`` = simulated / wall time of ``run_scenario``. The same run
+with the ``ocp`` controller (plain Python too, its plan solved by the warm-up) gives the
+stepped engine's own speed for scale (``ocp_real_time_factor``).
+Targets: solve median < 5 ms, closed loop >= 20x real time. ``--json`` prints one JSON
+object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+
+import numpy as np
+
+from slungload.sim.runner import run_scenario
+from slungload.sim.scenario import load_scenario
+
+
+def _stats(ms: np.ndarray) -> dict:
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+            "max": float(ms.max())}  # fmt: skip
+
+
+def _timed(scenario, controller: str, duration_s):
+    t0 = time.perf_counter()
+    result = run_scenario(scenario, True, payload_controller=controller, duration_s=duration_s)
+    wall = time.perf_counter() - t0
+    return result, wall, result.series["t_s"].size * scenario.sensors.dt_s / wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
+    ap.add_argument("--compiled", action="store_true",
+                    help="the linearisation compiled to C (nmpc.compiled)")
+    args = ap.parse_args()
+    logging.getLogger("slungload").setLevel(logging.ERROR)
+    scenario = load_scenario("case2").updated({"nmpc.compiled": args.compiled})
+    t0 = time.perf_counter()
+    run_scenario(scenario, True, payload_controller="nmpc", duration_s=1.0)
+    run_scenario(scenario, True, payload_controller="ocp", duration_s=1.0)
+    setup = time.perf_counter() - t0
+    result, wall, factor = _timed(scenario, "nmpc", args.duration)
+    _, _, ocp_factor = _timed(scenario, "ocp", args.duration)
+    nmpc = result.plugins["payload_controller"]
+    st = nmpc.stats
+    ms = np.asarray(st.solve_s[1:]) * 1e3
+    parts = np.asarray(nmpc.parts_s[1:]) * 1e3
+    ind = result.indicators
+    zeta = np.degrees(np.abs(result.series["zeta_rad"]))
+    out = {"solve_ms": _stats(ms), "first_solve_ms": float(st.solve_s[0] * 1e3),
+           "linearise_ms": _stats(parts[:, 0]), "qp_ms": _stats(parts[:, 1]),
+           "call_ms": st.summary()["call_ms"], "solves": int(ms.size + 1),
+           "iterations_median": float(np.median(st.iterations[1:])),
+           "iterations_max": int(max(st.iterations[1:])),
+           "qp_at_iteration_limit": int(sum(s == "maximum iterations reached"
+                                            for s in st.status[1:])),
+           "fallbacks": len(st.fallback_ticks), "compiled": args.compiled,
+           "setup_s": setup, "closed_loop_wall_s": wall,
+           "closed_loop_real_time_factor": factor, "ocp_real_time_factor": ocp_factor,
+           "t_m_s": ind.t_m_s, "max_zeta_deg": float(zeta.max()),
+           "targets": {"solve_median_ms": 5.0, "closed_loop_real_time_factor": 20.0}}
+    if args.json:
+        print(json.dumps(out))
+        return
+    s, lin, qp = out["solve_ms"], out["linearise_ms"], out["qp_ms"]
+    print(f"nonlinear MPC, Case 2, {out['solves']} solves: SQP step median {s['median']:.3f} "
+          f"ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms (linearisation median "
+          f"{lin['median']:.3f} ms, QP {qp['median']:.3f} ms; first solve from rest "
+          f"{out['first_solve_ms']:.0f} ms); OSQP iterations median "
+          f"{out['iterations_median']:.0f}, max {out['iterations_max']}, at the limit "
+          f"{out['qp_at_iteration_limit']}; fallbacks {out['fallbacks']}; closed loop "
+          f"{factor:.1f}x real time (the same loop under ocp {ocp_factor:.1f}x); t_m "
+          f"{ind.t_m_s} s, max |zeta| {out['max_zeta_deg']:.2f} deg; targets median < 5 ms, "
+          ">= 20x")
+
+
+if __name__ == "__main__":
+    main()

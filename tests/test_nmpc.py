@@ -1,0 +1,156 @@
+"""The nonlinear MPC: its reduced model against the acceleration-driven model, the
+real-time iteration against a full solve of the same NLP, its plan against the model and
+the limits, its settings' errors, and a short closed-loop run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slungload.optimal.model import acceleration_model
+from slungload.optimal.nlp import solve_nlp
+from slungload.optimal.nmpc_spec import NMPCSpec
+from slungload.optimal.problem import transfer_problem
+from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
+from slungload.params import ParameterError
+from slungload.sim.scenario import load_scenario
+
+SHORT = NMPCSpec(horizon_s=4.0, interval_s=0.25, qp_max_iter=20000, eps_abs=1e-8,
+                 eps_rel=1e-8)  # fmt: skip
+"""A short horizon solved tightly: what the convergence tests need."""
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return load_scenario("case2")
+
+
+@pytest.fixture(scope="module")
+def short_nlp(case2):
+    return RtiProblem(transfer_problem(case2, zeta_max_deg=2.0), SHORT)
+
+
+def _start(nlp):
+    x = np.zeros(NX)
+    x[0:2] = nlp.mid0_ned_m[0:2]
+    x[6:8] = [math.radians(0.5), math.radians(-1.0)]  # a swing to bring to rest
+    return x
+
+
+def _target(nlp):
+    n = nlp.n
+    return nlp.target(np.tile([20.0, 0.0], (n + 1, 1)), np.zeros((n + 1, 2)))
+
+
+@pytest.fixture(scope="module")
+def converged(short_nlp):
+    """The RTI iterated on one fixed state, and IPOPT on the same NLP from the start."""
+    x0, push, target = _start(short_nlp), np.zeros(2), _target(short_nlp)
+    solver = RtiSolver(short_nlp)
+    w = short_nlp.rest(x0)
+    steps = []
+    for _ in range(40):
+        step = solver.solve(w, x0, push, target)
+        steps.append(np.max(np.abs(step.w - w)))
+        w = step.w
+    d, lbg, ubg = short_nlp.nlp(x0, push, target)
+    free = np.full(short_nlp.n_w, np.inf)
+    w_ip, _, ok, status, *_ = solve_nlp(d["x"], d["f"], d["g"], short_nlp.rest(x0), -free,
+                                        free, lbg, ubg, "nmpc_check",
+                                        exact_hessian=True)  # fmt: skip
+    assert ok, status
+    return w, w_ip, steps
+
+
+def test_reduced_model_is_the_acceleration_model(short_nlp):
+    """The 8-state formation model's derivative equals the 20-state model's for the
+    rigid, level formation it stands for (random states and jerks)."""
+    rng = np.random.default_rng(5)
+    full = acceleration_model()
+    p = short_nlp.problem.params
+    for _ in range(5):
+        x = np.concatenate([rng.normal(size=6), rng.uniform(-0.3, 0.3, 1), rng.normal(size=1)])
+        u = rng.normal(size=NU)
+        xf = np.array(short_nlp.full_state(x)).astype(float).ravel()
+        j6 = np.array([u[0], u[1], 0.0, u[0], u[1], 0.0])
+        want = np.array(full.dynamics(xf, j6, p)).ravel()
+        got = np.array(short_nlp.dynamics(x, u, np.zeros(2))).ravel()
+        mid = lambda v: 0.5 * (v[0:2] + v[3:5])  # noqa: E731
+        np.testing.assert_allclose(got[0:2], mid(want[0:6]), atol=1e-12)  # velocity
+        np.testing.assert_allclose(got[2:4], mid(want[7:13]), atol=1e-12)  # acceleration
+        np.testing.assert_allclose(got[4:6], mid(want[14:20]), atol=1e-12)  # jerk
+        np.testing.assert_allclose(got[6:8], [want[6], want[13]], atol=1e-10)  # swing
+
+
+def test_rti_converges_to_the_full_solve(short_nlp, converged):
+    """One SQP step per call, repeated on a fixed state, reaches IPOPT's solution of the
+    same NLP (the steps shrink to nothing on the way)."""
+    w, w_ip, steps = converged
+    assert steps[-1] < 1e-6 * max(steps[0], 1.0)
+    X, U, S = short_nlp.split(w)
+    Xi, Ui, Si = short_nlp.split(w_ip)
+    np.testing.assert_allclose(X, Xi, atol=1e-5)
+    np.testing.assert_allclose(U, Ui, atol=1e-4)
+
+
+def test_plan_flown_on_the_full_model_keeps_the_limits(short_nlp, converged):
+    """The plan's jerks, flown on the 20-state model in 10 ms RK4 steps, give the plan's
+    nodes, and the swing, speed, acceleration and jerk limits hold between the nodes."""
+    w = converged[0]
+    X, U, S = short_nlp.split(w)
+    pr = short_nlp.problem
+    lim = pr.limits
+    full = acceleration_model()
+    x = np.array(short_nlp.full_state(X[0])).astype(float).ravel()
+    sub = 25
+    h = short_nlp.h_s / sub
+    peaks = {"zeta": 0.0, "speed": 0.0, "acc": 0.0}
+    for k in range(short_nlp.n):
+        j6 = np.array([U[k, 0], U[k, 1], 0.0, U[k, 0], U[k, 1], 0.0])
+        for _ in range(sub):
+            x = np.array(full.rk4(x, j6, pr.params, h)).ravel()
+            peaks["zeta"] = max(peaks["zeta"], abs(x[6]))
+            peaks["speed"] = max(peaks["speed"], math.hypot(x[7], x[8]))
+            peaks["acc"] = max(peaks["acc"], math.hypot(x[14], x[15]))
+        np.testing.assert_allclose([0.5 * (x[0] + x[3]), 0.5 * (x[1] + x[4]), x[6], x[13]],
+                                   [X[k + 1, 0], X[k + 1, 1], X[k + 1, 6], X[k + 1, 7]],
+                                   atol=1e-6)  # fmt: skip
+    assert np.max(S) < 1e-6  # the swing limit is met without slack
+    assert peaks["zeta"] <= pr.zeta_max_rad * 1.01
+    assert peaks["speed"] <= lim.speed_xy_m_s * 1.001
+    assert peaks["acc"] <= lim.acc_xy_m_s2 * 1.001
+    assert np.all(np.hypot(U[:, 0], U[:, 1]) <= lim.jerk_m_s3 * 1.001)
+    assert np.hypot(*X[-1, 2:4]) > 0.5  # it does move towards the target
+
+
+def test_bad_settings_are_named():
+    with pytest.raises(ParameterError, match="horizon_s.*multiple"):
+        NMPCSpec(horizon_s=10.0, interval_s=0.3)
+    with pytest.raises(ParameterError, match="interval_s"):
+        NMPCSpec(interval_s=0.01)
+    with pytest.raises(ParameterError, match="swing_fraction"):
+        load_scenario("case2").updated({"nmpc.swing_fraction": 1.5})
+
+
+def test_nmpc_refuses_the_paper_law(case2):
+    from slungload.sim.runner import run_scenario
+
+    with pytest.raises(ParameterError, match="'nmpc'.*feedforward"):
+        run_scenario(case2, True, payload_controller="nmpc", pc_law="paper", duration_s=0.1)
+
+
+def test_short_closed_loop_run(case2):
+    """Eight seconds of Case 2 under nmpc: the formation sets off towards the target, the
+    swing stays within the limit allowed in the closed loop, every solve is used."""
+    from slungload.sim.runner import run_scenario
+
+    r = run_scenario(case2, True, payload_controller="nmpc", duration_s=8.0)
+    c = r.plugins["payload_controller"]
+    mid = 0.5 * (r.series["r1_ned_m"] + r.series["r2_ned_m"])
+    assert mid[-1, 0] - mid[0, 0] > 3.0
+    assert np.degrees(np.max(np.abs(r.series["zeta_rad"]))) <= 2.8
+    assert len(c.stats.solve_s) == 8.0 / case2.nmpc.interval_s
+    assert c.fallback_count == 0
+    assert r.summary["pc_law"] == "feedforward"
