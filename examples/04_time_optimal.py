@@ -12,7 +12,7 @@
 #    criterion's hold (the time it took to arrive, counted as T* is).
 #
 # Run: `python examples/04_time_optimal.py [--short] [--out DIR]` (`--short`: three swing
-# limits on a coarse grid and two controllers).
+# limits on a coarse grid and three controllers).
 
 # %%
 import numpy as np
@@ -26,7 +26,7 @@ from slungload.studies.compare import compare
 args = options("04_time_optimal", "T* against the swing limit, with every controller's point")
 limits = (1.5, 2.5, 4.0) if args.short else (1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 intervals = 30 if args.short else 60
-controllers = ("mpc", "ocp") if args.short else ("pd", "shaper", "mpc", "ocp")
+controllers = ("mpc", "nmpc", "ocp") if args.short else ("pd", "shaper", "mpc", "nmpc", "ocp")
 case2 = load_scenario("case2")
 
 # %% [markdown]

@@ -54,8 +54,8 @@ class NMPCSpec(Record):
     substeps: Annotated[int, Field(ge=1, le=8)] = 2
     lead_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     swing_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.8
-    position_scale_m: Positive = 1.0
-    velocity_scale_m_s: Positive = 1.0
+    position_scale_m: Positive = 2.0
+    velocity_scale_m_s: Positive = 0.5
     accel_scale_m_s2: Positive = 1.0
     jerk_scale_m_s3: Positive = 2.0
     zeta_scale_deg: Positive = 1.0
