@@ -87,23 +87,22 @@ def call_overhead_us(calls: int, rounds: int) -> float:
 def _tick_call(scenario, generator: str):
     """A BufferedCall of the compiled tick with its inputs at Case 2's start."""
     from slungload.control.px4_params import flight_settings
-    from slungload.sim.context import prepare_run
-    from slungload.sim.engine import flight_parameters, get_build, initial_loop_state
-    from slungload.sim.runner import resolve_plugin
+    from slungload.control.px4_trajectory import Px4Trajectory
+    from slungload.control.setpoint import SetpointSmoother
+    from slungload.sim.prepare import prepare_run
     from slungload.sim.sensors import noise_vectors
 
     settings = flight_settings("slungload", scenario_generator=generator)
-    est, _ = resolve_plugin("estimator", scenario.estimation.estimator)
-    pc, _ = resolve_plugin("payload_controller", scenario.payload_control.controller)
-    build = get_build(scenario, settings.gains, est, pc, generator=generator)
-    ctx = prepare_run(scenario, build.software.plant, build.trim, True, gains=settings.gains,
-                      duration_s=1.0, trajectory=settings.trajectory)  # fmt: skip
-    call = BufferedCall(build.compiled("tick"))
+    px4 = generator == "px4"
+    run = prepare_run(scenario, True, gains=settings.gains, duration_s=1.0,
+                      trajectory=(settings.trajectory or Px4Trajectory()) if px4 else None,
+                      smoother=None if px4 else SetpointSmoother())  # fmt: skip
+    call = BufferedCall(run.build.compiled("tick"))
     X, noise, wind, t, par = call.inputs
-    X[:] = initial_loop_state(build.software, ctx)
-    par[:] = flight_parameters(build.software, ctx)
-    noise[:] = noise_vectors(ctx.noise)[0]
-    wind[:] = ctx.winds[0]
+    X[:] = run.initial_state
+    par[:] = run.parameters
+    noise[:] = noise_vectors(run.context.noise)[0]
+    wind[:] = run.context.winds[0]
     return call
 
 

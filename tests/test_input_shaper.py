@@ -171,26 +171,21 @@ def test_shaper_tunes_itself_at_run_start_and_damps_case2():
 
 def test_onboard_cable_length_is_the_nominal_one():
     from slungload.model.plant import plant_parameters
-    from slungload.sim.context import prepare_run
-    from slungload.sim.engine import flight_parameters, get_build
     from slungload.sim.onboard_model import onboard_linearization, onboard_model
-    from slungload.sim.registry import lookup
-    from slungload.sim.runner import CascadeGains
+    from slungload.sim.prepare import prepare_run
 
     sc = load_scenario("case2").updated({"system.cable.length_m": 18.0,
                                          "estimation.cable_length_m": 15.0})
     assert onboard_model(sc).cable_length_m == 15.0
     true_18 = load_scenario("case2").updated({"system.cable.length_m": 18.0})
     assert onboard_model(true_18).cable_length_m == 18.0  # default: the true one
-    build = get_build(sc, CascadeGains(), lookup("estimator", "fgdf"),
-                      lookup("payload_controller", "pd"))
-    ctx = prepare_run(sc, build.software.plant, build.trim, True, duration_s=1.0)
+    run = prepare_run(sc, True, estimator="fgdf", payload_controller="pd", duration_s=1.0)
+    ctx = run.context
     assert ctx.cable_length_m == 15.0
     lin = onboard_linearization(sc.system.vehicle.mass_kg, 99.76, 15.0, ctx.g_fc,
                                 sc.formation.gamma_bar, ctx.dt_s)
     assert ctx.linear is lin
-    p = flight_parameters(build.software, ctx)
-    fs = build.software
+    p, fs = run.parameters, run.software
     assert p[fs.params["plant"]][1] == 18.0 == plant_parameters(sc.system)[1]
     assert onboard_model(sc).system.cable.length_m == 15.0
     assert onboard_model(sc).system.payload.mass_kg == 99.76

@@ -24,8 +24,9 @@ from slungload.estimation.payload_mass import (
 from slungload.model.linear import equilibrium_force
 from slungload.params import ParameterError, PointMassParams
 from slungload.sim import registry
-from slungload.sim.context import prepare_run
-from slungload.sim.engine import flight_parameters, get_build, initial_loop_state
+from slungload.sim.context import run_context
+from slungload.sim.engine import get_build, loop_inputs
+from slungload.sim.prepare import prepare_run
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -145,19 +146,19 @@ def test_flight_software_cannot_read_the_true_mass():
     plant's parameters at all; and the run still finds 137.3 kg."""
     base = load_scenario("case1")
     other = base.updated({"system.payload.mass_kg": 137.3})
-    est, pc = registry.lookup("estimator", "fgdf"), registry.lookup("payload_controller", "pd")
-    build = get_build(base, CascadeGains(), est, pc)
-    fs = build.software
-    ctxs = [prepare_run(sc, fs.plant, build.trim, gains=CascadeGains(), duration_s=1.0)
-            for sc in (base, other)]  # fmt: skip
-    pars = [flight_parameters(fs, c) for c in ctxs]
+    est = registry.lookup("estimator", "fgdf")
+    runs = [prepare_run(sc, gains=CascadeGains(), estimator=est, duration_s=1.0)
+            for sc in (base, other)]  # the scenario's pd, switched off in Case 1
+    fs = runs[0].software
+    assert runs[1].build is runs[0].build  # the true mass is no part of the build
+    pars = [r.parameters for r in runs]
     plant = fs.params["plant"]
     keep = np.ones(fs.params.size, bool)
     keep[plant] = False
     assert pars[0][plant][0] == 100.0 and pars[1][plant][0] == 137.3
     assert np.array_equal(pars[0][keep], pars[1][keep])
     assert not np.any(np.isclose(pars[1][keep], 137.3, rtol=0, atol=1e-3))
-    s0 = [initial_loop_state(fs, c)[-fs.state.size:] for c in ctxs]
+    s0 = [r.initial_state[-fs.state.size:] for r in runs]
     assert np.array_equal(s0[0], s0[1], equal_nan=True)
     P = ca.SX.sym("P", fs.params.size)
     S, B = ca.SX.sym("S", fs.state.size), ca.SX.sym("B", fs.bus.size)
@@ -234,8 +235,8 @@ def test_swing_model_table_interpolates_the_exact_model():
     build = get_build(unknown, CascadeGains(), est, pc)
     fs = build.software
     assert fs.adapts_model and not get_build(known, CascadeGains(), est, pc).software.adapts_model
-    par = [flight_parameters(fs, prepare_run(sc, fs.plant, build.trim, duration_s=1.0))
-           for sc in (known, unknown)]  # fmt: skip
+    par = [loop_inputs(build, run_context(sc, fs.plant, build.trim, duration_s=1.0)).parameters
+           for sc in (known, unknown)]  # both through the adapting build  # fmt: skip
     eq38, est_block = fs.params["eq38.alpha1"].start, fs.param_block("est")
     exact = np.concatenate([par[0][eq38 : fs.param_block("eq38").stop], par[0][est_block]])
     table = par[1][fs.params["model_table"]].reshape(MODEL_GRID_SIZE, -1).T

@@ -24,9 +24,9 @@ One call per 100 Hz tick k, on what agent 1 has at that tick (:data:`ONBOARD_INP
 This is the simulation's arithmetic in the simulation's order (sense, estimate, control;
 then, after the cascade, reconstruction and Theorem 1): the stages of
 :mod:`slungload.sim.flight_software` run the same components with the same parameters
-(sliced from :func:`~slungload.sim.engine.flight_parameters`) and initial state (from
-:func:`~slungload.sim.engine.initial_loop_state`), with the same switches (estimator
-present, payload control on). Only the cascade's place differs: the chain takes its
+(sliced from the run's parameter vector) and initial state (both from
+:func:`~slungload.sim.prepare.prepare_run`, as the simulation's), with the same switches
+(estimator present, payload control on). Only the cascade's place differs: the chain takes its
 outputs one call late, which a flight computer running the chain once a cycle has anyway.
 
 Outputs (:data:`ONBOARD_OUTPUTS`): tick k's swing estimate, the trace of its covariance,
@@ -48,14 +48,14 @@ from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 from slungload.sim import registry
-from slungload.sim.context import RunContext, prepare_run
-from slungload.sim.engine import flight_parameters, get_build, initial_loop_state
+from slungload.sim.context import RunContext
 from slungload.sim.flight_software import (
     DELAY_OWN1_ONBOARD,
     SWING_LAYOUT,
     own_acceleration_ned,
     per_agent,
 )
+from slungload.sim.prepare import prepare_run
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import delay_line_component
 
@@ -182,12 +182,10 @@ def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
     have, e.g. ``ideal``)."""
     est_name = scenario.estimation.estimator
     pc_name = scenario.payload_control.controller
-    est_plugin = _plugin("estimator", est_name)
-    pc_plugin = _plugin("payload_controller", pc_name)
-    gains = gains or CascadeGains()
-    build = get_build(scenario, gains, est_plugin, pc_plugin)
-    fs = build.software
-    ctx = prepare_run(scenario, fs.plant, build.trim, gains=gains, duration_s=duration_s)
+    _plugin("estimator", est_name)  # exportable: a CasADi component (before any build)
+    _plugin("payload_controller", pc_name)
+    run = prepare_run(scenario, gains=gains or CascadeGains(), duration_s=duration_s)
+    fs, ctx = run.software, run.context
     c = fs.components
     est, pc = c["est"], c["pc"]
     _check_estimator(est, f"estimation.estimator = {est_name!r}")
@@ -203,10 +201,8 @@ def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
     component = Component.define("onboard_chain", state=state, inputs=ONBOARD_INPUTS,
                                  outputs=ONBOARD_OUTPUTS, params=params,
                                  body=_body(c, delay, state, params))  # fmt: skip
-    p_all = flight_parameters(fs, ctx)
-    p_vec = np.concatenate([p_all[fs.params[n]] for n in params.names])
-    x0 = initial_loop_state(fs, ctx)
-    s_all = fs.state.split(x0[fs.plant_side.size:])
+    p_vec = np.concatenate([run.parameters[fs.params[n]] for n in params.names])
+    s_all = fs.state.split(run.initial_state[fs.plant_side.size:])
     values = {"started": 0.0, "eta_prev_rad": np.zeros(3), "u_hat_1": s_all["u_hat_1"],
               "dl_own1.first": s_all["dl_own1.first"]}
     values |= {n: s_all[n] for n in state.names if n.split(".")[0] in ("est", "pc", "mass")}

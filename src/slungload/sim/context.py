@@ -1,6 +1,8 @@
 """What a run starts from: the options checked, the trim, the noise, the on-board models.
 
-:func:`prepare_run` builds a :class:`RunContext` from a scenario and the run's options.
+:func:`run_context` builds a :class:`RunContext` from a scenario and the run's options (the
+part of :func:`slungload.sim.prepare.prepare_run`, the one pass from a scenario to what a
+run needs, that the plug-ins see).
 Plug-ins receive it in ``prepare(context)``, ``reset(context)`` and their
 ``parameters(context)``: it holds everything the flight software may know (the scenario,
 its :class:`~slungload.sim.onboard_model.OnboardModel`: the on-board payload mass, cable
@@ -31,7 +33,7 @@ from slungload.sim.onboard_model import OnboardModel, onboard_linearization, onb
 from slungload.sim.scenario import Scenario
 from slungload.sim.sensors import SensorNoise, draw_sensor_noise
 
-__all__ = ["RunContext", "PC_LAWS", "TICK_S", "onboard_linearization", "prepare_run",
+__all__ = ["RunContext", "PC_LAWS", "TICK_S", "onboard_linearization", "run_context",
            "smoother_settings"]
 
 TICK_S = 0.01  # the plant's tick (PlantOptions: 5 RK4 steps at 500 Hz)
@@ -58,9 +60,10 @@ class RunContext:
     (``"estimator"``, ``"payload_controller"``) -> what that plug-in's ``prepare``
     returned for this run (:meth:`preparation`); closed_loop : the run's closed-loop tick
     linearised at the on-board model, for a plug-in's ``prepare``
-    (:class:`~slungload.sim.loop_modes.OnboardLoop`, set by the runner). Nothing here
-    holds the plant's payload mass: the flight software's parameters are made from this
-    context and the scenario's ``estimation`` section.
+    (:class:`~slungload.sim.loop_modes.OnboardLoop`, set by
+    :func:`~slungload.sim.prepare.prepare_run`). Nothing here holds the plant's payload
+    mass: the flight software's parameters are made from this context and the scenario's
+    ``estimation`` section.
     """
 
     scenario: Scenario
@@ -97,12 +100,14 @@ class RunContext:
 
     def preparation(self, kind: str):
         """What the ``kind`` plug-in's ``prepare`` returned for this run; a RuntimeError
-        when it has not been prepared (the runner prepares each active plug-in)."""
+        when it has not been prepared (:func:`~slungload.sim.prepare.prepare_run` prepares
+        each active plug-in)."""
         try:
             return self.prepared[kind]
         except KeyError:
             raise RuntimeError(f"the {kind.replace('_', ' ')} was not prepared for this run "
-                               "(run it through slungload.sim.runner.run_scenario)") from None
+                               "(run it through slungload.sim.runner.run_scenario or "
+                               "slungload.sim.prepare.prepare_run)") from None
 
     @property
     def has_estimator(self) -> bool:
@@ -153,7 +158,7 @@ def check_run_options(scenario: Scenario, payload_control: bool | None, pc_law: 
     return pc
 
 
-def prepare_run(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
+def run_context(scenario: Scenario, plant: Plant, trim_fn, payload_control=None, *,
                 gains: CascadeGains | None = None, seed=None, duration_s=None,
                 pc_law: str = "paper", smoother=None,
                 feedforward_payload_kg=None, trajectory=None) -> RunContext:  # fmt: skip

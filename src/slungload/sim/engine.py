@@ -14,6 +14,11 @@ delay and pair of plug-ins; its C libraries are kept in the disk cache of
 :mod:`slungload.core.codegen`. Divergence: the tick raises an alarm flag when a check of
 :mod:`slungload.model.simulator` might fire; the loop then runs the check exactly and
 stops with :class:`~slungload.model.simulator.SimulationDiverged` naming what and when.
+
+A run's vectors, the parameters P and the loop state X0 at tick 0, are made once from its
+build and context by :func:`loop_inputs` and handed to :func:`run_loop` as one
+:class:`RunInputs` (:func:`slungload.sim.prepare.prepare_run` makes the whole of it from a
+scenario).
 """
 
 from __future__ import annotations
@@ -67,8 +72,8 @@ from slungload.sim.flight_software import (
 from slungload.sim.scenario import MAX_PAYLOAD_CHANGES, Scenario
 from slungload.sim.sensors import NOISE_LAYOUT, noise_vectors
 
-__all__ = ["ENGINES", "Build", "get_build", "clear_build_cache", "flight_parameters",
-           "initial_loop_state", "run_loop"]
+__all__ = ["ENGINES", "Build", "RunInputs", "get_build", "clear_build_cache", "loop_inputs",
+           "run_loop"]
 
 ENGINES = ("compiled", "stepped")
 DEFAULT_FLAGS = ("-O3",)
@@ -168,7 +173,52 @@ def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
 
 
 # --------------------------------------------------------------------------- run vectors
-def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class RunInputs:
+    """What one run needs, made once (:func:`loop_inputs`) and handed down.
+
+    build : the :class:`Build` (its flight software, compiled functions and trims);
+    context : the run's :class:`~slungload.sim.context.RunContext` (options, start, noise,
+    wind, on-board model, what the plug-ins prepared); parameters : P,
+    (``build.software.params.size``,), read-only; initial_state : X = [Xp; S] at tick 0,
+    read-only; estimator, payload_controller : the plain-Python plug-in objects that run
+    in place of their stages (stepped engine only), or None; settings : the
+    :class:`~slungload.control.px4_params.FlightSettings` the run's gains and set-point
+    generator came from (None when made without them).
+    """
+
+    build: Build
+    context: RunContext
+    parameters: np.ndarray
+    initial_state: np.ndarray
+    estimator: object | None = None
+    payload_controller: object | None = None
+    settings: object | None = None
+
+    @property
+    def software(self) -> FlightSoftware:
+        return self.build.software
+
+    @property
+    def generator(self) -> str:
+        """The set-point generator: ``"px4"`` or ``"smoother"``."""
+        return "px4" if self.context.trajectory is not None else "smoother"
+
+
+def loop_inputs(build: Build, ctx: RunContext, *, estimator=None, payload_controller=None,
+                settings=None) -> RunInputs:  # fmt: skip
+    """The run's P and X0 from ``build`` and ``ctx`` (the plant's parameters worked out
+    once for both), with the plain-Python plug-in objects and flight settings handed on."""
+    fs = build.software
+    plant_p = plant_parameters(ctx.scenario.system)
+    par = _flight_parameters(fs, ctx, plant_p)
+    x0 = _initial_loop_state(fs, ctx, plant_p)
+    for v in (par, x0):
+        v.flags.writeable = False
+    return RunInputs(build, ctx, par, x0, estimator, payload_controller, settings)
+
+
+def _flight_parameters(fs: FlightSoftware, ctx: RunContext, plant_p: np.ndarray) -> np.ndarray:
     """P for one run: the composition's own parameters and every component's."""
     sc = ctx.scenario
     sysp = sc.system
@@ -176,7 +226,7 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     form = sc.formation
     est = sc.estimation
     values = {
-        "plant": plant_parameters(sysp), "g_fc": ctx.g_fc, "u_ff": ctx.u_ff, "yaw": ctx.yaw_rad,
+        "plant": plant_p, "g_fc": ctx.g_fc, "u_ff": ctx.u_ff, "yaw": ctx.yaw_rad,
         "has_estimator": float(ctx.has_estimator), "pc_on": float(ctx.pc),
         "pc_feedforward": float(ctx.pc_law == "feedforward"), "offset_1": form.offset_m(1),
         "offset_2": form.offset_m(2), "gamma_bar_m": form.gamma_bar, "mass_kg": m,
@@ -283,10 +333,9 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
     return out | {"model_grid_kg": grid, "model_table": table}
 
 
-def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
-    """X = [Xp; S] at tick 0."""
+def _initial_loop_state(fs: FlightSoftware, ctx: RunContext, p: np.ndarray) -> np.ndarray:
+    """X = [Xp; S] at tick 0 (``p``: the plant's parameters)."""
     plant = fs.plant
-    p = plant_parameters(ctx.scenario.system)
     x0 = ctx.x0
     wind0 = ctx.winds[0] if ctx.n_ticks else np.asarray(
         ctx.scenario.system.environment.wind_ned_m_s, float)
@@ -326,20 +375,20 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the loops
-def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimator=None,
-             payload_controller=None, progress=None, stop=None) -> np.ndarray:
-    """Run ``ctx``; returns the log, (n_ticks, LOG_LAYOUT.size). ``estimator`` and
-    ``payload_controller``: plain-Python plug-in objects (``step(inputs) -> outputs``) in
-    place of their stages (stepped engine only). ``stop``: optional ``(every, fn)``:
-    ``fn(log, k)`` is called after every ``every`` ticks with the k rows logged so far;
-    when it returns True the loop ends there and returns those k rows."""
+def run_loop(inputs: RunInputs, engine: str = "compiled", *, progress=None,
+             stop=None) -> np.ndarray:  # fmt: skip
+    """Run ``inputs``; returns the log, (n_ticks, LOG_LAYOUT.size). Its plain-Python
+    plug-in objects (``step(inputs) -> outputs``), if any, run in place of their stages
+    (stepped engine only). ``stop``: optional ``(every, fn)``: ``fn(log, k)`` is called
+    after every ``every`` ticks with the k rows logged so far; when it returns True the
+    loop ends there and returns those k rows."""
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
-    fs = build.software
-    x0 = initial_loop_state(fs, ctx)
-    par = flight_parameters(fs, ctx)
+    build, ctx = inputs.build, inputs.context
+    x0, par = inputs.initial_state, inputs.parameters
+    estimator, payload_controller = inputs.estimator, inputs.payload_controller
     noise = noise_vectors(ctx.noise)
-    checker = _Checker(fs, par)
+    checker = _Checker(build.software, par)
     if engine == "compiled":
         if estimator is not None or payload_controller is not None:
             raise ValueError("plain-Python plug-ins run in the stepped engine only")

@@ -44,8 +44,8 @@ from slungload.model.plant import Plant, PlantOptions, build_plant
 from slungload.model.rotation import quat_to_dcm
 from slungload.model.trim import hover_effectiveness, trim
 from slungload.params import SystemParams
-from slungload.sim.context import RunContext, prepare_run
-from slungload.sim.engine import flight_parameters, initial_loop_state
+from slungload.sim.context import run_context
+from slungload.sim.engine import Build, RunInputs, loop_inputs
 from slungload.sim.flight_software import FlightSoftware, build_flight_software
 from slungload.sim.scenario import load_scenario
 
@@ -240,13 +240,13 @@ def build_closed_loop(
     def trim_fn(r1, r2, yaw_rad, wind, p):
         return trim(trim_plant, r1, r2, yaw_rad=yaw_rad, wind_ned_m_s=wind, p=p)
 
-    ctx = prepare_run(scenario, plant, trim_fn, True, gains=gains, duration_s=dt_s,
+    ctx = run_context(scenario, plant, trim_fn, True, gains=gains, duration_s=dt_s,
                       smoother=SetpointSmoother(bandwidth_rad_s=generator_bandwidth_rad_s))
-    par0 = flight_parameters(fs, ctx)
-    tick, jac, jac_u, swing, slices = _tick_functions(fs, par0)
+    inputs = loop_inputs(Build(fs), ctx)
+    tick, jac, jac_u, swing, slices = _tick_functions(fs, inputs.parameters)
     names = _state_names(fs)
     frozen = _frozen(fs, gains, slices)
-    guess = _guess(fs, ctx, tick, slices)
+    guess = _guess(inputs, tick, slices)
     return ClosedLoop(tick, jac, jac_u, swing, fs, slices, names, frozen, guess, plant, gains,
                       system, gamma_bar, r_mid, (d, 2 * d), float(generator_bandwidth_rad_s),
                       ctx.u_ff, dt_s)  # fmt: skip
@@ -301,9 +301,10 @@ def _frozen(fs: FlightSoftware, gains: CascadeGains, slices) -> tuple[int, ...]:
     return tuple(sorted(idx))
 
 
-def _guess(fs: FlightSoftware, ctx: RunContext, tick, slices) -> np.ndarray:
+def _guess(inputs: RunInputs, tick, slices) -> np.ndarray:
     """The trim, the integrals that hold it, and one tick to fill the delay lines."""
-    x = initial_loop_state(fs, ctx)
+    fs, ctx = inputs.software, inputs.context
+    x = inputs.initial_state.copy()
     plant, gains = fs.plant, ctx.gains
     trimmed = ctx.trimmed
     x[slices["x"]] = trimmed.x

@@ -1,10 +1,12 @@
 """Run a scenario in closed loop (Sec. 4): plant, sensors, two flight computers.
 
-:func:`run_scenario` prepares the run (:func:`~slungload.sim.context.prepare_run`),
-selects the estimator and payload controller (scenario, arguments or plug-in objects;
-:mod:`slungload.sim.registry`), runs the composed flight software
-(:mod:`slungload.sim.flight_software`) in the chosen engine (:mod:`slungload.sim.engine`)
-and computes the indicators of Sec. 4.4 from the log.
+:func:`run_scenario` checks what a scenario leaves to run start, prepares the run in one
+pass (:func:`~slungload.sim.prepare.prepare_run`: the estimator and payload controller
+from the scenario, arguments or plug-in objects (:mod:`slungload.sim.registry`), the
+build, the context, the plug-ins' own preparation, the parameter vector and initial
+state), runs the composed flight software (:mod:`slungload.sim.flight_software`) in the
+chosen engine (:mod:`slungload.sim.engine`) and computes the indicators of Sec. 4.4 from
+the log.
 
 Per agent and 100 Hz tick (t = k dt): the plant's outputs give both agents'
 measurements with the Sec. 4.3 noise; agent 2 sends its position and reconstructed force
@@ -31,10 +33,8 @@ from slungload.control.cascade import CascadeGains
 from slungload.control.px4_params import flight_settings
 from slungload.control.px4_trajectory import Px4Trajectory
 from slungload.control.setpoint import SetpointSmoother
-from slungload.core.plugin import Plugin, PluginKind
 from slungload.params import ParameterError
 from slungload.sim import registry
-from slungload.sim.context import prepare_run
 from slungload.sim.engine import ENGINES, get_build, run_loop
 from slungload.sim.flight_software import LOG_LAYOUT
 from slungload.sim.indicators import (
@@ -44,7 +44,7 @@ from slungload.sim.indicators import (
     measurement_noise_variance,
     rms_error_deg,
 )
-from slungload.sim.loop_modes import OnboardLoop
+from slungload.sim.prepare import prepare_run, resolve_plugin
 from slungload.sim.run_files import write_results
 from slungload.sim.scenario import Scenario
 
@@ -272,26 +272,6 @@ def final_indicators_watch(scenario: Scenario, every: int):
     return every, fired
 
 
-_PYTHON_PART = {kind: Plugin("python", kind, "a plain-Python plug-in object",
-                             python=lambda _context: None)
-                for kind in ("estimator", "payload_controller")}  # fmt: skip
-
-
-def resolve_plugin(kind: PluginKind, choice) -> tuple[Plugin, object | None]:
-    """(registry entry, plain-Python object or None) for a name, a
-    :class:`~slungload.core.plugin.Plugin` or a plug-in object (``step(inputs)``)."""
-    if isinstance(choice, str):
-        return registry.lookup(kind, choice), None
-    if isinstance(choice, Plugin):
-        if choice.kind != kind:
-            raise ParameterError(f"plug-in {choice.name!r} is a {choice.kind}, not a {kind}")
-        return choice, None
-    if callable(getattr(choice, "step", None)):
-        return _PYTHON_PART[kind], choice
-    raise ParameterError(f"{kind.replace('_', ' ')} = {choice!r}: give a registered name, a "
-                         "Plugin or an object with step(inputs)")
-
-
 def check_run_start(scenario: Scenario, duration_s: float | None = None, *, estimator=None,
                     payload_controller=None) -> None:  # fmt: skip
     """What a scenario's validation leaves to the start of a run (a scenario file is valid
@@ -389,56 +369,26 @@ def run_scenario(
     check_run_start(scenario, duration_s, estimator=estimator,
                     payload_controller=payload_controller)  # fmt: skip
     check_plausible(scenario)  # what the vehicles can lift and hold, before any build
-    est_plugin, est_obj = resolve_plugin("estimator", estimator or scenario.estimation.estimator)
-    pc_choice = payload_controller or scenario.payload_control.controller
-    pc_plugin, pc_obj = resolve_plugin("payload_controller", pc_choice)
-    if pc_law is None:
-        pc_on = scenario.payload_control.enabled if payload_control is None else payload_control
-        pc_law = (pc_plugin.pc_law(scenario) if pc_on and pc_obj is None
-                  and pc_plugin.pc_law is not None else "paper")  # fmt: skip
-    if engine is None:
-        engine = ("stepped" if est_plugin.component is None or pc_plugin.component is None
-                  else "compiled")  # fmt: skip
-    if engine not in ENGINES:
+    if engine is not None and engine not in ENGINES:
         raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
-    settings = flight_settings(profile, scenario.px4, scenario.setpoint_generator, px4_params)
-    gains = gains or settings.gains
-    generator = ("px4" if trajectory is not None else "smoother" if smoother is not None
-                 else settings.generator)  # fmt: skip
-    if generator == "px4":
-        trajectory = trajectory or settings.trajectory or Px4Trajectory()
-    build = get_build(scenario, gains, est_plugin, pc_plugin, generator=generator)
-    ctx = prepare_run(scenario, build.software.plant, build.trim, payload_control, gains=gains,
-                      seed=seed, duration_s=duration_s, pc_law=pc_law, smoother=smoother,
-                      feedforward_payload_kg=feedforward_payload_kg,
-                      trajectory=trajectory if generator == "px4" else None)  # fmt: skip
-    if estimator is not None and not ctx.has_estimator:
-        raise ParameterError(f"estimator {est_plugin.name!r} cannot run in scenario "
-                             f"{scenario.name!r}: the on-board payload mass "
-                             "(estimation.payload_mass_kg) and its prior (estimation."
-                             "payload_mass_prior_kg) are not set, so there is no swing "
-                             "model")  # fmt: skip
-    if payload_controller is not None and not ctx.pc:
-        raise ParameterError(f"payload controller {pc_plugin.name!r} given with payload "
-                             "control off")  # fmt: skip
-    if engine == "compiled" and (est_plugin.component is None or pc_plugin.component is None):
+    inputs = prepare_run(scenario, payload_control, seed=seed, gains=gains, smoother=smoother,
+                         pc_law=pc_law, estimator=estimator,
+                         payload_controller=payload_controller,
+                         feedforward_payload_kg=feedforward_payload_kg, duration_s=duration_s,
+                         profile=profile, px4_params=px4_params,
+                         trajectory=trajectory)  # fmt: skip
+    fs, ctx, settings = inputs.software, inputs.context, inputs.settings
+    est_plugin, pc_plugin = fs.estimator, fs.payload_controller
+    python_part = est_plugin.component is None or pc_plugin.component is None
+    if engine is None:
+        engine = "stepped" if python_part else "compiled"
+    if engine == "compiled" and python_part:
         raise ParameterError("a plain-Python plug-in runs in the stepped engine only "
                              "(engine='stepped')")  # fmt: skip
-    ctx = replace(ctx, closed_loop=OnboardLoop(ctx.onboard, gains))
-    ctx = replace(ctx, prepared={
-        kind: plugin.prepare(ctx) for kind, plugin, obj, active in (
-            ("estimator", est_plugin, est_obj, ctx.has_estimator),
-            ("payload_controller", pc_plugin, pc_obj, ctx.pc))
-        if active and obj is None and plugin.prepare is not None})  # fmt: skip
-    if est_obj is None and est_plugin.component is None and ctx.has_estimator:
-        est_obj = est_plugin.python(ctx)
-    if pc_obj is None and pc_plugin.component is None and ctx.pc:
-        pc_obj = pc_plugin.python(ctx)
     watch = None
     if stop_at_final and scenario.estimation.payload_mass_kg is not None:
         watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))
-    log = run_loop(build, ctx, engine, estimator=est_obj, payload_controller=pc_obj,
-                   progress=progress, stop=watch)  # fmt: skip
+    log = run_loop(inputs, engine, progress=progress, stop=watch)
     series = {}
     for name, sl in LOG_LAYOUT.slices.items():
         col = log[:, sl]
@@ -448,12 +398,13 @@ def run_scenario(
         raise SimulationDiverged(why)
     result = finish_run(scenario, ctx.pc, ctx.seed, ctx.m_ff, series, ctx.has_estimator)
     result.summary |= {"estimator": est_plugin.name, "payload_controller": pc_plugin.name,
-                       "engine": engine, "pc_law": pc_law, "profile": settings.profile,
-                       "setpoint_generator": generator,
+                       "engine": engine, "pc_law": ctx.pc_law, "profile": settings.profile,
+                       "setpoint_generator": inputs.generator,
                        "px4_unsupported": sorted(settings.ignored),
                        "stopped_at_s": (float(series["t_s"][-1]) if len(log) < ctx.n_ticks
                                         else None)}  # fmt: skip
-    result.plugins = {"estimator": est_obj, "payload_controller": pc_obj}
+    result.plugins = {"estimator": inputs.estimator,
+                      "payload_controller": inputs.payload_controller}
     return result
 
 
