@@ -142,3 +142,25 @@ def test_a_run_saves_as_the_command_line_writes_it(tmp_path):
     with pytest.raises(OutputPathError):
         run.save(user, overwrite=True)
     assert (user / "notes.txt").read_text() == "keep"
+
+
+def test_one_pass_gives_what_the_run_flies():
+    """prepare_run makes everything a run needs once (the shaper tunes itself inside it):
+    run_loop on its RunInputs gives run_scenario's record bit for bit, twice over (a run
+    changes none of its inputs; the vectors are read-only)."""
+    from slungload.sim.engine import run_loop
+    from slungload.sim.flight_software import LOG_LAYOUT
+    from slungload.sim.prepare import prepare_run
+
+    sc = load_scenario("case2")
+    inputs = prepare_run(sc, True, payload_controller="shaper", duration_s=3.0)
+    amplitudes, times_s = inputs.context.preparation("payload_controller")
+    assert np.sum(amplitudes) == pytest.approx(1.0) and times_s[0] == 0.0
+    assert not inputs.parameters.flags.writeable and not inputs.initial_state.flags.writeable
+    assert inputs.parameters.shape == (inputs.software.params.size,)
+    assert inputs.initial_state.shape == (inputs.software.loop_state.size,)
+    first, again = run_loop(inputs), run_loop(inputs)
+    np.testing.assert_array_equal(first, again)
+    ref = run_scenario(sc, True, payload_controller="shaper", duration_s=3.0)
+    np.testing.assert_array_equal(first[:, LOG_LAYOUT["zeta_rad"]].ravel(),
+                                  ref.series["zeta_rad"])
