@@ -231,7 +231,8 @@ class RtiSolver:
         self.solver.setup(P=self._p, q=np.zeros(nlp.n_w), A=a, l=np.full(nlp.n_g, -1.0),
                           u=np.full(nlp.n_g, 1.0), verbose=False, warm_starting=True,
                           polishing=False, max_iter=spec.qp_max_iter, eps_abs=spec.eps_abs,
-                          eps_rel=spec.eps_rel, adaptive_rho=True)  # fmt: skip
+                          eps_rel=spec.eps_rel, adaptive_rho=True,
+                          check_termination=5)  # fmt: skip
         self._linearise = nlp.linearise
         if spec.compiled:
             from slungload.core.codegen import compile_function
