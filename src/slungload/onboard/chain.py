@@ -31,12 +31,19 @@ outputs one call late, which a flight computer running the chain once a cycle ha
 
 Outputs (:data:`ONBOARD_OUTPUTS`): tick k's swing estimate, the trace of its covariance,
 zeta_m and a_PC,1; tick k-1's u^_1 and mass estimate.
+
+With the transport MPC (``mpc``, which has no CasADi component: it solves a QP every
+``mpc.solve_every_ticks`` ticks) the CasADi part stops at the estimator and the MPC
+follows it in C (:mod:`slungload.onboard.mpc`); the chain then also reads both set points
+without payload control (:data:`~slungload.onboard.mpc.MPC_EXTRA_INPUTS`) and returns
+agent 2's a_PC and the solve's iterations (:data:`~slungload.onboard.mpc.MPC_EXTRA_OUTPUTS`),
+as the simulation's MPC serves both agents from agent 1's side.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -46,6 +53,7 @@ from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.core.component import Component, stack
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
+from slungload.onboard import mpc as onboard_mpc
 from slungload.params import ParameterError
 from slungload.sim import registry
 from slungload.sim.context import RunContext, prepare_run
@@ -110,7 +118,11 @@ class OnboardChain:
     symbolic, layouts ``component.state``, :data:`ONBOARD_INPUTS`, :data:`ONBOARD_OUTPUTS`,
     ``component.params``); ``params`` and ``initial_state`` the scenario's vectors;
     ``estimator``, ``payload_controller`` the registry names; ``context`` the run context
-    they were taken from.
+    they were taken from; ``mpc`` the scenario's
+    :class:`~slungload.control.swing_mpc.SwingMPC` when the chain has the transport MPC
+    (after the CasADi part, in C), else None. ``inputs``, ``outputs``: the chain's
+    layouts (with the MPC, :data:`ONBOARD_INPUTS` and :data:`ONBOARD_OUTPUTS` followed by
+    the MPC's extra fields), ``input_doc``, ``output_doc`` their meanings.
     """
 
     component: Component
@@ -119,6 +131,23 @@ class OnboardChain:
     estimator: str
     payload_controller: str
     context: RunContext
+    mpc: object = None
+
+    @property
+    def inputs(self) -> Layout:
+        return ONBOARD_INPUTS + onboard_mpc.MPC_EXTRA_INPUTS if self.mpc else ONBOARD_INPUTS
+
+    @property
+    def outputs(self) -> Layout:
+        return ONBOARD_OUTPUTS + onboard_mpc.MPC_EXTRA_OUTPUTS if self.mpc else ONBOARD_OUTPUTS
+
+    @property
+    def input_doc(self) -> dict[str, str]:
+        return INPUT_DOC | (onboard_mpc.MPC_INPUT_DOC if self.mpc else {})
+
+    @property
+    def output_doc(self) -> dict[str, str]:
+        return OUTPUT_DOC | (onboard_mpc.MPC_OUTPUT_DOC if self.mpc else {})
 
     @property
     def scenario(self) -> Scenario:
@@ -138,12 +167,14 @@ class OnboardChain:
         return ca.Function(name, [], [ca.DM(self.initial_state)], [], ["state0"])
 
     def run(self, inputs: np.ndarray) -> np.ndarray:
-        """Step the chain over ``inputs`` (n, ONBOARD_INPUTS.size) in Python; (n, outputs)."""
+        """Step the chain's CasADi part over ``inputs`` (n, ONBOARD_INPUTS.size, or the
+        chain's inputs) in Python; (n, ONBOARD_OUTPUTS.size). With the MPC its a_PC is
+        zero here (the MPC is C only)."""
         fn = self.step_function()
         s = self.initial_state.copy()
         out = np.empty((inputs.shape[0], ONBOARD_OUTPUTS.size))
         for k, row in enumerate(inputs):
-            s_next, y = fn(s, row)
+            s_next, y = fn(s, row[:ONBOARD_INPUTS.size])
             s = np.array(s_next).ravel()
             out[k] = np.array(y).ravel()
         return out
@@ -155,9 +186,10 @@ def _plugin(kind: str, name: str) -> Plugin:
     if plugin.component is None:
         exportable = [n for n in registry.names(kind)
                       if registry.lookup(kind, n).component is not None]  # fmt: skip
+        if kind == "payload_controller":
+            exportable.append(onboard_mpc.MPC_NAME)
         raise ParameterError(f"{label} = {name!r}: a plain-Python plug-in with no CasADi "
-                             "component (the MPC solves a QP with OSQP each tick), so it "
-                             f"cannot be exported as C; export with one of "
+                             "component, so it cannot be exported as C; export with one of "
                              f"{', '.join(exportable)}")  # fmt: skip
     return plugin
 
@@ -178,25 +210,31 @@ def _check_depends(comp: Component, out: str, allowed, label: str) -> None:
 def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
                 duration_s: float | None = None) -> OnboardChain:  # fmt: skip
     """The chain for ``scenario``'s estimator and payload controller (ParameterError for
-    one that has no CasADi component, e.g. ``mpc``, or that reads what agent 1 does not
-    have, e.g. ``ideal``)."""
+    one that has no CasADi component and is not the transport MPC, or that reads what
+    agent 1 does not have, e.g. ``ideal``)."""
     est_name = scenario.estimation.estimator
     pc_name = scenario.payload_control.controller
     est_plugin = _plugin("estimator", est_name)
-    pc_plugin = _plugin("payload_controller", pc_name)
+    with_mpc = onboard_mpc.is_mpc(scenario)
     gains = gains or CascadeGains()
+    mpc = onboard_mpc.swing_mpc(scenario, gains) if with_mpc else None
+    pc_plugin = (replace(registry.lookup("payload_controller", pc_name), component=None)
+                 if with_mpc else _plugin("payload_controller", pc_name))  # fmt: skip
     build = get_build(scenario, gains, est_plugin, pc_plugin)
     fs = build.software
-    ctx = prepare_run(scenario, fs.plant, build.trim, gains=gains, duration_s=duration_s)
+    ctx = prepare_run(scenario, fs.plant, build.trim, gains=gains, duration_s=duration_s,
+                      pc_law=mpc.model.law if with_mpc else "paper")  # fmt: skip
     c = fs.components
-    est, pc = c["est"], c["pc"]
+    est, pc = c["est"], c.get("pc")
     _check_estimator(est, f"estimation.estimator = {est_name!r}")
-    _check_depends(pc, "a_pc_1", _PC_OWN_SHARE,
-                   f"payload_control.controller = {pc_name!r}")
+    if pc is not None:
+        _check_depends(pc, "a_pc_1", _PC_OWN_SHARE,
+                       f"payload_control.controller = {pc_name!r}")
     delay = delay_line_component("delay_own1_onboard", DELAY_OWN1_ONBOARD.size,
                                  fs.delay_ticks)  # fmt: skip
+    pc_state = pc.state.prefixed("pc.") if pc is not None else Layout.of()
     state = (_OWN_STATE + delay.state.prefixed("dl_own1.") + est.state.prefixed("est.")
-             + pc.state.prefixed("pc.") + c["mass"].state.prefixed("mass."))  # fmt: skip
+             + pc_state + c["mass"].state.prefixed("mass."))  # fmt: skip
     params = Layout.of(*[(n, fs.params.width(n)) for n in _SWITCHES]) + Layout.of(
         *[f for prefix in _PARAM_PREFIXES for f in fs.params.fields
           if f[0].startswith(prefix + ".")])  # fmt: skip
@@ -211,7 +249,7 @@ def build_chain(scenario: Scenario, *, gains: CascadeGains | None = None,
               "dl_own1.first": s_all["dl_own1.first"]}
     values |= {n: s_all[n] for n in state.names if n.split(".")[0] in ("est", "pc", "mass")}
     s0 = state.pack(values, default=0.0)
-    return OnboardChain(component, p_vec, s0, est_name, pc_name, ctx)
+    return OnboardChain(component, p_vec, s0, est_name, pc_name, ctx, mpc)
 
 
 def _check_estimator(est: Component, label: str) -> None:
@@ -226,7 +264,7 @@ def _check_estimator(est: Component, label: str) -> None:
 
 
 def _body(c: dict[str, Component], delay: Component, S: Layout, P: Layout):
-    est, pc, eq38, recon, mass = c["est"], c["pc"], c["eq38"], c["recon"], c["mass"]
+    est, pc, eq38, recon, mass = c["est"], c.get("pc"), c["eq38"], c["recon"], c["mass"]
 
     def body(s, u, p):
         s_col, p_col = stack(S, s), stack(P, p)
@@ -270,16 +308,19 @@ def _body(c: dict[str, Component], delay: Component, S: Layout, P: Layout):
         est_state = ca.if_else(has, est_next, state("est"))
         x_hat = ca.if_else(has, est_out["x_hat"], ca.SX.zeros(2))
         trace_e = ca.if_else(has, est_out["trace_E"], ca.SX(math.nan))
-        pc_in = {n: ca.SX.zeros(w) for n, w in PAYLOAD_CONTROL_INPUTS.fields}
-        pc_in |= {"t_s": u["t_s"], "x_hat_1": x_hat, "r1_1": u["r_ned_m"],
-                  "r2_1": u["r2_rx_ned_m"]}  # fmt: skip
-        pc_next, pc_out = pc.apply(state("pc"), pc_in, param("pc"))
-        on = p["pc_on"]
-        pc_state = ca.if_else(on, pc_next, state("pc"))
-        a_pc = ca.if_else(on, pc_out["a_pc_1"], ca.SX.zeros(3))
+        parts = [("dl_own1", delay, dl_next), ("est", est, est_state),
+                 ("mass", mass, mass_state)]  # fmt: skip
+        a_pc = ca.SX.zeros(3)  # without a pc component: the MPC's, in C after this part
+        if pc is not None:
+            pc_in = {n: ca.SX.zeros(w) for n, w in PAYLOAD_CONTROL_INPUTS.fields}
+            pc_in |= {"t_s": u["t_s"], "x_hat_1": x_hat, "r1_1": u["r_ned_m"],
+                      "r2_1": u["r2_rx_ned_m"]}  # fmt: skip
+            pc_next, pc_out = pc.apply(state("pc"), pc_in, param("pc"))
+            on = p["pc_on"]
+            parts.append(("pc", pc, ca.if_else(on, pc_next, state("pc"))))
+            a_pc = ca.if_else(on, pc_out["a_pc_1"], ca.SX.zeros(3))
         s_next = {"started": ca.SX(1.0), "eta_prev_rad": u["eta_rad"], "u_hat_1": u_hat_1}
-        for prefix, comp, col in (("dl_own1", delay, dl_next), ("est", est, est_state),
-                                  ("pc", pc, pc_state), ("mass", mass, mass_state)):
+        for prefix, comp, col in parts:
             s_next |= {f"{prefix}.{n}": col[sl] for n, sl in comp.state.slices.items()}
         swing = SWING_LAYOUT.split(x_hat)
         y = {"zeta_hat_rad": swing["zeta"], "zeta_dot_hat_rad_s": swing["zeta_dot"],
@@ -292,10 +333,12 @@ def _body(c: dict[str, Component], delay: Component, S: Layout, P: Layout):
     return body
 
 
-def replay_inputs(series: dict) -> np.ndarray:
+def replay_inputs(series: dict, record=None) -> np.ndarray:
     """(n, ONBOARD_INPUTS.size): the chain's inputs at each tick of a logged run
     (``series`` of :class:`~slungload.sim.runner.RunResult` or a ``series-pc-*.npz``);
-    the cascade's outputs are the previous row's (zeros on the first, unused)."""
+    the cascade's outputs are the previous row's (zeros on the first, unused). With an
+    MPC run's ``record`` (:class:`~slungload.onboard.mpc.MPCRecord`) the MPC's extra
+    inputs follow (the set points it was given)."""
     n = np.asarray(series["t_s"]).size
 
     def prev(name, width):
@@ -308,14 +351,20 @@ def replay_inputs(series: dict) -> np.ndarray:
             "u2_rx_ned_n": series["onboard_u2_rx_ned_n"],
             "thrust_prev_n": prev("onboard_thrust_1_n", 1),
             "a_vc_i_prev_ned_m_s2": prev("onboard_a_vc_i_1_ned_m_s2", 3)}
+    layout = ONBOARD_INPUTS
+    if record is not None:
+        cols |= {"r_sp_1_ned_m": record.r_sp_1, "r_sp_2_ned_m": record.r_sp_2}
+        layout = layout + onboard_mpc.MPC_EXTRA_INPUTS
     return np.hstack([np.asarray(cols[name], float).reshape(n, w)
-                      for name, w in ONBOARD_INPUTS.fields])  # fmt: skip
+                      for name, w in layout.fields])  # fmt: skip
 
 
-def expected_outputs(series: dict) -> np.ndarray:
+def expected_outputs(series: dict, record=None) -> np.ndarray:
     """(n, ONBOARD_OUTPUTS.size): what the simulation logged for the chain's outputs at
     each call (the previous tick's u^_1 and mass estimate: NaN on the first row, and
-    u^_1 there is the initial u_bar_1, which the log does not hold)."""
+    u^_1 there is the initial u_bar_1, which the log does not hold). With an MPC run's
+    ``record`` the MPC's extra outputs follow (agent 2's a_PC, the iterations of each
+    solve)."""
     n = np.asarray(series["t_s"]).size
 
     def prev(name, width):
@@ -327,5 +376,11 @@ def expected_outputs(series: dict) -> np.ndarray:
             "zeta_m_rad": series["zeta_m_rad"], "a_pc_ned_m_s2": series["a_pc_1_ned_m_s2"],
             "u_hat_prev_ned_n": prev("u_hat_1_n", 3),
             "mass_estimate_prev_kg": prev("mass_paper_kg", 1)}  # the chain has Theorem 1 only
+    layout = ONBOARD_OUTPUTS
+    if record is not None:
+        iterations = np.zeros(n)
+        iterations[record.solve_ticks] = record.iterations
+        cols |= {"a_pc_2_ned_m_s2": record.a_pc_2, "mpc_iterations": iterations}
+        layout = layout + onboard_mpc.MPC_EXTRA_OUTPUTS
     return np.hstack([np.asarray(cols[name], float).reshape(n, w)
-                      for name, w in ONBOARD_OUTPUTS.fields])  # fmt: skip
+                      for name, w in layout.fields])  # fmt: skip
