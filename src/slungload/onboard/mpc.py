@@ -309,5 +309,6 @@ typedef struct {{
     /* scratch of a solve tick */
     slungload_real z[{s["n_meas"]}], x_pred[{s["n"]}], target[{4 * s["n_points"]}], y[{s["n_y"]}];
     slungload_real q[{s["nz"]}], l[{s["n_rows"]}], u[{s["n_rows"]}], warm[{s["nz"]}], sol[{s["nz"]}];
+    slungload_real dual[{s["n_rows"]}];
 }} slungload_mpc_state;
 """
