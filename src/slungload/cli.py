@@ -341,6 +341,9 @@ def _export_parser(sub) -> None:
                          help="output directory (required)")
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                          help="length of the run it is tested on (default: the scenario's)")
+    onboard.add_argument("--payload-controller", default=None, metavar="NAME",
+                         help="pd, damper or mpc (the transport MPC with OSQP's generated "
+                         "solver; default: the scenario's)")
     _add_overwrite(onboard)
     _add_json(onboard)
 
@@ -970,6 +973,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     check_dir(args.out, KIND, overwrite=args.overwrite)
     scenario = _with_duration(load_scenario(args.scenario), args.duration)
+    if args.payload_controller is not None:
+        scenario = scenario.updated({"payload_control.controller": args.payload_controller})
     result = export_onboard(scenario, args.out, overwrite=args.overwrite)
     if args.json:
         print(json_text({"directory": str(result.directory), "files": result.files,
@@ -985,6 +990,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
               f"{b['ns_per_step']:.0f} ns/step, stack {b['stack_bytes']} B, text "
               f"{b['text_bytes']} B, state {b['state_bytes']} B, heap symbols "
               f"{len(b['heap_symbols'])}")  # fmt: skip
+        if "ns_per_solve_step" in b:
+            print(f"{precision}: {b['ns_per_solve_step']:.0f} ns per solve tick, "
+                  f"{b['ns_per_other_step']:.0f} ns between, largest "
+                  f"{b['max_ns_per_step']:.0f} ns; QP solver's static workspace "
+                  f"{b['solver_static_bytes']} B")  # fmt: skip
     return 0
 
 

@@ -380,7 +380,8 @@ def expected_outputs(series: dict, record=None) -> np.ndarray:
     if record is not None:
         iterations = np.zeros(n)
         iterations[record.solve_ticks] = record.iterations
-        cols |= {"a_pc_2_ned_m_s2": record.a_pc_2, "mpc_iterations": iterations}
+        cols |= {"a_pc_2_ned_m_s2": record.a_pc_2, "mpc_block_1_m_s2": record.block_1,
+                 "mpc_iterations": iterations}
         layout = layout + onboard_mpc.MPC_EXTRA_OUTPUTS
     return np.hstack([np.asarray(cols[name], float).reshape(n, w)
                       for name, w in layout.fields])  # fmt: skip

@@ -175,6 +175,8 @@ _MPC_STEP = """    {
         out->mpc_iterations = (slungload_real)slungload_mpc_step(
             &state->mpc, x_hat, in->r_ned_m, in->r2_rx_ned_m, in->r_sp_1_ned_m,
             in->r_sp_2_ned_m, out->a_pc_ned_m_s2, out->a_pc_2_ned_m_s2);
+        out->mpc_block_1_m_s2[0] = state->mpc.u1[0];
+        out->mpc_block_1_m_s2[1] = state->mpc.u1[1];
     }
 """
 
@@ -539,7 +541,7 @@ def _mpc_md(chain: OnboardChain) -> dict[str, str]:
         return {"what": f"agent 1's share of the `{chain.payload_controller}` payload "
                         "controller", "files": "", "memory": "No heap, no global or static "
                 "variables, re-entrant: instances are independent (the tests\nrun two "
-                "interleaved).", "extra": "", "replay2": "./{HARNESS} a.bin a-out.bin "
+                "interleaved).", "extra": "", "replay2": f"./{HARNESS} a.bin a-out.bin "
                 "b.bin b-out.bin           # two instances, interleaved\n",
                 "not": "Not exported: the `mpc` payload controller in a mode other than "
                        "`transport`, and plain-Python plug-ins (no C form to check against)."}
@@ -631,7 +633,7 @@ rounded to float.
 
 ```sh
 ./{HARNESS} replay/inputs.bin outputs.bin            # or outputs.csv (with a header)
-{md["replay2"].format(HARNESS=HARNESS)}./{HARNESS} --bench replay/inputs.bin 0.5             # ns per step, state bytes (JSON)
+{md["replay2"]}./{HARNESS} --bench replay/inputs.bin 0.5    # ns per step, state bytes (JSON)
 ```
 
 A replay file is an 8-byte magic `SLREPLAY`, two little-endian uint32 (columns, rows), and

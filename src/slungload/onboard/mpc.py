@@ -46,10 +46,13 @@ MPC_INPUT_DOC = {
     "r_sp_2_ned_m": "agent 2's set point this tick without payload control, NED, m (the "
                     "MPC applies agent 2's block to it, as the simulation does)",
 }  # fmt: skip
-MPC_EXTRA_OUTPUTS = Layout.of(("a_pc_2_ned_m_s2", 3), ("mpc_iterations", 1))
+MPC_EXTRA_OUTPUTS = Layout.of(("a_pc_2_ned_m_s2", 3), ("mpc_block_1_m_s2", 2),
+                              ("mpc_iterations", 1))
 MPC_OUTPUT_DOC = {
     "a_pc_2_ned_m_s2": "agent 2's payload-control acceleration this tick (the block sent "
                        "t_d ago applied to agent 2's set point), NED, m/s^2",
+    "mpc_block_1_m_s2": "agent 1's block of the plan in use: its set point's planned "
+                        "horizontal acceleration [north, east], NED, m/s^2",
     "mpc_iterations": "ADMM iterations of this tick's QP solve (0 between solves)",
 }  # fmt: skip
 
@@ -131,6 +134,7 @@ class MPCRecord:
     r_sp_2: np.ndarray
     a_pc_1: np.ndarray
     a_pc_2: np.ndarray
+    block_1: np.ndarray
     solve_ticks: np.ndarray
     q: np.ndarray
     lo: np.ndarray
@@ -174,7 +178,8 @@ class _Recorder:
     def step(self, inputs):
         out = self.mpc.step(inputs)
         self.rows.append((np.asarray(inputs["r_sp_1"], float), np.asarray(inputs["r_sp_2"],
-                          float), out["a_pc_1"], out["a_pc_2"]))  # fmt: skip
+                          float), out["a_pc_1"], out["a_pc_2"],
+                          np.array(self.mpc._u1, float)))  # fmt: skip
         return out
 
     def record(self) -> MPCRecord:
@@ -299,16 +304,17 @@ typedef struct {{
     int has_x;                                  /* 1 once the observer has started */
     int has_last;                               /* 1: last_x is usable (warm start) */
     slungload_real x[{s["n"]}];{" " * 26}/* observer: the loop state's deviation */
-    slungload_real sp_r[2][3];                  /* set points after the last tick, NED m */
-    slungload_real sp_v[2][3];                  /* their velocities, NED m/s */
+    double sp_r[2][3];                          /* set points after the last tick, NED m */
+    double sp_v[2][3];                          /* their velocities, NED m/s (double in
+                                                   both builds: see apply) */
     slungload_real u1[2];                       /* agent 1's block, NED m/s^2 */
     long u2_tick[3];                            /* the last three solves' ticks */
     slungload_real u2[3][2];                    /* agent 2's blocks sent then, NED m/s^2 */
     slungload_real plan[{s["nu"]}];{" " * 25}/* the plan: blocks x [a1x a1y a2x a2y] */
     slungload_real last_x[{s["nz"]}];{" " * 23}/* the last usable QP solution */
     /* scratch of a solve tick */
-    slungload_real z[{s["n_meas"]}], x_pred[{s["n"]}], target[{4 * s["n_points"]}], y[{s["n_y"]}];
-    slungload_real q[{s["nz"]}], l[{s["n_rows"]}], u[{s["n_rows"]}], warm[{s["nz"]}], sol[{s["nz"]}];
-    slungload_real dual[{s["n_rows"]}];
+    slungload_real z[{s["n_meas"]}], x_pred[{s["n"]}], target[{4 * s["n_points"]}];
+    slungload_real y[{s["n_y"]}], q[{s["nz"]}], l[{s["n_rows"]}], u[{s["n_rows"]}];
+    slungload_real warm[{s["nz"]}], sol[{s["nz"]}], dual[{s["n_rows"]}];
 }} slungload_mpc_state;
 """
