@@ -1,4 +1,4 @@
-"""Cost of agent 1's on-board chain in C: time per step, stack, code and state size.
+"""Cost of agent 1's on-board chain in C, with the PD payload controller and with the MPC.
 
 Exports a scenario's chain (``slungload export onboard``, default Case 2) into a
 temporary directory, which compiles the float64 and float32 builds with
@@ -6,10 +6,19 @@ temporary directory, which compiles the float64 and float32 builds with
 simulation and measures the step: ``ns_per_step`` (``slungload_step`` over the recorded
 inputs, repeated for ``--seconds``, on this machine), ``stack_bytes`` (per call, from
 ``-fstack-usage``: slungload_step's frame plus the generated function's and its deepest
-helper's; libm calls not counted), ``text_bytes`` (``size`` of the step's two objects),
-``state_bytes`` (``sizeof(slungload_state)``), and the replay's largest error against the
-simulation. The top-level figures are the float64 build's; ``float32`` holds the other's.
-``--json`` prints one JSON object. Needs a C compiler (``$CC``, default gcc).
+helper's, with the MPC plus every frame of the MPC's and the QP solver's objects, an
+upper bound; libm calls not counted), ``text_bytes`` (``size`` of the step's objects:
+code and read-only tables), ``state_bytes`` (``sizeof(slungload_state)``), and the
+replay's largest error against the simulation. The top-level figures are the PD chain's
+float64 build; ``float32`` holds the other's.
+
+Then the same scenario with the transport MPC (``payload_control.controller = "mpc"``,
+OSQP's generated solver), in the same call, under ``mpc``: the same figures plus
+``ns_per_solve_step`` (mean over the run's solve ticks, each step timed alone),
+``ns_per_other_step`` (the ticks between), ``max_ns_per_step``, ``solver_static_bytes``
+(the QP solver's static workspace, data + bss) and ``ns_per_step_over_pd`` (the mean
+step's ratio to PD's, measured side by side). ``--no-mpc`` leaves it out. ``--json``
+prints one JSON object. Needs a C compiler (``$CC``, default gcc).
 """
 
 from __future__ import annotations
@@ -23,6 +32,43 @@ from slungload.onboard.export import export_onboard
 from slungload.sim.scenario import load_scenario
 
 KEYS = ("ns_per_step", "stack_bytes", "text_bytes", "state_bytes")
+MPC_KEYS = ("ns_per_solve_step", "ns_per_other_step", "max_ns_per_step",
+            "solver_static_bytes")  # fmt: skip
+
+
+def _export(scenario, seconds: float) -> dict:
+    with tempfile.TemporaryDirectory(prefix="onboard-cost-") as work:
+        result = export_onboard(scenario, Path(work) / "onboard", bench_seconds=seconds)
+    if not result.tested:
+        raise SystemExit(f"onboard_cost: {result.reason}")
+    return result.figures
+
+
+def _summary(figures: dict, keys) -> dict:
+    out = {}
+    for precision, b in figures["builds"].items():
+        errors = {n: e["max_abs_error"] for n, e in b["replay"].items()}
+        summary = {k: b[k] for k in keys} | {"replay_max_abs_error": errors,
+                                             "heap_symbols": b["heap_symbols"]}
+        if precision == "float64":
+            out |= summary
+        else:
+            out[precision] = summary
+    return out | {"scenario": figures["scenario"], "ticks": figures["ticks"]}
+
+
+def _print(label: str, figures: dict) -> None:
+    for precision, b in figures["builds"].items():
+        extra = ""
+        if "ns_per_solve_step" in b:
+            extra = (f"; {b['ns_per_solve_step']:.0f} ns per solve tick, "
+                     f"{b['ns_per_other_step']:.0f} ns between, largest "
+                     f"{b['max_ns_per_step']:.0f} ns; solver workspace "
+                     f"{b['solver_static_bytes']} B")  # fmt: skip
+        print(f"{label} {precision}: {b['ns_per_step']:.0f} ns/step, stack "
+              f"{b['stack_bytes']} B, text {b['text_bytes']} B, state {b['state_bytes']} B; "
+              f"replay max abs error {max(e['max_abs_error'] for e in b['replay'].values()):.3g}"
+              f"{extra}")  # fmt: skip
 
 
 def main() -> None:
@@ -30,34 +76,24 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--scenario", default="case2", help="case name or TOML (default case2)")
     ap.add_argument("--seconds", type=float, default=1.0, help="timing per build, s")
+    ap.add_argument("--no-mpc", action="store_true", help="the PD chain only")
     args = ap.parse_args()
     scenario = load_scenario(args.scenario)
-    with tempfile.TemporaryDirectory(prefix="onboard-cost-") as work:
-        result = export_onboard(scenario, Path(work) / "onboard", bench_seconds=args.seconds)
-    if not result.tested:
-        raise SystemExit(f"onboard_cost: {result.reason}")
-    fig = result.figures
-    builds = fig["builds"]
-    out = {k: builds["float64"][k] for k in KEYS}
-    for precision, b in builds.items():
-        errors = {n: e["max_abs_error"] for n, e in b["replay"].items()}
-        summary = {k: b[k] for k in KEYS} | {"replay_max_abs_error": errors,
-                                              "heap_symbols": b["heap_symbols"]}
-        if precision == "float64":
-            out |= {k: v for k, v in summary.items() if k not in KEYS}
-        else:
-            out[precision] = summary
-    out |= {"scenario": fig["scenario"], "ticks": fig["ticks"], "compiler": fig["compiler"],
-            "cflags": fig["cflags"]}
+    pd = _export(scenario, args.seconds)
+    out = _summary(pd, KEYS) | {"compiler": pd["compiler"], "cflags": pd["cflags"]}
+    mpc = None
+    if not args.no_mpc:
+        mpc = _export(scenario.updated({"payload_control.controller": "mpc"}), args.seconds)
+        out["mpc"] = _summary(mpc, KEYS + MPC_KEYS)
+        out["mpc"]["ns_per_step_over_pd"] = (mpc["builds"]["float64"]["ns_per_step"]
+                                             / pd["builds"]["float64"]["ns_per_step"])
     if args.json:
         print(json.dumps(out, indent=2))
         return
-    for precision in ("float64", "float32"):
-        b = builds[precision]
-        print(f"{precision}: {b['ns_per_step']:.0f} ns/step, stack {b['stack_bytes']} B, "
-              f"text {b['text_bytes']} B, state {b['state_bytes']} B; replay max abs error "
-              f"{max(e['max_abs_error'] for e in b['replay'].values()):.3g}")
-    print(f"({fig['scenario']}, {fig['ticks']} ticks, {fig['compiler']})")
+    _print(pd["payload_controller"], pd)
+    if mpc is not None:
+        _print("mpc", mpc)
+    print(f"({pd['scenario']}, {pd['ticks']} ticks, {pd['compiler']})")
 
 
 if __name__ == "__main__":

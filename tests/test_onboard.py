@@ -11,7 +11,13 @@
   two instances stepped in turn give what each gives alone;
 - the stack per call (``-fstack-usage``, no dynamic frames), code size (``size``), state
   size and time per step are reported;
-- bad input: a plug-in with no C form, one reading the simulation's truth, no compiler.
+- bad input: a plug-in with no C form, one reading the simulation's truth, no compiler;
+- the transport MPC (slow): the export of Case 2 with ``mpc`` builds clean in both
+  precisions with OSQP's generated solver; replaying the whole run gives the simulation's
+  estimator outputs to 1e-12, the same ADMM iterations at every solve, agent 1's planned
+  block and the set-point shift a_PC dt^2 of both agents within 1e-6 (float64), and
+  reports the float32 error; no heap, writable data only in the solver's workspace; the
+  cost per solve tick and between is reported.
 """
 
 from __future__ import annotations
@@ -35,10 +41,12 @@ from slungload.onboard.chain import (
 from slungload.onboard.export import (
     CFLAGS,
     HEAP_SYMBOLS,
+    build_lines,
     export_onboard,
     read_table,
     write_table,
 )
+from slungload.onboard.mpc import record_run
 from slungload.params import ParameterError
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
@@ -187,8 +195,11 @@ def test_cost_figures(exported):
 
 def test_plugins_without_an_onboard_form_are_refused():
     case2 = load_scenario("case2")
-    with pytest.raises(ParameterError, match="payload_control.controller = 'mpc'.*pd"):
-        build_chain(case2.updated({"payload_control.controller": "mpc"}))
+    with pytest.raises(ParameterError, match="payload_control.controller = 'ocp'.*pd.*mpc"):
+        build_chain(case2.updated({"payload_control.controller": "ocp"}))
+    with pytest.raises(ParameterError, match="mpc.mode = 'regulate'.*transport"):
+        build_chain(case2.updated({"payload_control.controller": "mpc",
+                                   "mpc.mode": "regulate"}))
     with pytest.raises(ParameterError, match="estimation.estimator = 'ideal'.*swing_true"):
         build_chain(case2.updated({"estimation.estimator": "ideal"}))
 
@@ -208,3 +219,96 @@ def test_without_a_compiler_the_files_are_written_and_untested(tmp_path):
             "slungload_replay.c", "README.md"} <= names  # fmt: skip
     assert "figures.json" not in names
     assert "**Not tested**" in (tmp_path / "out" / "README.md").read_text()
+
+
+# --------------------------------------------------------------------------- the MPC
+MPC_TOL = 1e-6  # the embedded solver's iterates against the Python solve's (same iterations)
+
+
+@pytest.fixture(scope="module")
+def mpc_exported(tmp_path_factory):
+    """The export of Case 2 with the transport MPC (its whole run), and the run again."""
+    if GCC is None:
+        pytest.skip("gcc not found")
+    scenario = load_scenario("case2").updated({"payload_control.controller": "mpc"})
+    out = tmp_path_factory.mktemp("mpc") / "onboard"
+    result = export_onboard(scenario, out, bench_seconds=0.05)
+    run, record = record_run(scenario)
+    chain = build_chain(scenario)
+    return {"dir": out, "result": result, "series": run.series, "record": record,
+            "chain": chain, "scenario": scenario}
+
+
+def _mpc_replay(ex, tmp_path, precision):
+    d, chain = ex["dir"], ex["chain"]
+    inputs = write_table(tmp_path / "inputs.bin", replay_inputs(ex["series"], ex["record"]))
+    exe = tmp_path / f"replay-{precision}"
+    line = build_lines(mpc=True)[precision].split()
+    at = line.index("-o")
+    subprocess.run([GCC, *line[1:at + 1], str(exe), *line[at + 2:]], cwd=d, check=True,
+                   capture_output=True, text=True)  # fmt: skip
+    subprocess.run([str(exe), str(inputs), str(tmp_path / "out.bin")], check=True)
+    expected = expected_outputs(ex["series"], ex["record"])
+    expected[0, ONBOARD_OUTPUTS["u_hat_prev_ned_n"]] = chain.initial_state[
+        chain.component.state["u_hat_1"]]
+    return read_table(tmp_path / "out.bin"), expected, exe, inputs
+
+
+def _max_error(out, expected, sl):
+    ok = ~np.isnan(expected[:, sl])
+    return float(np.max(np.abs(out[:, sl][ok] - expected[:, sl][ok]), initial=0.0))
+
+
+@needs_gcc
+@pytest.mark.slow
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_mpc_replay_matches_the_simulation(mpc_exported, precision, tmp_path):
+    ex = mpc_exported
+    out, expected, _, _ = _mpc_replay(ex, tmp_path, precision)
+    layout, record = ex["chain"].outputs, ex["record"]
+    assert out.shape == expected.shape == (record.ticks, layout.size)
+    assert record.ticks == round(ex["scenario"].duration_s / ex["chain"].context.dt_s)
+    assert np.array_equal(np.isnan(out), np.isnan(expected))
+    errors = {n: _max_error(out, expected, sl) for n, sl in layout.slices.items()}
+    dt2 = ex["chain"].context.dt_s ** 2
+    shift = {n: errors[n] * dt2 for n in ("a_pc_ned_m_s2", "a_pc_2_ned_m_s2")}
+    print(f"\nMPC {precision} max abs replay error: {errors}; a_PC dt^2 (m): {shift}")
+    assert np.max(np.abs(record.block_1)) > 0.1  # the plans are not trivial
+    assert np.count_nonzero(record.iterations) == record.solve_ticks.size > 100
+    if precision == "float64":
+        for name in ("zeta_hat_rad", "zeta_dot_hat_rad_s", "mass_estimate_prev_kg"):
+            assert errors[name] <= FLOAT64_TOL, (name, errors[name])
+        iterations = layout["mpc_iterations"]
+        assert np.array_equal(out[:, iterations], expected[:, iterations])
+        assert errors["mpc_block_1_m_s2"] <= MPC_TOL
+        assert max(shift.values()) <= MPC_TOL
+    else:  # reported; the estimator part as in the PD chain
+        assert errors["zeta_hat_rad"] < 1e-5 and errors["mass_estimate_prev_kg"] < 1e-2
+        assert np.all(np.isfinite(out[:, layout["mpc_block_1_m_s2"]]))
+    figures = ex["result"].figures["builds"][precision]["replay"]
+    assert all(figures[n]["nan_mismatches"] == 0 for n in layout.names)
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_mpc_objects_use_no_heap_and_only_the_solver_has_static_data(mpc_exported):
+    builds = mpc_exported["result"].figures["builds"]
+    for precision in ("float64", "float32"):
+        b = builds[precision]
+        assert b["heap_symbols"] == []
+        assert b["writable_data_symbols"] == []  # the chain, the API and the MPC
+        assert b["solver_writable_symbols"] > 0 and b["solver_static_bytes"] > 0
+        assert 0 < b["ns_per_other_step"] < b["ns_per_solve_step"] <= b["max_ns_per_step"]
+        assert b["timed_solve_steps"] == mpc_exported["record"].solve_ticks.size
+        assert b["state_bytes"] > mpc_exported["chain"].component.state.size * 4
+    readme = (mpc_exported["dir"] / "README.md").read_text()
+    assert "time per solve tick" in readme and "osqp64" in readme
+
+
+@needs_gcc
+@pytest.mark.slow
+def test_mpc_harness_refuses_two_instances(mpc_exported, tmp_path):
+    _, _, exe, inputs = _mpc_replay(mpc_exported, tmp_path, "float64")
+    proc = subprocess.run([str(exe), str(inputs), str(tmp_path / "a.bin"), str(inputs),
+                           str(tmp_path / "b.bin")], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 1 and "one MPC instance per program" in proc.stderr

@@ -336,6 +336,17 @@ def _stack(su: Path) -> dict[str, tuple[int, str]]:
     return out
 
 
+def _snapshot_bytes(obj: Path) -> int:
+    """Bytes of the generated wrapper's snapshot of the solver's initial state (the
+    static ``*snap_*`` arrays its reset restores from), from ``nm -S``."""
+    total = 0
+    for line in _run(["nm", "-S", str(obj)], obj.parent).splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "bBdD" and "snap_" in parts[3]:
+            total += int(parts[1], 16)
+    return total
+
+
 def _sizes(obj: Path) -> tuple[int, int]:
     """(text incl. read-only data, data + bss) bytes of an object (``size``)."""
     fields = _run(["size", str(obj)], obj.parent).splitlines()[1].split()
@@ -386,6 +397,7 @@ def measure(build: dict, inputs_path: Path, *, seconds: float = 0.5) -> dict:
            "bench_steps": int(bench["steps"])}  # fmt: skip
     if mpc:
         out |= {"solver_static_bytes": qp_static,
+                "solver_snapshot_bytes": _snapshot_bytes(objects[QP]),
                 "solver_writable_symbols": len(set(solver_writable)),
                 "ns_per_solve_step": float(bench["ns_per_solve_step"]),
                 "ns_per_other_step": float(bench["ns_per_other_step"]),
@@ -499,7 +511,8 @@ def _table(layout: Layout, doc: dict[str, str]) -> str:
 _MPC_ROWS = (("ns_per_solve_step", "time per solve tick (every {every}th), ns"),
              ("ns_per_other_step", "time per tick between solves, ns"),
              ("max_ns_per_step", "largest time of one tick, ns"),
-             ("solver_static_bytes", "QP solver's static workspace (data + bss), bytes"))
+             ("solver_static_bytes", "QP solver's static data (data + bss), bytes"),
+             ("solver_snapshot_bytes", "of which the snapshot for its reset, bytes"))
 
 
 def _figures_md(figures: dict, reason: str, chain: OnboardChain) -> str:
