@@ -17,38 +17,84 @@ OSQP's generated solver), in the same call, under ``mpc``: the same figures plus
 ``ns_per_solve_step`` (mean over the run's solve ticks, each step timed alone),
 ``ns_per_other_step`` (the ticks between), ``max_ns_per_step``, ``solver_static_bytes``
 (the QP solver's static workspace, data + bss) and ``ns_per_step_over_pd`` (the mean
-step's ratio to PD's, measured side by side). ``--no-mpc`` leaves it out. ``--json``
-prints one JSON object. Needs a C compiler (``$CC``, default gcc).
+step's ratio to PD's, measured side by side). ``--no-mpc`` leaves it out.
+
+``--instructions`` (needs valgrind) also counts the float64 build's instructions on this
+machine's ISA over the whole replay (``valgrind --tool=callgrind``, deterministic, unlike
+the times on a shared machine): ``instructions_per_step`` (``slungload_step``, inclusive,
+mean), and for the MPC ``instructions_per_solve`` (``slungload_qp_solve``, inclusive, per
+solve), ``instructions_per_admm_iteration`` (the same over all the run's iterations, the
+solve's fixed work spread over them) and ``mpc_own_instructions_per_solve``
+(``slungload_mpc_step`` less the solve: observer, target, QP vectors, per solve tick, the
+applications between included). ``--json`` prints one JSON object. Needs a C compiler
+(``$CC``, default gcc).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
+import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
-from slungload.onboard.export import export_onboard
+from slungload.onboard.export import build_lines, export_onboard, read_table
 from slungload.sim.scenario import load_scenario
 
 KEYS = ("ns_per_step", "stack_bytes", "text_bytes", "state_bytes")
 MPC_KEYS = ("ns_per_solve_step", "ns_per_other_step", "max_ns_per_step",
-            "solver_static_bytes")  # fmt: skip
+            "solver_static_bytes", "solver_snapshot_bytes")  # fmt: skip
+_INCLUSIVE = re.compile(r"^\s*([\d,]+)\s.*:(\w+) \[")
 
 
-def _export(scenario, seconds: float) -> dict:
+def _instructions(directory: Path, mpc: bool, solves: int) -> dict:
+    """Instruction counts of the float64 build over the recorded replay (callgrind)."""
+    line = build_lines(mpc=mpc)["float64"].split()
+    subprocess.run(line, cwd=directory, check=True, capture_output=True)
+    out = directory / "callgrind.out"
+    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                    "./slungload_replay", "replay/inputs.bin", "outputs.bin"], cwd=directory,
+                   check=True, capture_output=True)  # fmt: skip
+    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], check=True,
+                          capture_output=True, text=True).stdout  # fmt: skip
+    counts = {}
+    for row in text.splitlines():
+        m = _INCLUSIVE.match(row)
+        if m:
+            counts.setdefault(m.group(2), int(m.group(1).replace(",", "")))
+    outputs = read_table(directory / "outputs.bin")
+    result = {"instructions_per_step": counts["slungload_step"] / outputs.shape[0]}
+    if mpc:
+        iterations = outputs[:, -1]
+        qp = counts["slungload_qp_solve"]
+        result |= {"instructions_per_solve": qp / solves,
+                   "instructions_per_admm_iteration": qp / float(iterations.sum()),
+                   "mpc_own_instructions_per_solve": (counts["slungload_mpc_step"] - qp)
+                   / solves, "admm_iterations_mean": float(iterations.sum()) / solves,
+                   "admm_iterations_max": int(iterations.max())}  # fmt: skip
+    return result
+
+
+def _export(scenario, seconds: float, instructions: bool = False) -> dict:
     with tempfile.TemporaryDirectory(prefix="onboard-cost-") as work:
         result = export_onboard(scenario, Path(work) / "onboard", bench_seconds=seconds)
-    if not result.tested:
-        raise SystemExit(f"onboard_cost: {result.reason}")
-    return result.figures
+        if not result.tested:
+            raise SystemExit(f"onboard_cost: {result.reason}")
+        figures = result.figures
+        if instructions:
+            b64 = figures["builds"]["float64"]
+            mpc = "ns_per_solve_step" in b64
+            b64 |= _instructions(Path(work) / "onboard", mpc, b64.get("timed_solve_steps", 0))
+    return figures
 
 
 def _summary(figures: dict, keys) -> dict:
     out = {}
     for precision, b in figures["builds"].items():
         errors = {n: e["max_abs_error"] for n, e in b["replay"].items()}
-        summary = {k: b[k] for k in keys} | {"replay_max_abs_error": errors,
+        summary = {k: b[k] for k in keys if k in b} | {"replay_max_abs_error": errors,
                                              "heap_symbols": b["heap_symbols"]}
         if precision == "float64":
             out |= summary
@@ -77,14 +123,25 @@ def main() -> None:
     ap.add_argument("--scenario", default="case2", help="case name or TOML (default case2)")
     ap.add_argument("--seconds", type=float, default=1.0, help="timing per build, s")
     ap.add_argument("--no-mpc", action="store_true", help="the PD chain only")
+    ap.add_argument("--instructions", action="store_true",
+                    help="count the float64 build's instructions (valgrind)")
     args = ap.parse_args()
+    if args.instructions and shutil.which("valgrind") is None:
+        raise SystemExit("onboard_cost: --instructions needs valgrind on the PATH")
     scenario = load_scenario(args.scenario)
-    pd = _export(scenario, args.seconds)
-    out = _summary(pd, KEYS) | {"compiler": pd["compiler"], "cflags": pd["cflags"]}
+    keys = KEYS + (("instructions_per_step",) if args.instructions else ())
+    pd = _export(scenario, args.seconds, args.instructions)
+    out = _summary(pd, keys) | {"compiler": pd["compiler"], "cflags": pd["cflags"]}
     mpc = None
     if not args.no_mpc:
-        mpc = _export(scenario.updated({"payload_control.controller": "mpc"}), args.seconds)
-        out["mpc"] = _summary(mpc, KEYS + MPC_KEYS)
+        mpc = _export(scenario.updated({"payload_control.controller": "mpc"}), args.seconds,
+                      args.instructions)  # fmt: skip
+        mpc_keys = keys + MPC_KEYS + (("instructions_per_solve",
+                                       "instructions_per_admm_iteration",
+                                       "mpc_own_instructions_per_solve",
+                                       "admm_iterations_mean", "admm_iterations_max")
+                                      if args.instructions else ())  # fmt: skip
+        out["mpc"] = _summary(mpc, mpc_keys)
         out["mpc"]["ns_per_step_over_pd"] = (mpc["builds"]["float64"]["ns_per_step"]
                                              / pd["builds"]["float64"]["ns_per_step"])
     if args.json:
