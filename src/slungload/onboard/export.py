@@ -13,12 +13,19 @@ checked first, written atomically, marked):
   ``slungload_step``; structs with named fields and units), from templates in
   ``onboard/templates`` with the layouts' fields filled in;
 - ``slungload_replay.c``: the harness (replay a recorded run, two instances interleaved,
-  or time the step);
+  or time the step: the mean, and with the MPC each step alone, solve ticks apart);
+- with the transport MPC (:mod:`slungload.onboard.mpc`): ``slungload_mpc.[ch]`` (the MPC
+  with its matrices as constant tables), ``slungload_qp.c`` (the solve, one unit over
+  OSQP's generated embedded solver, whose own warnings are silenced there) and the
+  solver's sources per precision, ``osqp64/`` and ``osqp32/``
+  (:func:`slungload.control.mpc_codegen.write_sources`);
 - ``README.md``: the interface, the build lines, the file format and the measured figures;
 - where a C compiler is found (``$CC``, default ``gcc``): ``replay/inputs.bin`` and
-  ``replay/expected.bin`` from a run of the scenario, and ``figures.json``: both builds
-  compiled with :data:`CFLAGS`, replayed and compared with the simulation, ``nm`` (no heap
-  functions, no writable data), ``-fstack-usage``, ``size`` and the time per step. Without
+  ``replay/expected.bin`` from a run of the scenario (with the MPC, the stepped engine's
+  run with the Python MPC logged, :func:`slungload.onboard.mpc.record_run`), and
+  ``figures.json``: both builds compiled with :data:`CFLAGS`, replayed and compared with
+  the simulation, ``nm`` (no heap functions, no writable data outside the QP solver's
+  workspace), ``-fstack-usage``, ``size`` and the time per step (and per solve). Without
   a compiler the C files and the README are written and a warning says they were not
   tested.
 """
