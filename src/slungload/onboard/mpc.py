@@ -20,22 +20,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import replace
 
 import numpy as np
 
 from slungload.control.cascade import CascadeGains
 from slungload.control.swing_mpc import SwingMPC
 from slungload.core.layout import Layout
+from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 from slungload.sim import registry
-from slungload.sim.context import prepare_run
-from slungload.sim.engine import get_build
-from slungload.sim.loop_modes import OnboardLoop
+from slungload.sim.prepare import prepare_run
 from slungload.sim.scenario import Scenario
 
 __all__ = ["MPC_NAME", "MPC_EXTRA_INPUTS", "MPC_EXTRA_OUTPUTS", "MPC_INPUT_DOC",
-           "MPC_OUTPUT_DOC", "is_mpc", "swing_mpc", "tables", "record_run", "MPCRecord"]
+           "MPC_OUTPUT_DOC", "is_mpc", "python_plugin", "swing_mpc", "swing_mpc_of", "tables",
+           "scalars", "c_tables", "template_values", "state_types", "record_run",
+           "MPCRecord"]
 
 MPC_NAME = "mpc"
 """The registry's name of the transport MPC."""
@@ -63,25 +63,30 @@ def is_mpc(scenario: Scenario) -> bool:
             and scenario.payload_control.controller == MPC_NAME)  # fmt: skip
 
 
-def swing_mpc(scenario: Scenario, gains: CascadeGains | None = None) -> SwingMPC:
-    """The :class:`SwingMPC` a run of ``scenario`` builds (its prediction model prepared
-    from the run's context as the runner prepares it), reset for tick 0. ParameterError
-    for a mode other than ``transport``."""
+def python_plugin(scenario: Scenario) -> Plugin:
+    """The registry's ``mpc`` held to its plain-Python form (so the run builds no compiled
+    MPC and hands the :class:`SwingMPC` object over); ParameterError for a mode other than
+    ``transport``."""
     if scenario.mpc.mode != "transport":
         raise ParameterError(f"mpc.mode = {scenario.mpc.mode!r}: the on-board export has "
                              "the transport MPC only; use mpc.mode = 'transport'")
-    gains = gains or CascadeGains()
-    plugin = registry.lookup("payload_controller", MPC_NAME)
-    python_only = dataclasses.replace(plugin, component=None)
-    est = registry.lookup("estimator", scenario.estimation.estimator)
-    build = get_build(scenario, gains, est, python_only)
-    ctx = prepare_run(scenario, build.software.plant, build.trim, gains=gains,
-                      pc_law=plugin.pc_law(scenario))  # fmt: skip
-    ctx = replace(ctx, closed_loop=OnboardLoop(ctx.onboard, gains))
-    ctx = replace(ctx, prepared={"payload_controller": plugin.prepare(ctx)})
-    mpc = plugin.python(ctx)
-    mpc.reset(ctx)
+    return dataclasses.replace(registry.lookup("payload_controller", MPC_NAME),
+                               component=None)  # fmt: skip
+
+
+def swing_mpc_of(run) -> SwingMPC:
+    """The :class:`SwingMPC` of a prepared run (:func:`~slungload.sim.prepare.prepare_run`
+    with :func:`python_plugin`), reset for tick 0 of that run."""
+    mpc = run.payload_controller
+    mpc.reset(run.context)
     return mpc
+
+
+def swing_mpc(scenario: Scenario, gains: CascadeGains | None = None) -> SwingMPC:
+    """The :class:`SwingMPC` a run of ``scenario`` builds, reset for tick 0."""
+    run = prepare_run(scenario, gains=gains or CascadeGains(),
+                      payload_controller=python_plugin(scenario))  # fmt: skip
+    return swing_mpc_of(run)
 
 
 def _segments(scenario: Scenario) -> np.ndarray:
@@ -196,14 +201,14 @@ def record_run(scenario: Scenario, *, duration_s: float | None = None, seed=None
     logged; returns (RunResult, :class:`MPCRecord`)."""
     from slungload.sim.runner import run_scenario
 
-    plugin = registry.lookup("payload_controller", MPC_NAME)
+    plugin = python_plugin(scenario)
     box: list[_Recorder] = []
 
     def python(ctx):
         box.append(_Recorder(plugin.python(ctx)))
         return box[-1]
 
-    logged = dataclasses.replace(plugin, component=None, python=python)
+    logged = dataclasses.replace(plugin, python=python)
     result = run_scenario(scenario, duration_s=duration_s, seed=seed,
                           payload_controller=logged, engine="stepped")  # fmt: skip
     return result, box[-1].record()
