@@ -79,19 +79,24 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from slungload.control.mpc_codegen import EmbeddedQP, compile_embedded, embedded_settings_problem
+from slungload.control.mpc_component import MPC_STATE, mpc_component
 from slungload.control.payload_mpc import MPCSpec, MPCStats
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "with_wind_load", "MPC_PLUGIN",
-           "TRANSPORT_PLUGIN"]
+__all__ = ["PredictionModel", "QPSolve", "SwingMPC", "block_lengths", "with_wind_load",
+           "set_point_speed_limit", "MPC_PLUGIN", "TRANSPORT_PLUGIN", "PYTHON_MPC_PLUGIN"]
 
 LOGGER = logging.getLogger(__name__)
 _SOLVED = "solved"
 _STRUCTURES: BoundedCache = BoundedCache("swing-MPC QP structures", 8)
 """(id(model), spec, speed limit, noise) -> the model, the QP's and observer's matrices:
 runs of one model share them (building them takes about a second)."""
+_EMBEDDED: BoundedCache = BoundedCache("swing-MPC embedded solvers", 8)
+"""The same key as :data:`_STRUCTURES` -> (the model, the QP's compiled embedded OSQP
+(:mod:`slungload.control.mpc_codegen`; generating its sources takes a while))."""
 _USABLE = (_SOLVED, "solved inaccurate", "maximum iterations reached")
 """OSQP statuses whose iterate is used: a fixed iteration budget per solve (the box is
 clipped; the swing and tilt rows may then hold only to the iterate's accuracy)."""
@@ -202,6 +207,27 @@ def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
     return np.array(dist), np.array(speed)
 
 
+@dataclass(frozen=True)
+class QPSolve:
+    """One QP solve: the solution ``x`` (None when there is none), OSQP's ``iterations``
+    and ``status``, and ``solve_time_s`` (Python OSQP's own ADMM time; the embedded
+    solver's: the whole call, vector update and warm start included)."""
+
+    x: np.ndarray | None
+    iterations: int
+    status: str
+    solve_time_s: float
+
+
+def set_point_speed_limit(spec: MPCSpec, smoother) -> float:
+    """The set points' speed bound of the MPC's plan (m/s): in transport just below the
+    generator's limit (never into its own clip), else inf."""
+    speed = math.inf
+    if spec.mode == "transport" and smoother is not None:
+        speed = float(smoother.speed_xy_max_m_s)
+    return speed * (1.0 - 1e-6)
+
+
 def block_lengths(horizon_ticks: int, n_blocks: int, first: int) -> list[int]:
     """Move-blocking lengths in ticks: ``first``, then n_blocks - 1 blocks growing
     linearly (1, 2, 3, ... parts) to fill ``horizon_ticks``."""
@@ -228,10 +254,23 @@ class SwingMPC:
         ``"regulate"``)
     scenario : the run's scenario (reference trajectory, initial set point, sensor noise)
     smoother : the set-point generator's settings (speed limit in transport), or None
+    solver : ``"python"`` (OSQP's Python interface, the default) or ``"embedded"`` (the
+        QP's OSQP embedded C, :mod:`slungload.control.mpc_codegen`: same settings and
+        iterations, solutions within 1e-6; no polishing, no time limit)
+
+    The compiled engine runs the ticks between solves in C (:mod:`.mpc_component`) and
+    calls :meth:`solve_at` at the solve ticks; :meth:`step` is the whole MPC in Python.
     """
 
     def __init__(self, model: PredictionModel, spec: MPCSpec, *, scenario,
-                 smoother=None) -> None:  # fmt: skip
+                 smoother=None, solver: str = "python") -> None:  # fmt: skip
+        if solver not in ("python", "embedded"):
+            raise ParameterError(f"SwingMPC solver = {solver!r}: must be 'python' or "
+                                 "'embedded'")  # fmt: skip
+        if solver == "embedded" and (why := embedded_settings_problem(spec)) is not None:
+            raise ParameterError(why)
+        self.solver_kind = solver
+        self._embedded: EmbeddedQP | None = None
         if spec.mode not in ("transport", "regulate"):
             raise ParameterError(f"mpc.mode = {spec.mode!r}: SwingMPC runs 'transport' or "
                                  "'regulate'")  # fmt: skip
@@ -255,15 +294,13 @@ class SwingMPC:
         step = max(1, int(round(spec.point_every_s / self.dt_s)))
         self.points = np.arange(step, self.horizon_ticks + 1, step)
         self._tau_list = [float(v) for v in self.points * self.dt_s]
-        speed = math.inf
-        if spec.mode == "transport" and smoother is not None:
-            speed = float(smoother.speed_xy_max_m_s)
-        self.speed_limit_m_s = speed * (1.0 - 1e-6)  # at the limit, never into its clip
+        self.speed_limit_m_s = set_point_speed_limit(spec, smoother)
         self._offsets = {i: np.asarray(model.offsets_ned_m[i], float) for i in (1, 2)}
         sens = scenario.sensors
         self._sigma_pos = max(sens.sigma_pos_xy_m if sens.enabled else 1e-3, 1e-3)
         key = (id(self.base_model), spec.model_dump_json(), self.speed_limit_m_s,
                self._sigma_pos)  # fmt: skip
+        self._key = key
         hit = _STRUCTURES.get(key)
         if hit is not None and hit[0] is self.base_model:
             self.__dict__.update(hit[1])
@@ -558,6 +595,12 @@ class SwingMPC:
                 raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
                                      f"run has {context.pc_law!r}")  # fmt: skip
         self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        if self.solver_kind == "embedded":
+            hit = _EMBEDDED.get(self._key)
+            if hit is None or hit[0] is not self.base_model:
+                hit = _EMBEDDED.put(self._key, (self.base_model, compile_embedded(self.solver)))
+            self._embedded = hit[1]
+            self._embedded.reset()  # the generated state: the fresh solver's
         self._ref_r = self._ref_v = None
         if context is not None and self.spec.mode == "transport":
             self._reference_path(context.n_ticks)
@@ -577,6 +620,11 @@ class SwingMPC:
         self.last_solution = None
         self.inexact_ticks: list[int] = []  # solves whose iterate ran out of iterations
         self.swing_slack_deg: list[float] = []  # per solve: the plan's largest swing slack
+
+    @property
+    def every_ticks(self) -> int:
+        """The solve period, ticks (the compiled engine calls :meth:`solve_at` so often)."""
+        return self.every
 
     @property
     def fallback_count(self) -> int:
@@ -656,11 +704,9 @@ class SwingMPC:
         ``u2_fixed`` (2,) and the target path (n_points, 2). Returns (plan (nb, 4) or None,
         status, OSQP result)."""
         q, lo, hi = self.qp_vectors(x0, u2_fixed, target_r, target_v)
-        self.solver.update(q=q, l=lo, u=hi)
-        if self.last_solution is not None:
-            self.solver.warm_start(x=self._shifted(self.last_solution))
-        res = self.solver.solve(raise_error=False)
-        status = str(res.info.status)
+        warm = None if self.last_solution is None else self._shifted(self.last_solution)
+        res = self.solve_qp(q, lo, hi, warm)
+        status = res.status
         plan = None
         if status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
             plan = np.array(res.x[:self._nu]).reshape(-1, 4)
@@ -668,6 +714,20 @@ class SwingMPC:
         else:
             self.last_solution = None
         return plan, status, res
+
+    def solve_qp(self, q, lo, hi, warm) -> QPSolve:
+        """One solve of the QP with these vectors, the primal iterate warm-started from
+        ``warm`` (None: the last solve's iterates as they are), on this MPC's solver."""
+        if self._embedded is not None:
+            t0 = time.perf_counter()
+            x, iterations, status = self._embedded.solve(q, lo, hi, warm)
+            return QPSolve(x, iterations, status, time.perf_counter() - t0)
+        self.solver.update(q=q, l=lo, u=hi)
+        if warm is not None:
+            self.solver.warm_start(x=warm)
+        res = self.solver.solve(raise_error=False)
+        x = None if res.x is None else np.array(res.x)
+        return QPSolve(x, int(res.info.iter), str(res.info.status), float(res.info.solve_time))
 
     def _shifted(self, z: np.ndarray) -> np.ndarray:
         """The last solution moved on by one solve period: each block takes the old block
@@ -705,6 +765,19 @@ class SwingMPC:
         self.stats.call_s.append(time.perf_counter() - t0)
         return {"a_pc_1": a1, "a_pc_2": a2}
 
+    def solve_at(self, k: int, inputs: dict, state: dict) -> dict:
+        """The solve of tick ``k`` for the compiled per-tick part (:mod:`.mpc_component`):
+        ``inputs`` the payload controller's inputs this tick, ``state`` that component's
+        state (the set points after the last tick); returns its new blocks ``u_1``,
+        ``u2_new`` (agent 2's from this solve) and ``u2_old`` (from the last one), which
+        it applies until the next solve as :meth:`step` would."""
+        self._sp_r = {i: tuple(float(v) for v in state[f"sp_r_{i}"]) for i in (1, 2)}
+        self._sp_v = {i: tuple(float(v) for v in state[f"sp_v_{i}"]) for i in (1, 2)}
+        self._k = k
+        self._solve_tick(k, k * self.dt_s, inputs)
+        return {"u_1": self._u1, "u2_new": self._u2_sent[k],
+                "u2_old": self._u2_sent.get(k - self.every, np.zeros(2))}
+
     def _apply(self, i: int, u: np.ndarray, r_sp_in: np.ndarray) -> np.ndarray:
         """Agent i's a_PC (3,) for the model input u (2,), and its set point after this
         tick. Transport: the a_PC that puts the set point on the planned one."""
@@ -737,7 +810,7 @@ class SwingMPC:
             self.stats.fallback_ticks.append(k)
             LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
                            "the previous plan's next block (fallback %d)", status, k, t_s,
-                           res.info.iter, self.fallback_count)  # fmt: skip
+                           res.iterations, self.fallback_count)  # fmt: skip
             prev = self._plan.reshape(-1, 4)
             plan = np.vstack([prev[1:], prev[-1:]])
             slack = math.nan
@@ -750,8 +823,8 @@ class SwingMPC:
         self._u2_sent[k] = np.clip(plan[0, 2:4], -amax, amax)
         self._u2_sent.pop(k - 3 * self.every, None)
         self.stats.bound_violation.append(float(max(np.max(np.abs(plan)) - amax, 0.0)))
-        self.stats.solve_s.append(float(res.info.solve_time))
-        self.stats.iterations.append(int(res.info.iter))
+        self.stats.solve_s.append(res.solve_time_s)
+        self.stats.iterations.append(res.iterations)
         self.stats.status.append(status)
         self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard here
 
@@ -777,24 +850,60 @@ def _prepare(mode: str | None, context):
     return context.closed_loop.prediction_model(context.pc_law)
 
 
-def _python(mode: str | None, context):
+def _make(mode: str | None, solver: str, context) -> SwingMPC:
     return SwingMPC(context.preparation("payload_controller"), _spec(context, mode),
-                    scenario=context.scenario, smoother=context.smoother)
+                    scenario=context.scenario, smoother=context.smoother, solver=solver)
+
+
+def _parameters(mode: str | None, context) -> dict:
+    """The per-tick component's parameters (:data:`~.mpc_component.MPC_PARAMS`)."""
+    spec = _spec(context, mode)
+    limit = set_point_speed_limit(spec, context.smoother)
+    return {"dt_s": context.dt_s, "speed_limit_m_s": min(limit, 1e30),  # 1e30: none
+            "every": float(spec.solve_every_ticks), "delay": float(context.delay_ticks),
+            "transport": float(spec.mode == "transport"),
+            "feedforward": float(context.pc_law == "feedforward")}
+
+
+def _initial_state(_mode: str | None, context) -> dict:
+    """The per-tick component's state at tick 0: the set points at the formation's
+    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks."""
+    offsets = context.preparation("payload_controller").offsets_ned_m
+    ini = context.scenario.initial
+    r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
+    v_mid0 = 0.5 * (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float))
+    out = {f"sp_r_{i}": r_mid0 + np.asarray(offsets[i], float) for i in (1, 2)}
+    out |= {f"sp_v_{i}": v_mid0 for i in (1, 2)}
+    return out | {n: np.zeros(2) for n in MPC_STATE.names if n.startswith("u")}
 
 
 def _plugin(mode: str | None) -> Plugin:
-    """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``."""
+    """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``:
+    the ticks between solves compiled (:mod:`.mpc_component`), the solve at its rate on
+    the embedded OSQP (:meth:`SwingMPC.solve_at`)."""
     label = "mpc.mode transport or regulate" if mode is None else f"mode {mode!r}"
     return Plugin("mpc", "payload_controller", "model-predictive payload control on OSQP "
-                  f"(plain Python; {label})", python=partial(_python, mode),
+                  f"(compiled, OSQP's embedded solver; {label})", component=mpc_component,
+                  parameters=partial(_parameters, mode),
+                  initial_state=partial(_initial_state, mode),
+                  python=partial(_make, mode, "python"),
+                  periodic=partial(_make, mode, "embedded"),
                   prepare=partial(_prepare, mode), pc_law=partial(_pc_law, mode))  # fmt: skip
 
 
 MPC_PLUGIN = _plugin(None)
 """The registry's ``mpc``: :class:`SwingMPC` in the scenario's ``mpc.mode``, its prediction
 model built when the run starts (``prepare``), flown with the ``feedforward`` PC law in
-``transport`` (unless the run names another)."""
+``transport`` (unless the run names another). Both engines run its compiled per-tick part
+and its solve on OSQP's embedded code."""
 
 TRANSPORT_PLUGIN = _plugin("transport")
 """The ``mpc`` plug-in held to ``mpc.mode = "transport"`` (not registered: the campaign's
 ``mpc-transport`` controller passes it)."""
+
+PYTHON_MPC_PLUGIN = Plugin("mpc-python", "payload_controller", "the payload MPC in plain "
+                           "Python on OSQP's Python interface (stepped engine)",
+                           python=partial(_make, None, "python"), prepare=partial(_prepare, None),
+                           pc_law=partial(_pc_law, None))  # fmt: skip
+"""The whole MPC in Python (:meth:`SwingMPC.step`, OSQP's Python interface; not
+registered): the reference the compiled MPC is checked against, stepped engine only."""

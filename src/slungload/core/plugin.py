@@ -18,6 +18,11 @@ there, the MPC builds its prediction model; nobody else needs to know. ``pc_law`
 ``"paper"``) gives the payload-control law the part flies when the run does not name one
 (``fn(scenario) -> "paper" | "feedforward"``; the MPC's transport mode needs
 ``"feedforward"``).
+``periodic`` (None for most) makes, for a run, the Python part of a compiled component
+that runs only every so many ticks (the MPC's solve): an object with ``every_ticks``,
+``reset(context)`` and ``solve_at(k, inputs, state) -> state updates``; both engines call
+it at ticks k = 0, every_ticks, ... before the component's stage, with the stage's inputs
+and the component's state (dicts of arrays), and write what it returns into that state.
 ``reference_shaping`` (payload controllers only; None for most) gives the parameters of
 the shaped reference the run flies instead of r_r(t) (an input shaper's impulses,
 :func:`slungload.control.input_shaper.shaping_parameters`), while payload control is on.
@@ -54,6 +59,7 @@ class Plugin:
     reference_shaping: Callable[[object], dict] | None = None
     prepare: Callable[[object], object] | None = None
     pc_law: Callable[[object], str] | None = None
+    periodic: Callable[[object], object] | None = None
 
     @property
     def compiled(self) -> bool:

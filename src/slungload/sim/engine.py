@@ -63,6 +63,7 @@ from slungload.sim.flight_software import (
     MODEL_GRID_SIZE,
     FlightSoftware,
     build_flight_software,
+    control_inputs_function,
 )
 from slungload.sim.scenario import MAX_PAYLOAD_CHANGES, Scenario
 from slungload.sim.sensors import NOISE_LAYOUT, noise_vectors
@@ -85,7 +86,9 @@ class Build:
     trims: dict = field(default_factory=dict, repr=False)
 
     def compiled(self, name: str) -> ca.Function:
-        """The compiled ``tick``, ``plant_step`` or stage ``name`` (compiled on first use)."""
+        """The compiled ``tick``, ``plant_step``, ``control_inputs``
+        (:func:`~slungload.sim.flight_software.control_inputs_function`) or stage ``name``
+        (compiled on first use)."""
         return self.compile(name).function
 
     def compile(self, name: str) -> CompiledFunction:
@@ -93,8 +96,11 @@ class Build:
         hit = self._compiled.get(name)
         if hit is None:
             fs = self.software
-            fn = ({"tick": fs.tick, "plant_step": fs.plant_step}
-                  | {s.name: s.function for s in fs.stages})[name]
+            if name == "control_inputs":
+                fn = control_inputs_function(fs)
+            else:
+                fn = ({"tick": fs.tick, "plant_step": fs.plant_step}
+                      | {s.name: s.function for s in fs.stages})[name]
             if fn is None:
                 raise ValueError(f"{name!r}: this build has a plain-Python plug-in; run it "
                                  "with engine='stepped'")  # fmt: skip
@@ -327,10 +333,13 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the loops
 def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimator=None,
-             payload_controller=None, progress=None, stop=None) -> np.ndarray:
+             payload_controller=None, progress=None, stop=None, periodic=None) -> np.ndarray:
     """Run ``ctx``; returns the log, (n_ticks, LOG_LAYOUT.size). ``estimator`` and
     ``payload_controller``: plain-Python plug-in objects (``step(inputs) -> outputs``) in
-    place of their stages (stepped engine only). ``stop``: optional ``(every, fn)``:
+    place of their stages (stepped engine only). ``periodic``: the compiled payload
+    controller's part that runs every ``periodic.every_ticks`` ticks
+    (:attr:`~slungload.core.plugin.Plugin.periodic`: the MPC's solve), either engine.
+    ``stop``: optional ``(every, fn)``:
     ``fn(log, k)`` is called after every ``every`` ticks with the k rows logged so far;
     when it returns True the loop ends there and returns those k rows."""
     if engine not in ENGINES:
@@ -340,15 +349,41 @@ def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimat
     par = flight_parameters(fs, ctx)
     noise = noise_vectors(ctx.noise)
     checker = _Checker(fs, par)
+    if periodic is not None:
+        if payload_controller is not None or "pc" not in fs.components:
+            raise ValueError("a periodic part runs beside its compiled payload controller")
+        periodic.reset(ctx)
     if engine == "compiled":
         if estimator is not None or payload_controller is not None:
             raise ValueError("plain-Python plug-ins run in the stepped engine only")
-        return _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop)
+        return _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop, periodic)
     return _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                         payload_controller, stop)  # fmt: skip
+                         payload_controller, stop, periodic)  # fmt: skip
 
 
-def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> np.ndarray:
+class _Periodic:
+    """The compiled payload controller's periodic part (the MPC's solve): at ticks k = 0,
+    every, 2 every, ... it reads the controller's inputs and its component's state and
+    writes the state it returns, before the controller's stage runs."""
+
+    def __init__(self, obj, fs: FlightSoftware, offset: int) -> None:
+        self.obj, self.every = obj, int(obj.every_ticks)
+        comp = fs.components["pc"]
+        self.state = [(n, slice(offset + sl.start, offset + sl.stop))
+                      for n, sl in ((n, fs.state[f"pc.{n}"]) for n in comp.state.names)]
+        self.inputs = PAYLOAD_CONTROL_INPUTS
+
+    def __call__(self, k: int, pc_in: np.ndarray, x: np.ndarray) -> None:
+        inputs = {n: pc_in[sl].copy() for n, sl in self.inputs.slices.items()}
+        state = {n: x[sl].copy() for n, sl in self.state}
+        new = self.obj.solve_at(k, inputs, state)
+        for n, sl in self.state:
+            if n in new:
+                x[sl] = new[n]
+
+
+def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None,
+                   periodic=None) -> np.ndarray:  # fmt: skip
     call = BufferedCall(build.compiled("tick"))
     X, noise_in, wind_in, t_in, p_in = call.inputs
     X_next, log_k, monitor = call.outputs
@@ -360,10 +395,22 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
     alarm = monitor.size - 1
     xp = slice(0, build.software.plant_side.size)
     watch = _Watch(n, progress, stop)
+    part, every = None, 1
+    if periodic is not None:
+        part = _Periodic(periodic, build.software, xp.stop)
+        every = part.every
+        probe = BufferedCall(build.compiled("control_inputs"))
+        probe_x, probe_noise, probe_wind, probe_t, probe_p = probe.inputs
+        probe_p[:] = par
+        pc_in = probe.outputs[0]
     for k in range(n):
         noise_in[:] = noise[k]
         wind_in[:] = winds[k]
         t_in[0] = k * dt
+        if part is not None and k % every == 0:  # the periodic part on this tick's inputs
+            probe_x[:], probe_noise[:], probe_wind[:], probe_t[0] = X, noise_in, wind_in, t_in[0]
+            probe.evaluate()
+            part(k, pc_in, X)
         evaluate()
         if monitor[alarm]:
             checker.check(k, X[xp], X_next[xp], wind_in, monitor)
@@ -375,7 +422,7 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
 
 
 def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                  payload_controller, stop=None) -> np.ndarray:  # fmt: skip
+                  payload_controller, stop=None, periodic=None) -> np.ndarray:  # fmt: skip
     fs = build.software
     bus = fs.bus
     plugins = {"estimator": (estimator, ctx.has_estimator, "est"),
@@ -383,8 +430,10 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     for obj, _, _ in plugins.values():
         if obj is not None and hasattr(obj, "reset"):
             obj.reset(ctx)
-    steps = []
+    steps, control = [], -1
     for stage in fs.stages:
+        if stage.plugin == "payload_controller":
+            control = len(steps)
         obj = plugins[stage.plugin][0] if stage.plugin else None
         if obj is None:
             call = BufferedCall(build.compiled(stage.name))
@@ -408,13 +457,20 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     log = np.empty((n, LOG_LAYOUT.size))
     alarm = monitor.size - 1
     watch = _Watch(n, progress, stop)
+    part, every = None, 1
+    if periodic is not None:
+        part = _Periodic(periodic, fs, 0)
+        every = part.every
+        pc_in = _block_slice(bus, "pc_in")
     for k in range(n):
         b[sl["t_s"]] = k * dt
         b[noise_sl] = noise[k]
         b[sl["wind"]] = winds[k]
         for name in ("x", "u_prev", "energy_j"):
             b[sl[name]] = xp_in[xs[name]]
-        for step in steps:
+        for j, step in enumerate(steps):
+            if j == control and part is not None and k % every == 0:  # before its stage
+                part(k, b[pc_in], s)
             if isinstance(step, _PythonStage):
                 step(b)
                 continue
@@ -434,6 +490,11 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
         if watch.done(k, log):
             return log[: k + 1]
     return log
+
+
+def _block_slice(layout, prefix: str) -> slice:
+    sl = [v for name, v in layout.slices.items() if name.startswith(prefix + ".")]
+    return slice(sl[0].start, sl[-1].stop)
 
 
 class _Watch:

@@ -73,7 +73,8 @@ from slungload.sim.sensors import (
 __all__ = ["GENERATORS", "LOG_FIELDS", "LOG_LAYOUT", "MODEL_GRID_SIZE", "plant_side",
            "DELAY_TO_AGENT1", "DELAY_OWN1", "DELAY_OWN1_ONBOARD", "DELAY_TO_AGENT2",
            "SWING_LAYOUT", "per_agent",
-           "FlightSoftware", "Stage", "build_flight_software", "own_acceleration_ned",
+           "FlightSoftware", "Stage", "build_flight_software", "control_inputs_function",
+           "own_acceleration_ned",
            "plant_parameters_at"]
 
 
@@ -647,18 +648,42 @@ def build_flight_software(plant: Plant, gains: CascadeGains, dt_s: float, delay_
                           payload_controller, d, adapts_model)  # fmt: skip
 
 
-def _compose(stages, plant_step, side: Layout, S: Layout, B: Layout, P: Layout) -> ca.Function:
-    """tick(X, noise, wind, t, P) -> (X_next, log, monitor): the stages inlined into one SX
-    function, then the plant's step (MX)."""
-    xp, s0 = ca.SX.sym("Xp", side.size), ca.SX.sym("S", S.size)
-    noise, wind, t = ca.SX.sym("noise", NOISE_LAYOUT.size), ca.SX.sym("wind", 3), ca.SX.sym("t")
-    par = ca.SX.sym("P", P.size)
+def _first_bus(side: Layout, B: Layout, xp, noise, wind, t):
+    """The bus at the start of a tick: time, noise, wind and the plant's side."""
     xps = side.split(xp)
     b = ca.SX.zeros(B.size)
     for name, value in (("t_s", t), ("wind", wind), ("x", xps["x"]), ("u_prev", xps["u_prev"]),
                         ("energy_j", xps["energy_j"])):
         b[B[name]] = value
     b[_block(B, "noise")] = noise
+    return b
+
+
+def control_inputs_function(fs: FlightSoftware) -> ca.Function:
+    """``control_inputs(X, noise_k, wind_k, t_k, p) -> pc_in``: the payload controller's
+    inputs of the tick (the bus's ``pc_in`` block), from the stages before ``fsw_control``,
+    which read nothing of the payload controller's state: what a part that runs between
+    ticks (:attr:`~slungload.core.plugin.Plugin.periodic`) sees in the compiled engine."""
+    side, S, B, P = fs.plant_side, fs.state, fs.bus, fs.params
+    X = ca.SX.sym("X", side.size + S.size)
+    noise, wind, t = ca.SX.sym("noise", NOISE_LAYOUT.size), ca.SX.sym("wind", 3), ca.SX.sym("t")
+    par = ca.SX.sym("P", P.size)
+    s, b = X[side.size :], _first_bus(side, B, X[: side.size], noise, wind, t)
+    for stage in fs.stages:
+        if stage.plugin == "payload_controller":
+            break
+        s, b = stage.function(s, b, par)
+    return ca.Function("control_inputs", [X, noise, wind, t, par], [b[_block(B, "pc_in")]],
+                       ["X", "noise_k", "wind_k", "t_k", "p"], ["pc_in"])  # fmt: skip
+
+
+def _compose(stages, plant_step, side: Layout, S: Layout, B: Layout, P: Layout) -> ca.Function:
+    """tick(X, noise, wind, t, P) -> (X_next, log, monitor): the stages inlined into one SX
+    function, then the plant's step (MX)."""
+    xp, s0 = ca.SX.sym("Xp", side.size), ca.SX.sym("S", S.size)
+    noise, wind, t = ca.SX.sym("noise", NOISE_LAYOUT.size), ca.SX.sym("wind", 3), ca.SX.sym("t")
+    par = ca.SX.sym("P", P.size)
+    b = _first_bus(side, B, xp, noise, wind, t)
     s = s0
     for stage in stages:
         s, b = stage.function(s, b, par)

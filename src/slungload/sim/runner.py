@@ -80,7 +80,8 @@ class RunResult:
     payload-control acceleration ``a_pc_1_ned_m_s2`` (n, 3).
     ``summary`` adds the estimator, payload controller, engine and PC law of the run;
     ``plugins`` holds the run's plain-Python plug-in objects (``"estimator"``,
-    ``"payload_controller"``; None for compiled ones), e.g. the MPC with its ``stats``.
+    ``"payload_controller"``; None for compiled ones, but the Python part of one that has
+    one, :attr:`~slungload.core.plugin.Plugin.periodic`), e.g. the MPC with its ``stats``.
     """
 
     scenario: Scenario
@@ -434,11 +435,14 @@ def run_scenario(
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
         pc_obj = pc_plugin.python(ctx)
+    periodic = None  # a compiled payload controller's part between ticks (the MPC's solve)
+    if pc_obj is None and pc_plugin.component is not None and pc_plugin.periodic and ctx.pc:
+        periodic = pc_plugin.periodic(ctx)
     watch = None
     if stop_at_final and scenario.estimation.payload_mass_kg is not None:
         watch = final_indicators_watch(scenario, max(1, round(STOP_CHECK_S / ctx.dt_s)))
     log = run_loop(build, ctx, engine, estimator=est_obj, payload_controller=pc_obj,
-                   progress=progress, stop=watch)  # fmt: skip
+                   progress=progress, stop=watch, periodic=periodic)  # fmt: skip
     series = {}
     for name, sl in LOG_LAYOUT.slices.items():
         col = log[:, sl]
@@ -453,7 +457,8 @@ def run_scenario(
                        "px4_unsupported": sorted(settings.ignored),
                        "stopped_at_s": (float(series["t_s"][-1]) if len(log) < ctx.n_ticks
                                         else None)}  # fmt: skip
-    result.plugins = {"estimator": est_obj, "payload_controller": pc_obj}
+    result.plugins = {"estimator": est_obj,
+                      "payload_controller": pc_obj if periodic is None else periodic}
     return result
 
 
