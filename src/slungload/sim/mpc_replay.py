@@ -1,0 +1,112 @@
+"""The payload MPC's QPs of a run, replayed on OSQP's Python interface and on its embedded C.
+
+A run of the ``mpc`` payload controller is recorded: every solve's q, l, u and primal
+warm start (None where the MPC gives none) as the run's solver received them. The
+sequence is then solved again from a fresh start on both solvers, each keeping its own
+iterates from one QP to the next as in a run (duals, rho): OSQP's Python interface with
+the MPC's settings, and the QP's embedded code (:mod:`slungload.control.mpc_codegen`).
+:func:`replay_check` reports the largest difference of their solutions, whether every
+iteration count and status agree, and ``ok`` when the difference is within ``tol``
+(default 1e-6) and the counts agree. From the shell::
+
+    python -m slungload.sim.mpc_replay case2 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from contextlib import contextmanager
+
+import numpy as np
+
+from slungload.control.mpc_codegen import compile_embedded
+from slungload.control.swing_mpc import SwingMPC
+
+__all__ = ["recording_qps", "replay", "replay_check"]
+
+
+@contextmanager
+def recording_qps(record: list):
+    """Append ``(mpc, q, l, u, warm)`` of every QP solved by a :class:`SwingMPC` meanwhile
+    (the run's MPC is made inside the run, so the method is wrapped on the class)."""
+    solve_qp = SwingMPC.solve_qp
+
+    def wrapped(self, q, lo, hi, warm):
+        record.append((self, np.array(q), np.array(lo), np.array(hi),
+                       None if warm is None else np.array(warm)))  # fmt: skip
+        return solve_qp(self, q, lo, hi, warm)
+
+    SwingMPC.solve_qp = wrapped
+    try:
+        yield record
+    finally:
+        SwingMPC.solve_qp = solve_qp
+
+
+def replay(mpc: SwingMPC, qps, tol: float = 1e-6) -> dict:
+    """Solve ``qps`` (``(q, l, u, warm)`` in order) on a fresh Python OSQP set up as
+    ``mpc``'s and on its fresh embedded solver; the comparison (module docstring)."""
+    mpc._setup_solver()
+    python = mpc.solver
+    embedded = compile_embedded(python)  # before any solve: the same starting state
+    worst, iters_equal, status_equal, statuses = 0.0, True, True, {}
+    for q, lo, hi, warm in qps:
+        python.update(q=q, l=lo, u=hi)
+        if warm is not None:
+            python.warm_start(x=warm)
+        res = python.solve(raise_error=False)
+        x, iterations, status = embedded.solve(q, lo, hi, warm)
+        both_nan = np.isnan(res.x) & np.isnan(x)
+        diff = np.abs(np.where(both_nan, 0.0, np.asarray(res.x) - x))
+        worst = max(worst, float(np.max(diff)) if diff.size else 0.0)
+        iters_equal &= int(res.info.iter) == iterations
+        status_equal &= str(res.info.status) == status
+        statuses[status] = statuses.get(status, 0) + 1
+    return {"solves": len(qps), "max_abs_difference": worst, "tolerance": tol,
+            "iterations_equal": bool(iters_equal), "statuses_equal": bool(status_equal),
+            "statuses": statuses,
+            "ok": bool(worst <= tol and iters_equal and status_equal)}  # fmt: skip
+
+
+def replay_check(case: str = "case2", duration_s: float | None = None, *,
+                 tol: float = 1e-6) -> dict:  # fmt: skip
+    """Run ``case`` (a packaged name or a Scenario) with the ``mpc`` payload controller
+    (compiled engine), record its QPs and :func:`replay` them."""
+    from slungload.sim.runner import run_scenario
+    from slungload.sim.scenario import Scenario, load_scenario
+
+    scenario = case if isinstance(case, Scenario) else load_scenario(case)
+    with recording_qps([]) as record:
+        result = run_scenario(scenario, True, payload_controller="mpc", duration_s=duration_s)
+    mpc = result.plugins["payload_controller"]
+    qps = [r[1:] for r in record if r[0] is mpc]
+    out = replay(mpc, qps, tol)
+    return {"case": scenario.name, "simulated_s": float(result.series["t_s"].size * mpc.dt_s),
+            "engine": result.summary["engine"]} | out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("case", nargs="?", default="case2")
+    ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
+    ap.add_argument("--tol", type=float, default=1e-6)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    logging.getLogger("slungload.control").setLevel(logging.ERROR)
+    out = replay_check(args.case, args.duration, tol=args.tol)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{out['case']}: {out['solves']} QPs over {out['simulated_s']:.2f} s replayed; "
+              f"largest difference {out['max_abs_difference']:.3g} (tolerance {args.tol:g}), "
+              f"iterations {'equal' if out['iterations_equal'] else 'DIFFER'}, statuses "
+              f"{'equal' if out['statuses_equal'] else 'DIFFER'} {out['statuses']}: "
+              f"{'OK' if out['ok'] else 'FAILED'}")
+    return 0 if out["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
