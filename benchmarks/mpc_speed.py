@@ -1,21 +1,22 @@
-"""Solve time and closed-loop speed of the payload MPC over a Case 2 run.
+"""Closed-loop speed of the payload MPC in the compiled engine, beside PD's, and its solve time.
 
 Runs Case 2 with the registry's ``"mpc"`` payload controller in ``--mode`` (default
-``transport``: :class:`~slungload.control.swing_mpc.SwingMPC` on the ``feedforward`` PC
-law; ``regulate`` on the paper law: the plug-in's own), recording OSQP's own
-``solve_time`` (the ADMM iterations, without the Python around them) of every solve. This machine's
-scheduler adds occasional multi-millisecond pauses to any single measurement, so the QP
-sequence of the run (the same states, targets and warm starts) is replayed ``--repeats``
-times on a fresh controller and the per-QP minimum over the live run and the replays is
-reported (``solve_ms``; the live run alone is ``solve_ms_live``).
+``transport``: the ``feedforward`` PC law; ``regulate``: the paper law) in the compiled
+engine: the ticks between solves in the compiled tick, each solve tick (observer, target,
+QP vectors, OSQP's embedded solver, the plan) one C call at 5 Hz. A first run of each
+controller builds and caches what a process builds once (``setup_s``); then ``--repeats``
+pairs of full runs, MPC then PD (Eq. 47 compiled into the tick), are timed side by side
+in this one call, so both see the same load on the machine:
+``closed_loop_real_time_factor`` and ``pd_real_time_factor`` are simulated / median wall
+time of ``run_scenario`` (construction of the run's controller included),
+``ratio_to_pd`` their ratio (target >= 0.8) and ``ratio_to_pd_cpu`` the same from the
+process's CPU time (less sensitive to other processes on the machine).
 
-Closed loop: a first run builds and caches what a process builds once (the flight
-software's stage functions, the linearised tick, the QP's matrices: ``setup_s``); the
-timed run then gives ``closed_loop_real_time_factor`` = simulated / wall time of
-``run_scenario`` (construction of the run's controller included). A run of the same
-scenario with Eq. 47 compiled into the tick gives ``pd_real_time_factor`` for scale.
-Targets (transport): solve median < 0.2 ms, max < 2 ms, closed loop >= 100x real time.
-``--json`` prints one JSON object.
+``solve_ms``: the wall time of each solve tick's C call (everything of the solve, not
+only OSQP's iterations), the per-solve minimum over the repeats (the runs are
+deterministic, so the i-th solve is the same QP in each; the minimum removes the
+scheduler's pauses); ``solve_ms_live`` is the first timed run's own. ``--json`` prints
+one JSON object.
 """
 
 from __future__ import annotations
@@ -24,11 +25,9 @@ import argparse
 import json
 import logging
 import time
-from contextlib import contextmanager
 
 import numpy as np
 
-from slungload.control.swing_mpc import SwingMPC
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -38,22 +37,10 @@ def _stats(ms: np.ndarray) -> dict:
             "max": float(ms.max())}  # fmt: skip
 
 
-@contextmanager
-def recording(cls, record: list):
-    """Record ``(object, args)`` of every ``cls.solve`` meanwhile (the run's object is made
-    inside ``run_scenario``, so the method is wrapped on the class)."""
-    solve = cls.solve
-
-    def wrapped(self, *args):
-        record.append((self, [np.array(a, float) if not isinstance(a, list) else
-                              [np.array(v) for v in a] for a in args]))  # fmt: skip
-        return solve(self, *args)
-
-    cls.solve = wrapped
-    try:
-        yield record
-    finally:
-        cls.solve = solve
+def _timed(scenario, controller: str, duration_s):
+    w0, c0 = time.perf_counter(), time.process_time()
+    result = run_scenario(scenario, True, payload_controller=controller, duration_s=duration_s)
+    return result, time.perf_counter() - w0, time.process_time() - c0
 
 
 def main() -> None:
@@ -61,66 +48,59 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--mode", choices=("transport", "regulate"), default="transport")
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
-    ap.add_argument("--repeats", type=int, default=3, help="replays of the QP sequence")
+    ap.add_argument("--repeats", type=int, default=3, help="timed pairs of runs (MPC, PD)")
     args = ap.parse_args()
     logging.getLogger("slungload.control").setLevel(logging.ERROR)
     scenario = load_scenario("case2").updated({"mpc.mode": args.mode})
     t0 = time.perf_counter()
-    run_scenario(scenario, True, payload_controller="mpc", duration_s=1.0)
+    for controller in ("mpc", "pd"):
+        run_scenario(scenario, True, payload_controller=controller, duration_s=1.0)
     setup = time.perf_counter() - t0
-    with recording(SwingMPC, []) as record:
-        t0 = time.perf_counter()
-        result = run_scenario(scenario, True, payload_controller="mpc",
-                              duration_s=args.duration)  # fmt: skip
-        wall = time.perf_counter() - t0
-    simulated = result.series["t_s"].size * scenario.sensors.dt_s
-    mpc = result.plugins["payload_controller"]
-    live = np.asarray(mpc.stats.solve_s) * 1e3
-    record = [a for obj, a in record if obj is mpc][-live.size:]
-    if len(record) != live.size:
-        raise RuntimeError(f"{len(record)} solves recorded for {live.size} solves run")
-    best = live.copy()
-    for _ in range(args.repeats):
-        replay = type(mpc).__new__(type(mpc))
-        replay.__dict__.update(mpc.__dict__)
-        replay.reset()  # a fresh solver, as the run's
-        times = np.empty(len(record))
-        for i, a in enumerate(record):
-            times[i] = replay.solve(*a)[2].info.solve_time * 1e3
-        best = np.minimum(best, times)
-    t0 = time.perf_counter()
-    pd = run_scenario(scenario, True, payload_controller="pd", duration_s=args.duration)
-    pd_wall = time.perf_counter() - t0
-    summary = mpc.stats.summary()
-    ind = result.indicators
-    zeta = np.degrees(np.abs(result.series["zeta_rad"]))
-    out = {"mode": args.mode, "solve_ms": _stats(best), "solve_ms_live": _stats(live),
-           "call_ms_live": summary["call_ms"], "solves": int(live.size),
-           "ticks": int(result.series["t_s"].size),
-           "iterations_median": summary["iterations_median"],
+    walls = {"mpc": [], "pd": []}
+    cpus = {"mpc": [], "pd": []}
+    solves, first = [], None
+    for _ in range(max(1, args.repeats)):
+        for controller in ("mpc", "pd"):
+            result, wall, cpu = _timed(scenario, controller, args.duration)
+            walls[controller].append(wall)
+            cpus[controller].append(cpu)
+            if controller == "mpc":
+                first = first or result
+                solves.append(np.asarray(result.plugins["payload_controller"].stats.solve_s))
+    simulated = first.series["t_s"].size * scenario.sensors.dt_s
+    mpc = first.plugins["payload_controller"]
+    rtf = {c: simulated / float(np.median(w)) for c, w in walls.items()}
+    cpu_rtf = {c: simulated / float(np.median(w)) for c, w in cpus.items()}
+    best = np.min(np.vstack(solves), axis=0) * 1e3
+    ind = first.indicators
+    zeta = np.degrees(np.abs(first.series["zeta_rad"]))
+    out = {"mode": args.mode, "engine": first.summary["engine"], "solves": int(best.size),
+           "ticks": int(first.series["t_s"].size), "repeats": args.repeats,
+           "solve_ms": _stats(best), "solve_ms_live": _stats(solves[0] * 1e3),
+           "iterations_median": float(np.median(mpc.stats.iterations)),
            "iterations_max": int(max(mpc.stats.iterations)),
-           "inexact_solves": len(getattr(mpc, "inexact_ticks", [])),
-           "fallbacks": summary["fallbacks"], "repeats": args.repeats,
-           "setup_s": setup, "closed_loop_wall_s": wall,
-           "closed_loop_real_time_factor": simulated / wall,
-           "pd_real_time_factor": pd.series["t_s"].size * scenario.sensors.dt_s / pd_wall,
+           "inexact_solves": len(mpc.inexact_ticks), "fallbacks": mpc.fallback_count,
+           "setup_s": setup, "closed_loop_wall_s": float(np.median(walls["mpc"])),
+           "pd_wall_s": float(np.median(walls["pd"])),
+           "closed_loop_real_time_factor": rtf["mpc"], "pd_real_time_factor": rtf["pd"],
+           "ratio_to_pd": rtf["mpc"] / rtf["pd"],
+           "ratio_to_pd_cpu": cpu_rtf["mpc"] / cpu_rtf["pd"],
            "t_m_s": ind.t_m_s, "I_zeta_deg_s": ind.I_zeta_deg_s,
            "max_zeta_deg": float(zeta.max()),
-           "targets": {"solve_median_ms": 0.2, "solve_max_ms": 2.0,
-                       "closed_loop_real_time_factor": 100.0}}  # fmt: skip
+           "targets": {"ratio_to_pd": 0.8, "solve_max_ms": 2.0}}  # fmt: skip
     if args.json:
         print(json.dumps(out))
         return
-    s, lv = out["solve_ms"], out["solve_ms_live"]
-    print(f"payload MPC ({args.mode}), Case 2, {out['solves']} solves over {out['ticks']} "
-          f"ticks: OSQP solve (min of live + {args.repeats} replays) median "
-          f"{s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms (live "
-          f"{lv['median']:.3f} / {lv['p99']:.3f} / {lv['max']:.3f} ms); iterations median "
-          f"{out['iterations_median']:.0f}, max {out['iterations_max']}; inexact "
+    s = out["solve_ms"]
+    print(f"payload MPC ({args.mode}, {out['engine']} engine), Case 2, {out['solves']} solves "
+          f"over {out['ticks']} ticks: solve tick (min of {args.repeats} runs) median "
+          f"{s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms; iterations "
+          f"median {out['iterations_median']:.0f}, max {out['iterations_max']}; inexact "
           f"{out['inexact_solves']}, fallbacks {out['fallbacks']}; closed loop "
-          f"{out['closed_loop_real_time_factor']:.0f}x real time (PD compiled "
-          f"{out['pd_real_time_factor']:.0f}x); t_m {ind.t_m_s} s, max |zeta| "
-          f"{out['max_zeta_deg']:.2f} deg; targets median < 0.2 ms, max < 2 ms, >= 100x")
+          f"{rtf['mpc']:.0f}x real time, PD {rtf['pd']:.0f}x in the same call: "
+          f"{100 * out['ratio_to_pd']:.0f} % of PD's (CPU time: "
+          f"{100 * out['ratio_to_pd_cpu']:.0f} %; target 80 %); t_m {ind.t_m_s} s, max "
+          f"|zeta| {out['max_zeta_deg']:.2f} deg")
 
 
 if __name__ == "__main__":

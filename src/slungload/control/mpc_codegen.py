@@ -63,6 +63,7 @@ PREFIX = "slmpc_"
 """Prefix of the generated workspace's symbols and of the wrapper's functions."""
 
 
+_UNSOLVED = 11  # OSQP's status value before any solve
 _LOADED: BoundedCache = BoundedCache("embedded OSQP libraries", 16)
 """library path -> its EmbeddedQP (a library loaded twice would share its state anyway)."""
 
@@ -152,14 +153,17 @@ def embedded_settings_problem(spec) -> str | None:
 
 
 def write_sources(solver: osqp.OSQP, folder: Path | str, *, use_float: bool = False,
-                  prefix: str = PREFIX) -> Path:  # fmt: skip
+                  prefix: str = PREFIX, mpc=None) -> Path:  # fmt: skip
     """Write OSQP's embedded C for the set-up ``solver`` (its present state: settings,
     scaled data, factorisation, iterates) into ``folder``: OSQP's ``src/`` and ``inc/``,
     ``<prefix>workspace.c/.h``, ``osqp_configure.h`` and the wrapper
     ``<prefix>wrapper.c/.h`` (module docstring); ``float32`` arithmetic when
     ``use_float``. The generation date is left out, so equal problems give equal files.
     Compile ``src/*.c`` and ``<prefix>wrapper.c`` (which includes the workspace) with
-    ``-Iinc/public -Iinc/private -I<folder>``. Returns the folder."""
+    ``-Iinc/public -Iinc/private -I<folder>``. With ``mpc`` (the SwingMPC whose QP
+    ``solver`` is) also ``<prefix>mpc.c/.h``: its whole solve tick in C
+    (:mod:`slungload.control.mpc_solve_tick`), compiled beside the wrapper. Returns the
+    folder."""
     if solver.settings.polishing:
         raise ValueError("write_sources: the solver polishes; OSQP's embedded code cannot")
     folder = Path(folder).resolve()
@@ -192,6 +196,19 @@ def write_sources(solver: osqp.OSQP, folder: Path | str, *, use_float: bool = Fa
     for key, value in sub.items():
         header = header.replace(key, value)
     (folder / f"{prefix}wrapper.h").write_text(header)
+    if mpc is not None:
+        from slungload.control.mpc_solve_tick import solve_tick_source
+
+        guard = prefix.upper() + "MPC_H"
+        (folder / f"{prefix}mpc.h").write_text(
+            f"/* The payload MPC's solve tick (generated). */\n#ifndef {guard}\n#define {guard}\n"
+            f'#include "osqp_api_types.h"\nint {prefix}mpc_tick(OSQPInt k, const OSQPFloat '
+            "*pc_in, const OSQPFloat *state, const OSQPFloat *ref_r, const OSQPFloat *ref_v, "
+            f"OSQPFloat *out);\nvoid {prefix}mpc_reset(void);\n#endif\n")  # fmt: skip
+        (folder / f"{prefix}mpc.c").write_text(
+            f'#include "osqp.h"\n#include "{prefix}wrapper.h"\n#include "{prefix}mpc.h"\n'
+            f'#ifndef {prefix}API\n#define {prefix}API\n#endif\n'
+            + solve_tick_source(mpc, prefix))  # fmt: skip
     return folder
 
 
@@ -199,7 +216,10 @@ def _unity_source(folder: Path, prefix: str) -> str:
     """One translation unit: OSQP's sources, then the wrapper (which includes the
     workspace), so the compiler sees one file."""
     files = sorted(p.name for p in (folder / "src").glob("*.c"))
-    return "".join(f'#include "src/{f}"\n' for f in files) + f'#include "{prefix}wrapper.c"\n'
+    text = "".join(f'#include "src/{f}"\n' for f in files) + f'#include "{prefix}wrapper.c"\n'
+    if (folder / f"{prefix}mpc.c").is_file():
+        text += f'#include "{prefix}mpc.c"\n'
+    return text
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,11 +302,22 @@ class EmbeddedQP:
         self._args += [ctypes.byref(self._iter), ctypes.byref(self._status)]
         self._cold = list(self._args)
         self._cold[3] = None
+        self.has_mpc = hasattr(lib, f"{prefix}mpc_tick")
+        if self.has_mpc:  # the MPC's whole solve tick (mpc_solve_tick)
+            self._mpc_tick = getattr(lib, f"{prefix}mpc_tick")
+            self._mpc_tick.restype = ctypes.c_int
+            self._mpc_tick.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 5
+            self._mpc_reset = getattr(lib, f"{prefix}mpc_reset")
+            self.tick_out = np.zeros(11)
+            self._ref = (None, None)
         self._reset()  # takes the snapshot of the generated state
 
     def reset(self) -> None:
-        """The solver as generated (a fresh solver: its iterates, rho and factorisation)."""
+        """The solver as generated (a fresh solver: its iterates, rho and factorisation);
+        with the MPC's solve tick, that too back to the start of a run."""
         self._reset()
+        if self.has_mpc:
+            self._mpc_reset()
 
     def solve(self, q, l, u, x_warm=None) -> tuple[np.ndarray, int, str]:  # noqa: E741
         """One solve: update q, l, u, warm-start the primal iterate (if given), iterate."""
@@ -301,15 +332,33 @@ class EmbeddedQP:
             raise RuntimeError(f"embedded OSQP failed with exit flag {code}")
         return self._x.copy(), int(self._iter.value), self._last[1]
 
+    def mpc_tick(self, k: int, pc_in: np.ndarray, state: np.ndarray, ref_r: np.ndarray,
+                 ref_v: np.ndarray) -> np.ndarray:
+        """The MPC's solve tick k (:mod:`slungload.control.mpc_solve_tick`) on contiguous
+        float64 arrays; returns :attr:`tick_out` (overwritten by the next call)."""
+        code = self._mpc_tick(k, pc_in.ctypes.data, state.ctypes.data, ref_r.ctypes.data,
+                              ref_v.ctypes.data, self.tick_out.ctypes.data)  # fmt: skip
+        if code and int(self.tick_out[6]) == _UNSOLVED:
+            raise RuntimeError(f"embedded OSQP failed with exit flag {code}")
+        return self.tick_out
 
-def compile_embedded(solver: osqp.OSQP, *, flags=("-O3",), cache_dir=None) -> EmbeddedQP:
-    """The :class:`EmbeddedQP` of the set-up ``solver`` (double precision): sources
-    written to a temporary folder, compiled into the cache once per problem and command,
-    loaded once per process (reset to the generated state on every call)."""
+    def status_text(self, value: int) -> str:
+        """OSQP's words for the last solve's status ``value``."""
+        if value != self._last[0]:
+            self._last = (value, self._text().decode())
+        return self._last[1]
+
+
+def compile_embedded(solver: osqp.OSQP, *, mpc=None, flags=("-O3",),
+                     cache_dir=None) -> EmbeddedQP:  # fmt: skip
+    """The :class:`EmbeddedQP` of the set-up ``solver`` (double precision; with ``mpc``,
+    the SwingMPC it belongs to, also its solve tick: :meth:`EmbeddedQP.mpc_solve`):
+    sources written to a temporary folder, compiled into the cache once per problem and
+    command, loaded once per process (reset to the generated state on every call)."""
     with tempfile.TemporaryDirectory(prefix="slungload-osqp-") as work:
-        folder = write_sources(solver, Path(work) / "osqp")
+        folder = write_sources(solver, Path(work) / "osqp", mpc=mpc)
         library = _build(folder, tuple(flags), cache_dir, PREFIX)
-    key = str(library.path)
+    key = str(library.path)  # one state per library: loaded once, reset by every caller
     hit = _LOADED.get(key)
     if hit is None:
         hit = _LOADED.put(key, EmbeddedQP(library))

@@ -79,6 +79,7 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.control.mpc_codegen import EmbeddedQP, compile_embedded, embedded_settings_problem
 from slungload.control.mpc_component import MPC_STATE, mpc_component
 from slungload.control.payload_mpc import MPCSpec, MPCStats
@@ -173,6 +174,18 @@ def with_wind_load(model: PredictionModel) -> PredictionModel:
                            delay_ticks=model.delay_ticks, law=model.law,
                            origin_ned_m=model.origin_ned_m, offsets_ned_m=model.offsets_ned_m,
                            gamma_bar_m=model.gamma_bar_m, n_load=1)  # fmt: skip
+
+
+_LOADED_MODELS: BoundedCache = BoundedCache("swing-MPC models with the wind load", 8)
+
+
+def _with_wind_load_cached(model: PredictionModel) -> PredictionModel:
+    """:func:`with_wind_load` of ``model``, kept per model (its steady-state solve takes
+    about half a second)."""
+    hit = _LOADED_MODELS.get(id(model))
+    if hit is None or hit[0] is not model:
+        hit = _LOADED_MODELS.put(id(model), (model, with_wind_load(model)))
+    return hit[1]
 
 
 def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
@@ -279,7 +292,7 @@ class SwingMPC:
                                  "set-point generators: run it with pc_law 'feedforward' "
                                  f"(the run has {model.law!r})")  # fmt: skip
         self.base_model = model
-        model = model if model.n_load else with_wind_load(model)
+        model = model if model.n_load else _with_wind_load_cached(model)
         self.model, self.spec, self.scenario = model, spec, scenario
         self.dt_s, self.delay_ticks = model.dt_s, model.delay_ticks
         self._ff = model.law == "feedforward"
@@ -595,10 +608,12 @@ class SwingMPC:
                 raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
                                      f"run has {context.pc_law!r}")  # fmt: skip
         self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        self._no_path = np.zeros(2)
         if self.solver_kind == "embedded":
             hit = _EMBEDDED.get(self._key)
             if hit is None or hit[0] is not self.base_model:
-                hit = _EMBEDDED.put(self._key, (self.base_model, compile_embedded(self.solver)))
+                hit = _EMBEDDED.put(self._key, (self.base_model,
+                                                compile_embedded(self.solver, mpc=self)))
             self._embedded = hit[1]
             self._embedded.reset()  # the generated state: the fresh solver's
         self._ref_r = self._ref_v = None
@@ -650,7 +665,8 @@ class SwingMPC:
         """r_r, v_r (horizontal, NED m, m/s) at ticks 0 .. n_ticks (+ a horizon)."""
         t = np.arange(n_ticks + self.horizon_ticks + 1) * self.dt_s
         ref = self.scenario.reference
-        self._ref_r, self._ref_v = ref.position(t)[:, 0:2], ref.velocity(t)[:, 0:2]
+        self._ref_r = np.ascontiguousarray(ref.position(t)[:, 0:2])  # rows for the C tick
+        self._ref_v = np.ascontiguousarray(ref.velocity(t)[:, 0:2])
 
     def _transport_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The reference path r_r(t) plus the set point's present offset from it, closed
@@ -704,16 +720,25 @@ class SwingMPC:
         ``u2_fixed`` (2,) and the target path (n_points, 2). Returns (plan (nb, 4) or None,
         status, OSQP result)."""
         q, lo, hi = self.qp_vectors(x0, u2_fixed, target_r, target_v)
+        return self._solve_vectors(q, lo, hi)
+
+    def _solve_vectors(self, q, lo, hi):
+        """The QP with these vectors, warm-started from the last plan: (plan, status,
+        :class:`QPSolve`)."""
         warm = None if self.last_solution is None else self._shifted(self.last_solution)
         res = self.solve_qp(q, lo, hi, warm)
-        status = res.status
+        return self._plan_of(res), res.status, res
+
+    def _plan_of(self, res: QPSolve):
+        """The plan (n_blocks, 4) of a usable solve, else None; keeps the solution for the
+        next warm start."""
         plan = None
-        if status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
+        if res.status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
             plan = np.array(res.x[:self._nu]).reshape(-1, 4)
             self.last_solution = np.array(res.x)
         else:
             self.last_solution = None
-        return plan, status, res
+        return plan
 
     def solve_qp(self, q, lo, hi, warm) -> QPSolve:
         """One solve of the QP with these vectors, the primal iterate warm-started from
@@ -766,17 +791,38 @@ class SwingMPC:
         return {"a_pc_1": a1, "a_pc_2": a2}
 
     def solve_at(self, k: int, inputs: dict, state: dict) -> dict:
-        """The solve of tick ``k`` for the compiled per-tick part (:mod:`.mpc_component`):
-        ``inputs`` the payload controller's inputs this tick, ``state`` that component's
-        state (the set points after the last tick); returns its new blocks ``u_1``,
+        """The solve of tick ``k`` for the compiled per-tick part (:mod:`.mpc_component`),
+        one C call (:mod:`.mpc_solve_tick`): ``inputs`` the payload controller's inputs
+        this tick (packed, :data:`~slungload.control.interface.PAYLOAD_CONTROL_INPUTS`),
+        ``state`` that component's state (packed, :data:`~.mpc_component.MPC_STATE`: the
+        set points after the last tick); returns its new blocks ``u_1``,
         ``u2_new`` (agent 2's from this solve) and ``u2_old`` (from the last one), which
         it applies until the next solve as :meth:`step` would."""
-        self._sp_r = {i: tuple(float(v) for v in state[f"sp_r_{i}"]) for i in (1, 2)}
-        self._sp_v = {i: tuple(float(v) for v in state[f"sp_v_{i}"]) for i in (1, 2)}
         self._k = k
-        self._solve_tick(k, k * self.dt_s, inputs)
-        return {"u_1": self._u1, "u2_new": self._u2_sent[k],
-                "u2_old": self._u2_sent.get(k - self.every, np.zeros(2))}
+        if self._embedded is None or not self._embedded.has_mpc:
+            raise ParameterError("SwingMPC.solve_at runs on the embedded solver "
+                                 "(solver='embedded')")  # fmt: skip
+        if self._transport:
+            if self._ref_r is None or k + self.points[-1] >= len(self._ref_r):
+                self._reference_path(k + self.points[-1] + 1)
+            ref_r, ref_v = self._ref_r, self._ref_v
+        else:
+            ref_r = ref_v = self._no_path
+        pc_in, st = np.ascontiguousarray(inputs, float), np.ascontiguousarray(state, float)
+        if pc_in.size != PAYLOAD_CONTROL_INPUTS.size or st.size != MPC_STATE.size:
+            raise ValueError(f"SwingMPC.solve_at: inputs of {pc_in.size} and state of "
+                             f"{st.size} values for layouts of {PAYLOAD_CONTROL_INPUTS.size} "
+                             f"and {MPC_STATE.size}")  # fmt: skip
+        t0 = time.perf_counter()
+        out = self._embedded.mpc_tick(k, pc_in, st, ref_r, ref_v)
+        solve_s = time.perf_counter() - t0
+        status = self._embedded.status_text(int(out[6]))
+        used = bool(out[10])
+        self._u1 = out[0:2].copy()
+        self._u2_sent[k] = out[2:4].copy()
+        self._u2_sent.pop(k - 3 * self.every, None)
+        self._record(k, status, int(out[7]), used, float(out[8]), float(out[9]), solve_s)
+        return {"u_1": self._u1, "u2_new": self._u2_sent[k], "u2_old": out[4:6].copy()}
 
     def _apply(self, i: int, u: np.ndarray, r_sp_in: np.ndarray) -> np.ndarray:
         """Agent i's a_PC (3,) for the model input u (2,), and its set point after this
@@ -803,28 +849,41 @@ class SwingMPC:
         u2_fixed = self._u2_at(k)
         target_r, target_v = self._target(k, inputs)
         plan, status, res = self.solve(x0, u2_fixed, target_r, target_v)
-        self.last_status = status
-        if status != _SOLVED and plan is not None:
-            self.inexact_ticks.append(k)
+        self._use_plan(k, t_s, plan, status, res)
+
+    def _use_plan(self, k: int, t_s: float, plan, status: str, res: QPSolve) -> None:
+        """Take the solve of tick k: its first blocks (clipped to the box), or on a failed
+        solve the previous plan's next block; the statistics."""
+        used = plan is not None
         if plan is None:
-            self.stats.fallback_ticks.append(k)
-            LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
-                           "the previous plan's next block (fallback %d)", status, k, t_s,
-                           res.iterations, self.fallback_count)  # fmt: skip
             prev = self._plan.reshape(-1, 4)
             plan = np.vstack([prev[1:], prev[-1:]])
             slack = math.nan
         else:
             slack = float(np.max(res.x[self._nu:])) if self._ns else 0.0
-        self.swing_slack_deg.append(slack)
         self._plan = plan.ravel()
         amax = self.spec.a_max_m_s2
         self._u1 = np.clip(plan[0, 0:2], -amax, amax)
         self._u2_sent[k] = np.clip(plan[0, 2:4], -amax, amax)
         self._u2_sent.pop(k - 3 * self.every, None)
-        self.stats.bound_violation.append(float(max(np.max(np.abs(plan)) - amax, 0.0)))
-        self.stats.solve_s.append(res.solve_time_s)
-        self.stats.iterations.append(res.iterations)
+        self._record(k, status, res.iterations, used, slack,
+                     float(max(np.max(np.abs(plan)) - amax, 0.0)), res.solve_time_s)
+
+    def _record(self, k: int, status: str, iterations: int, used: bool, slack: float,
+                excess: float, solve_s: float) -> None:
+        """The statistics of the solve of tick k (a failed one logged)."""
+        self.last_status = status
+        if status != _SOLVED and used:
+            self.inexact_ticks.append(k)
+        if not used:
+            self.stats.fallback_ticks.append(k)
+            LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
+                           "the previous plan's next block (fallback %d)", status, k,
+                           k * self.dt_s, iterations, self.fallback_count)  # fmt: skip
+        self.swing_slack_deg.append(slack)
+        self.stats.bound_violation.append(excess)
+        self.stats.solve_s.append(solve_s)
+        self.stats.iterations.append(iterations)
         self.stats.status.append(status)
         self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard here
 

@@ -22,7 +22,8 @@ there, the MPC builds its prediction model; nobody else needs to know. ``pc_law`
 that runs only every so many ticks (the MPC's solve): an object with ``every_ticks``,
 ``reset(context)`` and ``solve_at(k, inputs, state) -> state updates``; both engines call
 it at ticks k = 0, every_ticks, ... before the component's stage, with the stage's inputs
-and the component's state (dicts of arrays), and write what it returns into that state.
+and the component's state (1-D float64 arrays in the component's input and state
+layouts, read only), and write what it returns (a dict by state field) into that state.
 ``reference_shaping`` (payload controllers only; None for most) gives the parameters of
 the shaped reference the run flies instead of r_r(t) (an input shaper's impulses,
 :func:`slungload.control.input_shaper.shaping_parameters`), while payload control is on.

@@ -368,18 +368,15 @@ class _Periodic:
 
     def __init__(self, obj, fs: FlightSoftware, offset: int) -> None:
         self.obj, self.every = obj, int(obj.every_ticks)
-        comp = fs.components["pc"]
-        self.state = [(n, slice(offset + sl.start, offset + sl.stop))
-                      for n, sl in ((n, fs.state[f"pc.{n}"]) for n in comp.state.names)]
-        self.inputs = PAYLOAD_CONTROL_INPUTS
+        block = fs.block("pc")
+        self.block = slice(offset + block.start, offset + block.stop)
+        self.state = {n: slice(offset + sl.start, offset + sl.stop)
+                      for n, sl in ((n, fs.state[f"pc.{n}"])
+                                    for n in fs.components["pc"].state.names)}  # fmt: skip
 
     def __call__(self, k: int, pc_in: np.ndarray, x: np.ndarray) -> None:
-        inputs = {n: pc_in[sl].copy() for n, sl in self.inputs.slices.items()}
-        state = {n: x[sl].copy() for n, sl in self.state}
-        new = self.obj.solve_at(k, inputs, state)
-        for n, sl in self.state:
-            if n in new:
-                x[sl] = new[n]
+        for n, value in self.obj.solve_at(k, pc_in, x[self.block]).items():
+            x[self.state[n]] = value
 
 
 def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None,
