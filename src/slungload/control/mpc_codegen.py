@@ -332,12 +332,22 @@ class EmbeddedQP:
             raise RuntimeError(f"embedded OSQP failed with exit flag {code}")
         return self._x.copy(), int(self._iter.value), self._last[1]
 
-    def mpc_tick(self, k: int, pc_in: np.ndarray, state: np.ndarray, ref_r: np.ndarray,
-                 ref_v: np.ndarray) -> np.ndarray:
-        """The MPC's solve tick k (:mod:`slungload.control.mpc_solve_tick`) on contiguous
-        float64 arrays; returns :attr:`tick_out` (overwritten by the next call)."""
-        code = self._mpc_tick(k, pc_in.ctypes.data, state.ctypes.data, ref_r.ctypes.data,
-                              ref_v.ctypes.data, self.tick_out.ctypes.data)  # fmt: skip
+    def bind_tick(self, pc_in: np.ndarray, state: np.ndarray, ref_r: np.ndarray,
+                  ref_v: np.ndarray) -> None:
+        """Bind the arrays :meth:`mpc_tick` reads (contiguous float64; keep them alive and
+        write them in place): the inputs, the per-tick component's state, the reference
+        path's rows."""
+        for a in (pc_in, state, ref_r, ref_v):
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise ValueError("bind_tick: contiguous float64 arrays only")
+        self._bound = (pc_in, state, ref_r, ref_v)  # the pointers below point into these
+        self._tick_args = [ctypes.c_void_p(a.ctypes.data)
+                           for a in (*self._bound, self.tick_out)]  # fmt: skip
+
+    def mpc_tick(self, k: int) -> np.ndarray:
+        """The MPC's solve tick k (:mod:`slungload.control.mpc_solve_tick`) on the arrays
+        of :meth:`bind_tick`; returns :attr:`tick_out` (overwritten by the next call)."""
+        code = self._mpc_tick(k, *self._tick_args)
         if code and int(self.tick_out[6]) == _UNSOLVED:
             raise RuntimeError(f"embedded OSQP failed with exit flag {code}")
         return self.tick_out

@@ -98,6 +98,7 @@ runs of one model share them (building them takes about a second)."""
 _EMBEDDED: BoundedCache = BoundedCache("swing-MPC embedded solvers", 8)
 """The same key as :data:`_STRUCTURES` -> (the model, the QP's compiled embedded OSQP
 (:mod:`slungload.control.mpc_codegen`; generating its sources takes a while))."""
+_N_INPUTS, _N_STATE = PAYLOAD_CONTROL_INPUTS.size, MPC_STATE.size
 _USABLE = (_SOLVED, "solved inaccurate", "maximum iterations reached")
 """OSQP statuses whose iterate is used: a fixed iteration budget per solve (the box is
 clipped; the swing and tilt rows may then hold only to the iterate's accuracy)."""
@@ -609,6 +610,7 @@ class SwingMPC:
                                      f"run has {context.pc_law!r}")  # fmt: skip
         self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
         self._no_path = np.zeros(2)
+        self._bound = None  # the arrays the C solve tick reads
         if self.solver_kind == "embedded":
             hit = _EMBEDDED.get(self._key)
             if hit is None or hit[0] is not self.base_model:
@@ -802,19 +804,16 @@ class SwingMPC:
         if self._embedded is None or not self._embedded.has_mpc:
             raise ParameterError("SwingMPC.solve_at runs on the embedded solver "
                                  "(solver='embedded')")  # fmt: skip
-        if self._transport:
-            if self._ref_r is None or k + self.points[-1] >= len(self._ref_r):
-                self._reference_path(k + self.points[-1] + 1)
-            ref_r, ref_v = self._ref_r, self._ref_v
-        else:
-            ref_r = ref_v = self._no_path
-        pc_in, st = np.ascontiguousarray(inputs, float), np.ascontiguousarray(state, float)
-        if pc_in.size != PAYLOAD_CONTROL_INPUTS.size or st.size != MPC_STATE.size:
-            raise ValueError(f"SwingMPC.solve_at: inputs of {pc_in.size} and state of "
-                             f"{st.size} values for layouts of {PAYLOAD_CONTROL_INPUTS.size} "
-                             f"and {MPC_STATE.size}")  # fmt: skip
+        emb = self._embedded
+        if self._transport and (self._ref_r is None or k + self.points[-1] >= len(self._ref_r)):
+            self._reference_path(k + self.points[-1] + 1)
+        path = (self._ref_r, self._ref_v) if self._transport else (self._no_path,) * 2
+        if self._bound is None or self._bound[2] is not path[0]:
+            self._bound = (np.zeros(_N_INPUTS), np.zeros(_N_STATE), *path)
+            emb.bind_tick(*self._bound)
+        self._bound[0][:], self._bound[1][:] = inputs, state
         t0 = time.perf_counter()
-        out = self._embedded.mpc_tick(k, pc_in, st, ref_r, ref_v)
+        out = emb.mpc_tick(k)
         solve_s = time.perf_counter() - t0
         status = self._embedded.status_text(int(out[6]))
         used = bool(out[10])
