@@ -76,6 +76,7 @@ static void @P@mv_cols(const OSQPFloat *a, const OSQPInt *j, OSQPInt nj, OSQPInt
 }
 #define @P@MV(name, x, y) @P@mv_cols(name##_x, name##_j, name##_NJ, name##_ROWS, x, y)
 
+#if @TRANSPORT@
 /* the fastest closing of a gap d0 >= 0 at rate0 <= 0 (SwingMPC's _closing) at the points */
 static void @P@closing(OSQPFloat d0, OSQPFloat rate0, OSQPFloat acc, OSQPFloat v_max,
                        OSQPFloat *dist, OSQPFloat *speed) {
@@ -103,6 +104,7 @@ static void @P@closing(OSQPFloat d0, OSQPFloat rate0, OSQPFloat acc, OSQPFloat v
     speed[p] = -s;
   }
 }
+#endif
 
 static struct {
   OSQPFloat x[@N@], last[@NZ@], plan[@NU@], u1[2], u2_cur[2], u2_prev[2];
@@ -118,7 +120,7 @@ static OSQPFloat @P@clip(OSQPFloat v) {
 @P@API int @P@mpc_tick(OSQPInt k, const OSQPFloat *pc_in, const OSQPFloat *state,
                       const OSQPFloat *ref_r, const OSQPFloat *ref_v, OSQPFloat *out) {
   static OSQPFloat z[@NZM@], xp[@N@], r[@NZM@], t[4 * @NPNT@], q[@NZ@], l[@M@], u[@M@],
-      y[@NY@], warm[@NZ@], x[@NZ@], dual[@M@], dist[@NPNT@], speed[@NPNT@];
+      y[@NY@], warm[@NZ@], x[@NZ@], dual[@M@];
   OSQPInt i, p, e, iterations, status, used;
   OSQPFloat slack, excess;
   /* the measurements: own position, agent 2's as received, the swing estimate, both set
@@ -153,6 +155,7 @@ static OSQPFloat @P@clip(OSQPFloat v) {
   /* the target path, t = [r (n_points x 2), v (n_points x 2)] row-major */
 #if @TRANSPORT@
   {
+    static OSQPFloat dist[@NPNT@], speed[@NPNT@];
     OSQPFloat e0[2], ev[2], d0;
     for (p = 0; p < @NPNT@; p++)
       for (i = 0; i < 2; i++) {
@@ -268,9 +271,10 @@ def solve_tick_source(mpc, prefix: str) -> str:
                 "fb", "fxb")
     text += "".join(_matrix(f"{p}{k}", v) if k in matrices else _array(f"{p}{k}", v)
                     for k, v in arrays.items())
-    text += "".join(_array(f"{p}{k}", v, "OSQPInt") for k, v in (
-        ("rows_dyn", mpc._rows_dyn), ("sel_dyn", mpc._sel_dyn), ("shift", mpc._shift_idx),
-        ("points", mpc.points)))  # fmt: skip
+    ints = {"rows_dyn": mpc._rows_dyn, "sel_dyn": mpc._sel_dyn, "shift": mpc._shift_idx}
+    if mpc.spec.mode == "transport":  # the reference path's rows at the points
+        ints["points"] = mpc.points
+    text += "".join(_array(f"{p}{k}", v, "OSQPInt") for k, v in ints.items())
     sub = {"@P@": p, "@N@": str(mpc.model.n_states), "@NZM@": str(mpc._c_values.size),
            "@NPNT@": str(npnt), "@NU@": str(mpc._nu), "@NS@": str(mpc._ns),
            "@NZ@": str(mpc._nu + mpc._ns), "@M@": str(mpc._n_rows), "@NY@": str(mpc._vb.size),
