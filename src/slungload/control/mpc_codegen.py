@@ -204,7 +204,9 @@ def write_sources(solver: osqp.OSQP, folder: Path | str, *, use_float: bool = Fa
             f"/* The payload MPC's solve tick (generated). */\n#ifndef {guard}\n#define {guard}\n"
             f'#include "osqp_api_types.h"\nint {prefix}mpc_tick(OSQPInt k, const OSQPFloat '
             "*pc_in, const OSQPFloat *state, const OSQPFloat *ref_r, const OSQPFloat *ref_v, "
-            f"OSQPFloat *out);\nvoid {prefix}mpc_reset(void);\n#endif\n")  # fmt: skip
+            f"OSQPFloat *out);\nvoid {prefix}mpc_reset(void);\nvoid {prefix}mpc_last_qp("
+            "OSQPFloat *q, OSQPFloat *l, OSQPFloat *u, OSQPFloat *warm, OSQPInt *warmed);\n"
+            "#endif\n")  # fmt: skip
         (folder / f"{prefix}mpc.c").write_text(
             f'#include "osqp.h"\n#include "{prefix}wrapper.h"\n#include "{prefix}mpc.h"\n'
             f'#ifndef {prefix}API\n#define {prefix}API\n#endif\n'
@@ -308,6 +310,7 @@ class EmbeddedQP:
             self._mpc_tick.restype = ctypes.c_int
             self._mpc_tick.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 5
             self._mpc_reset = getattr(lib, f"{prefix}mpc_reset")
+            self._mpc_last_qp = getattr(lib, f"{prefix}mpc_last_qp")
             self.tick_out = np.zeros(11)
             self._ref = (None, None)
         self._reset()  # takes the snapshot of the generated state
@@ -351,6 +354,15 @@ class EmbeddedQP:
         if code and int(self.tick_out[6]) == _UNSOLVED:
             raise RuntimeError(f"embedded OSQP failed with exit flag {code}")
         return self.tick_out
+
+    def last_qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """The last solve tick's QP: (q, l, u, warm start or None), new arrays."""
+        q, warm = np.zeros(self.n), np.zeros(self.n)
+        lo, hi = np.zeros(self.m), np.zeros(self.m)
+        warmed = ctypes.c_int()
+        self._mpc_last_qp(*(ctypes.c_void_p(a.ctypes.data) for a in (q, lo, hi, warm)),
+                          ctypes.byref(warmed))  # fmt: skip
+        return q, lo, hi, (warm if warmed.value else None)
 
     def status_text(self, value: int) -> str:
         """OSQP's words for the last solve's status ``value``."""

@@ -12,6 +12,8 @@ state in one static struct; no heap), compiled with the QP's solver
     int <prefix>mpc_tick(OSQPInt k, const OSQPFloat *pc_in, const OSQPFloat *state,
                          const OSQPFloat *ref_r, const OSQPFloat *ref_v, OSQPFloat *out);
     void <prefix>mpc_reset(void);
+    void <prefix>mpc_last_qp(OSQPFloat *q, OSQPFloat *l, OSQPFloat *u, OSQPFloat *warm,
+                             OSQPInt *warmed);
 
 ``pc_in``: the payload controller's inputs of tick ``k``
 (:data:`~slungload.control.interface.PAYLOAD_CONTROL_INPUTS`), ``state`` the per-tick
@@ -22,6 +24,8 @@ else unused). ``out`` (:data:`OUT_FIELDS`): agent 1's block, agent 2's from this
 and from the last one (m/s^2), OSQP's status value and iterations, the plan's largest
 swing slack (deg; NaN after a failed solve), its box excess before the clip (m/s^2) and 1
 when the solve was used (0: the last plan's next block). Returns OSQP's exit flag.
+``<prefix>mpc_last_qp`` copies out the last solve's q (nz), l, u (m, after the clip to
++-OSQP_INFTY), warm start (nz) and whether it was warm-started.
 ``<prefix>mpc_reset`` starts a run: no estimate (the first solve takes the least-squares
 state of its measurements), no plan, no warm start. The solver's own reset is
 ``<prefix>reset``.
@@ -117,10 +121,23 @@ static OSQPFloat @P@clip(OSQPFloat v) {
   return v < -@AMAX@ ? -@AMAX@ : (v > @AMAX@ ? @AMAX@ : v);
 }
 
+/* the last solve's QP: its vectors and warm start (for a replay against another solver) */
+static OSQPFloat @P@q[@NZ@], @P@l[@M@], @P@u[@M@], @P@warm[@NZ@];
+static OSQPInt @P@warmed;
+
+@P@API void @P@mpc_last_qp(OSQPFloat *q, OSQPFloat *l, OSQPFloat *u, OSQPFloat *warm,
+                          OSQPInt *warmed) {
+  memcpy(q, @P@q, sizeof @P@q);
+  memcpy(l, @P@l, sizeof @P@l);
+  memcpy(u, @P@u, sizeof @P@u);
+  memcpy(warm, @P@warm, sizeof @P@warm);
+  *warmed = @P@warmed;
+}
+
 @P@API int @P@mpc_tick(OSQPInt k, const OSQPFloat *pc_in, const OSQPFloat *state,
                       const OSQPFloat *ref_r, const OSQPFloat *ref_v, OSQPFloat *out) {
-  static OSQPFloat z[@NZM@], xp[@N@], r[@NZM@], t[4 * @NPNT@], q[@NZ@], l[@M@], u[@M@],
-      y[@NY@], warm[@NZ@], x[@NZ@], dual[@M@];
+  static OSQPFloat z[@NZM@], xp[@N@], r[@NZM@], t[4 * @NPNT@], y[@NY@], x[@NZ@], dual[@M@];
+  OSQPFloat *q = @P@q, *l = @P@l, *u = @P@u, *warm = @P@warm;
   OSQPInt i, p, e, iterations, status, used;
   OSQPFloat slack, excess;
   /* the measurements: own position, agent 2's as received, the swing estimate, both set
@@ -214,6 +231,7 @@ static OSQPFloat @P@clip(OSQPFloat v) {
   for (i = 0; i < @NZ@; i++) warm[i] = 0;
   for (p = 0; p < @NB@; p++)
     for (i = 0; i < 4; i++) warm[4 * p + i] = @P@run.last[4 * @P@shift[p] + i];
+  @P@warmed = @P@run.has_last;
   e = @P@solve(q, l, u, @P@run.has_last ? warm : OSQP_NULL, x, dual, &iterations, &status);
   /* the plan: a usable iterate (solved, inaccurate, out of iterations; finite) */
   used = status == OSQP_SOLVED || status == OSQP_SOLVED_INACCURATE ||

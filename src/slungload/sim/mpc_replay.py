@@ -1,7 +1,8 @@
 """The payload MPC's QPs of a run, replayed on OSQP's Python interface and on its embedded C.
 
-A run of the ``mpc`` payload controller is recorded: every solve's q, l, u and primal
-warm start (None where the MPC gives none) as the run's solver received them. The
+A run of the ``mpc`` payload controller (compiled engine) is recorded: every solve's q,
+l, u and primal warm start (None where the MPC gives none) as its C solve tick built them
+and its solver received them. The
 sequence is then solved again from a fresh start on both solvers, each keeping its own
 iterates from one QP to the next as in a run (duals, rho): OSQP's Python interface with
 the MPC's settings, and the QP's embedded code (:mod:`slungload.control.mpc_codegen`).
@@ -30,20 +31,27 @@ __all__ = ["recording_qps", "replay", "replay_check"]
 
 @contextmanager
 def recording_qps(record: list):
-    """Append ``(mpc, q, l, u, warm)`` of every QP solved by a :class:`SwingMPC` meanwhile
-    (the run's MPC is made inside the run, so the method is wrapped on the class)."""
-    solve_qp = SwingMPC.solve_qp
+    """Append ``(mpc, q, l, u, warm)`` of every QP solved by a :class:`SwingMPC` meanwhile:
+    the Python MPC's (:meth:`SwingMPC.solve_qp`) and the compiled solve tick's, as its C
+    built them (the run's MPC is made inside the run, so the methods are wrapped on the
+    class)."""
+    solve_qp, solve_at = SwingMPC.solve_qp, SwingMPC.solve_at
 
-    def wrapped(self, q, lo, hi, warm):
+    def python_qp(self, q, lo, hi, warm):
         record.append((self, np.array(q), np.array(lo), np.array(hi),
                        None if warm is None else np.array(warm)))  # fmt: skip
         return solve_qp(self, q, lo, hi, warm)
 
-    SwingMPC.solve_qp = wrapped
+    def compiled_tick(self, k, inputs, state):
+        out = solve_at(self, k, inputs, state)
+        record.append((self, *self._embedded.last_qp()))
+        return out
+
+    SwingMPC.solve_qp, SwingMPC.solve_at = python_qp, compiled_tick
     try:
         yield record
     finally:
-        SwingMPC.solve_qp = solve_qp
+        SwingMPC.solve_qp, SwingMPC.solve_at = solve_qp, solve_at
 
 
 def replay(mpc: SwingMPC, qps, tol: float = 1e-6) -> dict:
