@@ -107,5 +107,8 @@ def prepare_run(
         est_obj = est_plugin.python(ctx)
     if pc_obj is None and pc_plugin.component is None and ctx.pc:
         pc_obj = pc_plugin.python(ctx)
+    periodic = None  # a compiled payload controller's Python part (the MPC's solve)
+    if pc_obj is None and pc_plugin.component is not None and pc_plugin.periodic and ctx.pc:
+        periodic = pc_plugin.periodic(ctx)
     return loop_inputs(build, ctx, estimator=est_obj, payload_controller=pc_obj,
-                       settings=settings)  # fmt: skip
+                       settings=settings, periodic=periodic)  # fmt: skip

@@ -80,7 +80,8 @@ class RunResult:
     payload-control acceleration ``a_pc_1_ned_m_s2`` (n, 3).
     ``summary`` adds the estimator, payload controller, engine and PC law of the run;
     ``plugins`` holds the run's plain-Python plug-in objects (``"estimator"``,
-    ``"payload_controller"``; None for compiled ones), e.g. the MPC with its ``stats``.
+    ``"payload_controller"``; None for compiled ones, but the Python part of one that has
+    one, :attr:`~slungload.core.plugin.Plugin.periodic`), e.g. the MPC with its ``stats``.
     """
 
     scenario: Scenario
@@ -404,7 +405,7 @@ def run_scenario(
                        "stopped_at_s": (float(series["t_s"][-1]) if len(log) < ctx.n_ticks
                                         else None)}  # fmt: skip
     result.plugins = {"estimator": inputs.estimator,
-                      "payload_controller": inputs.payload_controller}
+                      "payload_controller": inputs.payload_controller or inputs.periodic}
     return result
 
 
