@@ -13,12 +13,19 @@ checked first, written atomically, marked):
   ``slungload_step``; structs with named fields and units), from templates in
   ``onboard/templates`` with the layouts' fields filled in;
 - ``slungload_replay.c``: the harness (replay a recorded run, two instances interleaved,
-  or time the step);
+  or time the step: the mean, and with the MPC each step alone, solve ticks apart);
+- with the transport MPC (:mod:`slungload.onboard.mpc`): ``slungload_mpc.[ch]`` (the MPC
+  with its matrices as constant tables), ``slungload_qp.c`` (the solve, one unit over
+  OSQP's generated embedded solver, whose own warnings are silenced there) and the
+  solver's sources per precision, ``osqp64/`` and ``osqp32/``
+  (:func:`slungload.control.mpc_codegen.write_sources`);
 - ``README.md``: the interface, the build lines, the file format and the measured figures;
 - where a C compiler is found (``$CC``, default ``gcc``): ``replay/inputs.bin`` and
-  ``replay/expected.bin`` from a run of the scenario, and ``figures.json``: both builds
-  compiled with :data:`CFLAGS`, replayed and compared with the simulation, ``nm`` (no heap
-  functions, no writable data), ``-fstack-usage``, ``size`` and the time per step. Without
+  ``replay/expected.bin`` from a run of the scenario (with the MPC, the stepped engine's
+  run with the Python MPC logged, :func:`slungload.onboard.mpc.record_run`), and
+  ``figures.json``: both builds compiled with :data:`CFLAGS`, replayed and compared with
+  the simulation, ``nm`` (no heap functions, no writable data outside the QP solver's
+  workspace), ``-fstack-usage``, ``size`` and the time per step (and per solve). Without
   a compiler the C files and the README are written and a warning says they were not
   tested.
 """
@@ -41,11 +48,10 @@ import casadi as ca
 import numpy as np
 
 from slungload.core.layout import Layout
+from slungload.onboard import mpc as onboard_mpc
 from slungload.onboard.chain import (
-    INPUT_DOC,
     ONBOARD_INPUTS,
     ONBOARD_OUTPUTS,
-    OUTPUT_DOC,
     OnboardChain,
     build_chain,
     expected_outputs,
@@ -63,6 +69,10 @@ KIND = "onboard"
 CHAIN = "slungload_chain"
 API = "slungload_onboard"
 HARNESS = "slungload_replay"
+MPC = "slungload_mpc"
+QP = "slungload_qp"
+QP_DIRS = {"float64": "osqp64", "float32": "osqp32"}
+"""The generated solver's directory per precision (OSQP's sources, workspace, wrapper)."""
 PRECISIONS = {"float64": (), "float32": ("-DSLUNGLOAD_FLOAT32",)}
 HEAP_SYMBOLS = ("malloc", "calloc", "realloc", "free", "aligned_alloc", "posix_memalign")
 _MAGIC = b"SLREPLAY"
@@ -159,8 +169,52 @@ def _fill(text: str, values: dict[str, str]) -> str:
     return text
 
 
+_MEMORY_PD = ("No heap, no global or static variables: all memory is the caller's (the\n"
+              " * state, the inputs and outputs, and the call's stack), so instances are\n"
+              " * independent and the functions re-entrant.")
+_MEMORY_MPC = ("No heap. The chain's and the MPC's memory is the caller's (the state, the\n"
+               " * inputs and outputs, the call's stack); the QP solver's workspace is\n"
+               " * OSQP's generated static data (slungload_qp.c): one instance per program.")
+_MPC_STEP = """    {
+        slungload_real x_hat[2];
+        x_hat[0] = out->zeta_hat_rad;
+        x_hat[1] = out->zeta_dot_hat_rad_s;
+        out->mpc_iterations = (slungload_real)slungload_mpc_step(
+            &state->mpc, x_hat, in->r_ned_m, in->r2_rx_ned_m, in->r_sp_1_ned_m,
+            in->r_sp_2_ned_m, out->a_pc_ned_m_s2, out->a_pc_2_ned_m_s2);
+        out->mpc_block_1_m_s2[0] = state->mpc.u1[0];
+        out->mpc_block_1_m_s2[1] = state->mpc.u1[1];
+    }
+"""
+
+
+def _mpc_values(chain: OnboardChain) -> dict[str, str]:
+    if chain.mpc is None:
+        return {"MPC_INCLUDE": "", "MPC_INIT": "", "MPC_STEP": "", "MPC_MEMBER": "",
+                "MPC_TYPES": "#define SLUNGLOAD_MPC_EVERY 0 /* no MPC: no solve ticks */\n",
+                "MEMORY_NOTE": _MEMORY_PD}  # fmt: skip
+    return {"MPC_INCLUDE": f'#include "{MPC}.h"\n',
+            "MPC_INIT": "    slungload_mpc_init(&state->mpc);\n", "MPC_STEP": _MPC_STEP,
+            "MPC_MEMBER": "    slungload_mpc_state mpc;                   /* the MPC's */\n",
+            "MPC_TYPES": onboard_mpc.state_types(chain.mpc), "MEMORY_NOTE": _MEMORY_MPC}
+
+
+def _qp_sources(chain: OnboardChain, d: Path) -> tuple[list[Path], dict[str, str]]:
+    """OSQP's generated solver of the MPC's QP per precision, and the unit over it."""
+    from slungload.control.mpc_codegen import PREFIX, write_sources
+
+    for precision, sub in QP_DIRS.items():
+        write_sources(chain.mpc.solver, d / sub, use_float=precision == "float32")
+    units = sorted(p.name for p in (d / QP_DIRS["float64"] / "src").glob("*.c"))
+    return [d / sub for sub in QP_DIRS.values()], {
+        "QP_PREFIX": PREFIX,
+        "OSQP_SOURCES": "\n".join(f'#include "src/{u}"' for u in units)}
+
+
 def generate_sources(chain: OnboardChain, directory: str | Path) -> list[Path]:
-    """Write the chain's C (generated and API), the harness; return the paths."""
+    """Write the chain's C (generated and API), the harness; with the MPC also its C,
+    the QP solver generated by OSQP (``osqp64/``, ``osqp32/``) and the unit over it;
+    return the paths."""
     d = Path(directory)
     with tempfile.TemporaryDirectory(prefix="slungload-onboard-") as work:
         gen = ca.CodeGenerator(f"{CHAIN}.c", {"with_header": True, "main": False,
@@ -176,26 +230,45 @@ def generate_sources(chain: OnboardChain, directory: str | Path) -> list[Path]:
     values = {
         "SCENARIO": sc.name, "ESTIMATOR": chain.estimator, "CONTROLLER": chain.payload_controller,
         "VERSION": _version(), "DT_S": _c_number(chain.context.dt_s),
-        "STATE_SIZE": str(chain.component.state.size), "N_INPUTS": str(ONBOARD_INPUTS.size),
-        "N_OUTPUTS": str(ONBOARD_OUTPUTS.size),
-        "INPUT_FIELDS": _field_lines(ONBOARD_INPUTS, INPUT_DOC),
-        "OUTPUT_FIELDS": _field_lines(ONBOARD_OUTPUTS, OUTPUT_DOC),
+        "STATE_SIZE": str(chain.component.state.size), "N_INPUTS": str(chain.inputs.size),
+        "N_OUTPUTS": str(chain.outputs.size), "N_CHAIN_INPUTS": str(ONBOARD_INPUTS.size),
+        "N_CHAIN_OUTPUTS": str(ONBOARD_OUTPUTS.size),
+        "INPUT_FIELDS": _field_lines(chain.inputs, chain.input_doc),
+        "OUTPUT_FIELDS": _field_lines(chain.outputs, chain.output_doc),
         "STATE_FIELDS": _state_lines(chain.component.state),
         "PACK_INPUTS": "\n".join(f"    u[{k}] = {e};" for k, e in
                                  enumerate(_elements(ONBOARD_INPUTS, "in"))),
         "UNPACK_OUTPUTS": "\n".join(f"    {e} = y[{k}];" for k, e in
                                     enumerate(_elements(ONBOARD_OUTPUTS, "out"))),
         "FILL_INPUTS": "\n".join(f"    {e} = (slungload_real)row[{k}];" for k, e in
-                                 enumerate(_elements(ONBOARD_INPUTS, "in"))),
+                                 enumerate(_elements(chain.inputs, "in"))),
         "READ_OUTPUTS": "\n".join(f"    row[{k}] = (double){e};" for k, e in
-                                  enumerate(_elements(ONBOARD_OUTPUTS, "out"))),
-        "OUTPUT_NAMES": ",\n".join(f'    "{n}"' for n in ONBOARD_OUTPUTS.element_names()),
-    }  # fmt: skip
+                                  enumerate(_elements(chain.outputs, "out"))),
+        "OUTPUT_NAMES": ",\n".join(f'    "{n}"' for n in chain.outputs.element_names()),
+    } | _mpc_values(chain)  # fmt: skip
     paths = [d / f"{CHAIN}.c", d / f"{CHAIN}.h"]
-    for name in (f"{API}.h", f"{API}.c", f"{HARNESS}.c"):
+    names = [f"{API}.h", f"{API}.c", f"{HARNESS}.c"]
+    if chain.mpc is not None:
+        dirs, qp_values = _qp_sources(chain, d)
+        values |= onboard_mpc.template_values(chain.mpc) | qp_values
+        names += [f"{MPC}.h", f"{MPC}.c", f"{QP}.c"]
+        paths += dirs
+    for name in names:
         (d / name).write_text(_fill(_template(name + ".in"), values), encoding="utf-8")
         paths.append(d / name)
     return paths
+
+
+def _units(mpc: bool) -> tuple[str, ...]:
+    """The step's translation units (the harness not included)."""
+    return (CHAIN, API, MPC, QP) if mpc else (CHAIN, API)
+
+
+def _includes(mpc: bool, precision: str, root: str = ".") -> list[str]:
+    if not mpc:
+        return []
+    q = f"{root}/{QP_DIRS[precision]}"
+    return [f"-I{q}", f"-I{q}/inc/public", f"-I{q}/inc/private"]
 
 
 # --------------------------------------------------------------------------- builds
@@ -217,17 +290,19 @@ def _run(command: list[str], cwd: Path) -> str:
     return proc.stdout
 
 
-def build_lines(cc: str = "gcc") -> dict[str, str]:
+def build_lines(cc: str = "gcc", *, mpc: bool = False) -> dict[str, str]:
     """The build command of each precision, run in the export directory."""
     out = {}
     for precision, extra in PRECISIONS.items():
-        flags = " ".join([*CFLAGS, *extra])
+        flags = " ".join([*CFLAGS, *extra, *_includes(mpc, precision)])
         exe = HARNESS if precision == "float64" else f"{HARNESS}_f32"
-        out[precision] = f"{cc} {flags} -o {exe} {HARNESS}.c {API}.c {CHAIN}.c -lm"
+        units = " ".join(f"{u}.c" for u in (HARNESS, *reversed(_units(mpc))))
+        out[precision] = f"{cc} {flags} -o {exe} {units} -lm"
     return out
 
 
-def compile_builds(source_dir: Path, build_dir: Path, cc: list[str]) -> dict[str, dict]:
+def compile_builds(source_dir: Path, build_dir: Path, cc: list[str], *,
+                   mpc: bool = False) -> dict[str, dict]:  # fmt: skip
     """Compile both precisions with :data:`CFLAGS` (objects with ``-fstack-usage``) and
     link the harness; {precision: {"harness", "objects", "stack_usage"}}."""
     builds = {}
@@ -235,10 +310,11 @@ def compile_builds(source_dir: Path, build_dir: Path, cc: list[str]) -> dict[str
         out = build_dir / precision
         out.mkdir(parents=True, exist_ok=True)
         objects = {}
-        for name in (CHAIN, API, HARNESS):
+        for name in (*_units(mpc), HARNESS):
             obj = out / f"{name}.o"
-            _run([*cc, *CFLAGS, *extra, "-fstack-usage", f"-I{source_dir}", "-c",
-                  str(source_dir / f"{name}.c"), "-o", str(obj)], out)  # fmt: skip
+            _run([*cc, *CFLAGS, *extra, *_includes(mpc, precision, str(source_dir)),
+                  "-fstack-usage", f"-I{source_dir}", "-c", str(source_dir / f"{name}.c"),
+                  "-o", str(obj)], out)  # fmt: skip
             objects[name] = obj
         harness = out / HARNESS
         _run([*cc, *CFLAGS, *extra, "-o", str(harness), *map(str, objects.values()), "-lm"],
@@ -267,20 +343,41 @@ def _stack(su: Path) -> dict[str, tuple[int, str]]:
     return out
 
 
+def _snapshot_bytes(obj: Path) -> int:
+    """Bytes of the generated wrapper's snapshot of the solver's initial state (the
+    static ``*snap_*`` arrays its reset restores from), from ``nm -S``."""
+    total = 0
+    for line in _run(["nm", "-S", str(obj)], obj.parent).splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "bBdD" and "snap_" in parts[3]:
+            total += int(parts[1], 16)
+    return total
+
+
+def _sizes(obj: Path) -> tuple[int, int]:
+    """(text incl. read-only data, data + bss) bytes of an object (``size``)."""
+    fields = _run(["size", str(obj)], obj.parent).splitlines()[1].split()
+    return int(fields[0]), int(fields[1]) + int(fields[2])
+
+
 def measure(build: dict, inputs_path: Path, *, seconds: float = 0.5) -> dict:
     """The step's figures for one build: heap and writable-data symbols (``nm``), stack
     bytes per call (``-fstack-usage``: slungload_step's frame plus the generated
-    function's and the deepest of its helpers'; the libm calls are not counted), text
-    bytes of the step's two objects (``size``), state bytes and ns per step (the
-    harness's ``--bench`` over the recorded inputs)."""
-    step_objects = [build["objects"][CHAIN], build["objects"][API]]
-    heap, writable = [], []
+    function's and the deepest of its helpers'; with the MPC plus every frame of the MPC's
+    and the QP solver's objects, an upper bound; the libm calls are not counted), text
+    bytes of the step's objects (``size``: code and read-only tables), the QP solver's
+    static workspace bytes, state bytes and ns per step (the harness's ``--bench`` over
+    the recorded inputs; with the MPC also per solve tick and between)."""
+    objects = build["objects"]
+    mpc = MPC in objects
+    step_objects = [objects[u] for u in _units(mpc)]
+    heap, writable, solver_writable = [], [], []
     for obj in step_objects:
         for kind, name in _symbols(obj):
             if name.lstrip("_") in HEAP_SYMBOLS:
                 heap.append(name)
             if kind in "DdBbCGgSsVv" and len(kind) == 1:
-                writable.append(name)
+                (solver_writable if obj == objects.get(QP) else writable).append(name)
     su_api = _stack(build["stack_usage"][API])
     su_chain = _stack(build["stack_usage"][CHAIN])
     # the generated entry point, its body (casadi_f0, when gcc did not inline it) and, as
@@ -289,26 +386,39 @@ def measure(build: dict, inputs_path: Path, *, seconds: float = 0.5) -> dict:
     others = [b for f, (b, _) in su_chain.items() if f not in (CHAIN, "casadi_f0")]
     stack = (su_api["slungload_step"][0] + su_chain[CHAIN][0]
              + su_chain.get("casadi_f0", (0, ""))[0] + max(others, default=0))
-    qualifiers = sorted({q for _, q in [*su_api.values(), *su_chain.values()]})
-    text = None
+    su_all = [*su_api.values(), *su_chain.values()]
+    for unit in (MPC, QP) if mpc else ():
+        su = _stack(build["stack_usage"][unit])
+        stack += sum(b for b, _ in su.values())
+        su_all += su.values()
+    qualifiers = sorted({q for _, q in su_all})
+    text = qp_static = None
     if shutil.which("size"):
-        text = 0
-        for obj in step_objects:
-            lines = _run(["size", str(obj)], obj.parent).splitlines()
-            text += int(lines[1].split()[0])
+        text = sum(_sizes(obj)[0] for obj in step_objects)
+        qp_static = _sizes(objects[QP])[1] if mpc else 0
     bench = json.loads(_run([str(build["harness"]), "--bench", str(inputs_path),
                              str(seconds)], build["harness"].parent).strip().splitlines()[-1])
-    return {"heap_symbols": sorted(set(heap)), "writable_data_symbols": sorted(set(writable)),
-            "stack_bytes": int(stack), "stack_qualifiers": qualifiers, "text_bytes": text,
-            "state_bytes": int(bench["state_bytes"]), "ns_per_step": float(bench["ns_per_step"]),
-            "bench_steps": int(bench["steps"])}  # fmt: skip
+    out = {"heap_symbols": sorted(set(heap)), "writable_data_symbols": sorted(set(writable)),
+           "stack_bytes": int(stack), "stack_qualifiers": qualifiers, "text_bytes": text,
+           "state_bytes": int(bench["state_bytes"]), "ns_per_step": float(bench["ns_per_step"]),
+           "bench_steps": int(bench["steps"])}  # fmt: skip
+    if mpc:
+        out |= {"solver_static_bytes": qp_static,
+                "solver_snapshot_bytes": _snapshot_bytes(objects[QP]),
+                "solver_writable_symbols": len(set(solver_writable)),
+                "ns_per_solve_step": float(bench["ns_per_solve_step"]),
+                "ns_per_other_step": float(bench["ns_per_other_step"]),
+                "max_ns_per_step": float(bench["max_ns_per_step"]),
+                "timed_solve_steps": int(bench["solve_steps"])}  # fmt: skip
+    return out
 
 
-def compare_replay(outputs: np.ndarray, expected: np.ndarray) -> dict:
+def compare_replay(outputs: np.ndarray, expected: np.ndarray,
+                   layout: Layout = ONBOARD_OUTPUTS) -> dict:  # fmt: skip
     """{output field: {"max_abs_error", "nan_mismatches"}} of a replay against the log
-    (NaN where both are NaN is agreement)."""
+    (NaN where both are NaN is agreement); ``layout``: the chain's outputs."""
     out = {}
-    for name, sl in ONBOARD_OUTPUTS.slices.items():
+    for name, sl in layout.slices.items():
         a, b = outputs[:, sl], expected[:, sl]
         both = np.isnan(a) & np.isnan(b)
         mismatch = int(np.count_nonzero(np.isnan(a) != np.isnan(b)))
@@ -334,12 +444,16 @@ class ExportResult:
 def _recorded(chain: OnboardChain, duration_s: float | None):
     from slungload.sim.runner import run_scenario
 
-    result = run_scenario(chain.scenario, duration_s=duration_s)
+    record = None
+    if chain.mpc is not None:
+        result, record = onboard_mpc.record_run(chain.scenario, duration_s=duration_s)
+    else:
+        result = run_scenario(chain.scenario, duration_s=duration_s)
     series = result.series
-    expected = expected_outputs(series)
+    expected = expected_outputs(series, record)
     expected[0, ONBOARD_OUTPUTS["u_hat_prev_ned_n"]] = chain.initial_state[
         chain.component.state["u_hat_1"]]
-    return result, replay_inputs(series), expected
+    return result, replay_inputs(series, record), expected
 
 
 def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | None,
@@ -357,11 +471,11 @@ def _test(chain: OnboardChain, tmp: Path, cc: list[str], duration_s: float | Non
                "compiler": version[0].strip() if version else shlex.join(cc),
                "cflags": list(CFLAGS), "builds": {}}  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="slungload-onboard-build-") as work:
-        builds = compile_builds(tmp, Path(work), cc)
+        builds = compile_builds(tmp, Path(work), cc, mpc=chain.mpc is not None)
         for precision, build in builds.items():
             out_path = Path(work) / f"outputs-{precision}.bin"
             _run([str(build["harness"]), str(replay / "inputs.bin"), str(out_path)], tmp)
-            errors = compare_replay(read_table(out_path), expected)
+            errors = compare_replay(read_table(out_path), expected, chain.outputs)
             figures["builds"][precision] = {"replay": errors,
                                             **measure(build, replay / "inputs.bin",
                                                       seconds=bench_seconds)}
@@ -401,7 +515,14 @@ def _table(layout: Layout, doc: dict[str, str]) -> str:
     return "\n".join(rows)
 
 
-def _figures_md(figures: dict, reason: str) -> str:
+_MPC_ROWS = (("ns_per_solve_step", "time per solve tick (every {every}th), ns"),
+             ("ns_per_other_step", "time per tick between solves, ns"),
+             ("max_ns_per_step", "largest time of one tick, ns"),
+             ("solver_static_bytes", "QP solver's static data (data + bss), bytes"),
+             ("solver_snapshot_bytes", "of which the snapshot for its reset, bytes"))
+
+
+def _figures_md(figures: dict, reason: str, chain: OnboardChain) -> str:
     if not figures:
         return f"**Not tested**: {reason}. Build and replay with the lines above.\n"
     lines = [f"Measured by `slungload export onboard` with {figures['compiler']}, "
@@ -411,7 +532,7 @@ def _figures_md(figures: dict, reason: str) -> str:
              "and compared with the simulation's log:", "",
              "| | float64 | float32 |", "|---|---|---|"]  # fmt: skip
     b64, b32 = figures["builds"]["float64"], figures["builds"]["float32"]
-    for name in ONBOARD_OUTPUTS.names:
+    for name in chain.outputs.names:
         e64, e32 = b64["replay"][name], b32["replay"][name]
         lines.append(f"| max abs error `{name}` | {e64['max_abs_error']:.3g} | "
                      f"{e32['max_abs_error']:.3g} |")
@@ -421,6 +542,9 @@ def _figures_md(figures: dict, reason: str) -> str:
                        ("state_bytes", "sizeof(slungload_state), bytes")):
         fmt = (lambda v: f"{v:.0f}") if key == "ns_per_step" else str
         lines.append(f"| {label} | {fmt(b64[key])} | {fmt(b32[key])} |")
+    for key, label in _MPC_ROWS if chain.mpc is not None else ():
+        label = label.format(every=chain.mpc.every)
+        lines.append(f"| {label} | {b64[key]:.0f} | {b32[key]:.0f} |")
     heap = b64["heap_symbols"] + b32["heap_symbols"]
     data = b64["writable_data_symbols"] + b32["writable_data_symbols"]
     lines += ["", f"Heap functions referenced by the step's objects (`nm`): "
@@ -431,30 +555,74 @@ def _figures_md(figures: dict, reason: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _mpc_md(chain: OnboardChain) -> dict[str, str]:
+    """The README's paragraphs that differ with the MPC."""
+    if chain.mpc is None:
+        return {"what": f"agent 1's share of the `{chain.payload_controller}` payload "
+                        "controller", "files": "", "memory": "No heap, no global or static "
+                "variables, re-entrant: instances are independent (the tests\nrun two "
+                "interleaved).", "extra": "", "replay2": f"./{HARNESS} a.bin a-out.bin "
+                "b.bin b-out.bin           # two instances, interleaved\n",
+                "not": "Not exported: the `mpc` payload controller in a mode other than "
+                       "`transport`, and plain-Python plug-ins (no C form to check against).",
+                "option": "", "memory_size": f": {chain.component.state.size} reals",
+                "send": "Send `zeta_hat_rad`, `zeta_dot_hat_rad_s` and your position to "
+                        "agent 2 (its share of the\npayload controller); agent 2 sends its "
+                        "position and u^_2."}
+    m = chain.mpc
+    s = onboard_mpc.scalars(m)
+    return {
+        "what": "the transport MPC (for both agents, as the simulation runs it)",
+        "files": "`slungload_mpc.[ch]` is the MPC (its matrices as constant tables, "
+                 "taken from the simulation's\nSwingMPC), `slungload_qp.c` its QP solve "
+                 "over OSQP's embedded solver generated for this\nscenario's QP "
+                 "(`osqp64/`, `osqp32/` for the float32 build: OSQP's sources, the "
+                 "workspace\nand the wrapper, written by OSQP's code generation); ",
+        "memory": "No heap. The chain's and the MPC's memory is the caller's (`slungload_state`"
+                  "); the QP\nsolver's workspace is OSQP's generated static data: one "
+                  "instance per program (the\nharness refuses two).",
+        "extra": f"""
+The MPC. Every {m.every}th call (the first included) is a solve tick: the observer (a
+steady-state Kalman filter on the {s["n"]}-state prediction model's {m.every}-tick map,
+least squares on the first), the transport target (the reference path plus the set
+point's offset, closed at the fastest rate the limits allow), the QP's q, l, u from
+their affine maps, and one solve ({s["nz"]} variables, {s["n_rows"]} rows, at most
+{m.spec.swing_max_iter} ADMM iterations, warm-started from the last plan shifted by one
+solve period). Every call applies the plan: agent 1's block to its set point and agent
+2's block (the one sent t_d = {m.delay_ticks} ticks ago) to agent 2's, giving both a_PC.
+Send agent 2 its block, or its a_PC, over the link.
+""",
+        "replay2": "", "not": "", "option": " --payload-controller mpc",
+        "memory_size": f": {chain.component.state.size} reals and the MPC's",
+        "send": "With the MPC's PC law (`feedforward`) a_PC goes through each agent's "
+                "set-point generator\n(r_sp + a_PC dt^2), not into Eq. 43. Agent 2 sends "
+                "its position and u^_2, and its\nset point without payload control; send "
+                "agent 2 `a_pc_2_ned_m_s2`."}
+
+
 def readme(chain: OnboardChain, figures: dict, reason: str) -> str:
     """The export directory's README.md."""
     sc = chain.scenario
-    lines = build_lines()
+    lines = build_lines(mpc=chain.mpc is not None)
+    md = _mpc_md(chain)
     return f"""# Agent 1's on-board chain, scenario `{sc.name}`
 
 Dependency-free C99 of agent 1's on-board estimation and payload-control chain, written
-by slungload {_version()} (`slungload export onboard {sc.name}`): Eq. 38's swing
-measurement, the `{chain.estimator}` estimator, agent 1's share of the
-`{chain.payload_controller}` payload controller, force reconstruction and the Theorem 1
-payload-mass estimate, with the scenario's numbers. `slungload_chain.c` is generated by
-CasADi from the same component definitions the simulation runs; `slungload_onboard.[ch]`
-is the API; `slungload_replay.c` the test harness.
+by slungload {_version()} (`slungload export onboard {sc.name}{md["option"]}`): Eq. 38's swing
+measurement, the `{chain.estimator}` estimator, {md["what"]}, force reconstruction and
+the Theorem 1 payload-mass estimate, with the scenario's numbers. `slungload_chain.c` is
+generated by CasADi from the same component definitions the simulation runs;
+{md["files"]}`slungload_onboard.[ch]` is the API; `slungload_replay.c` the test harness.
 
 ## Interface (`slungload_onboard.h`)
 
 ```c
-slungload_state s;                 /* all the chain's memory: {chain.component.state.size} reals */
+slungload_state s;                 /* all the chain's memory{md["memory_size"]} */
 slungload_init(&s);                /* once, at the start of the flight */
 slungload_step(&s, &in, &out);     /* once per {chain.context.dt_s:g} s tick; 0 = ok */
 ```
 
-No heap, no global or static variables, re-entrant: instances are independent (the tests
-run two interleaved). Units SI; NED frame (z down); ZYX Euler angles.
+{md["memory"]} Units SI; NED frame (z down); ZYX Euler angles.
 
 Timing. Call k (tick k) takes this tick's measurements and agent 2's data as received,
 and the cascade's thrust set point and velocity-integral acceleration of tick k-1 (computed
@@ -463,17 +631,16 @@ the attitude of call k-1, kept in the state, then Theorem 1), then runs tick k (
 agent 1's own data delayed by t_d = {chain.context.delay_ticks} ticks, the estimator, the
 payload controller). So `u_hat_prev_ned_n` and `mass_estimate_prev_kg` are tick k-1's; the
 rest tick k's. This is the simulation's arithmetic and order.
-
+{md["extra"]}
 Inputs (`slungload_inputs`):
 
-{_table(ONBOARD_INPUTS, INPUT_DOC)}
+{_table(chain.inputs, chain.input_doc)}
 
 Outputs (`slungload_outputs`):
 
-{_table(ONBOARD_OUTPUTS, OUTPUT_DOC)}
+{_table(chain.outputs, chain.output_doc)}
 
-Send `zeta_hat_rad`, `zeta_dot_hat_rad_s` and your position to agent 2 (its share of the
-payload controller); agent 2 sends its position and u^_2.
+{md["send"]}
 
 ## Build
 
@@ -494,8 +661,7 @@ rounded to float.
 
 ```sh
 ./{HARNESS} replay/inputs.bin outputs.bin            # or outputs.csv (with a header)
-./{HARNESS} a.bin a-out.bin b.bin b-out.bin           # two instances, interleaved
-./{HARNESS} --bench replay/inputs.bin 0.5             # ns per step, state bytes (JSON)
+{md["replay2"]}./{HARNESS} --bench replay/inputs.bin 0.5    # ns per step, state bytes (JSON)
 ```
 
 A replay file is an 8-byte magic `SLREPLAY`, two little-endian uint32 (columns, rows), and
@@ -516,8 +682,6 @@ write_table("inputs.bin", replay_inputs(series))
 
 ## Measured
 
-{_figures_md(figures, reason)}
-Not exported: the `mpc` payload controller (a constrained QP solved by OSQP in Python each
-tick, with its own observer; the simulation has no C form of it to check against). A
-scenario that selects it is refused; export it with `pd`.
+{_figures_md(figures, reason, chain)}
+{md["not"]}
 """
