@@ -78,11 +78,11 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
     ap.add_argument("--repeats", type=int, default=3, help="replays of the SQP steps")
-    ap.add_argument("--compiled", action="store_true",
-                    help="the linearisation compiled to C (nmpc.compiled)")
+    ap.add_argument("--interpreted", action="store_true",
+                    help="the linearisation on CasADi's interpreter (nmpc.compiled = false)")
     args = ap.parse_args()
     logging.getLogger("slungload").setLevel(logging.ERROR)
-    scenario = load_scenario("case2").updated({"nmpc.compiled": args.compiled})
+    scenario = load_scenario("case2").updated({"nmpc.compiled": not args.interpreted})
     t0 = time.perf_counter()
     run_scenario(scenario, True, payload_controller="nmpc", duration_s=1.0)
     run_scenario(scenario, True, payload_controller="ocp", duration_s=1.0)
@@ -106,7 +106,7 @@ def main() -> None:
            "iterations_max": int(max(st.iterations[1:])),
            "qp_at_iteration_limit": int(sum(s == "maximum iterations reached"
                                             for s in st.status[1:])),
-           "fallbacks": len(st.fallback_ticks), "compiled": args.compiled,
+           "fallbacks": len(st.fallback_ticks), "compiled": not args.interpreted,
            "setup_s": setup, "closed_loop_wall_s": wall,
            "closed_loop_real_time_factor": factor, "ocp_real_time_factor": ocp_factor,
            "t_m_s": ind.t_m_s, "max_zeta_deg": float(zeta.max()),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -42,6 +43,31 @@ def _start(nlp):
 def _target(nlp):
     n = nlp.n
     return nlp.target(np.tile([20.0, 0.0], (n + 1, 1)), np.zeros((n + 1, 2)))
+
+
+def test_linearisation_per_interval_equals_the_whole_horizon_jacobian(short_nlp):
+    """The QP's (A, l, u), assembled from per-interval Jacobians into the fixed CSC pattern,
+    equal CasADi's Jacobian of the whole horizon's constraints at random iterates."""
+    nlp = short_nlp
+    w_sym, g_sym, par_sym = nlp.constraints()
+    whole = ca.Function("whole", [w_sym, par_sym], [g_sym, ca.jacobian(g_sym, w_sym)])
+    solver = RtiSolver(nlp)
+    rng = np.random.default_rng(7)
+    scale = np.tile([5.0, 5.0, 2.0, 2.0, 1.0, 1.0, 0.1, 0.2], nlp.n + 1)
+    for _ in range(5):
+        w = nlp.join(rng.normal(size=(nlp.n + 1, NX)) * scale[:NX],
+                     rng.normal(size=(nlp.n, NU)) * 3.0, rng.uniform(0, 1, nlp.n))
+        x_est, push = rng.normal(size=NX) * scale[:NX], rng.normal(size=2) * 0.3
+        g, jac = whole(w, np.concatenate([x_est, push]))
+        jac = np.asarray(ca.DM(jac).full())
+        a, lo, hi = solver.qp_data(w, x_est, push)
+        shift = jac @ w - np.asarray(g).ravel()
+        tol = 1e-12 * max(1.0, np.abs(jac).max())
+        assert np.max(np.abs(a.toarray() - jac)) <= tol
+        finite = np.isfinite(nlp.lbg)
+        assert np.allclose(lo[finite], (nlp.lbg + shift)[finite], rtol=0, atol=1e-11)
+        finite = np.isfinite(nlp.ubg)
+        assert np.allclose(hi[finite], (nlp.ubg + shift)[finite], rtol=0, atol=1e-11)
 
 
 @pytest.fixture(scope="module")

@@ -66,7 +66,7 @@ class NMPCSpec(Record):
     eps_abs: Positive = 1e-4
     eps_rel: Positive = 1e-4
     swing_feedback: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
-    compiled: bool = False
+    compiled: bool = True
 
     @model_validator(mode="after")
     def _grid(self) -> NMPCSpec:

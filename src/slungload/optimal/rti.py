@@ -40,6 +40,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from slungload.core.codegen import BufferedCall, compile_function
 from slungload.optimal.model import acceleration_model
 from slungload.optimal.nmpc_spec import NMPCSpec
 from slungload.optimal.problem import TransferProblem, path_constraints
@@ -70,6 +71,7 @@ class RtiProblem:
         self._build_dynamics()
         self._build_nlp(n)
         self._build_cost(n)
+        self._linearise_fn: ca.Function | None = None
 
     # ---- the reduced model
     def full_state(self, x, push=None):
@@ -117,40 +119,113 @@ class RtiProblem:
         self.jerk_max_m_s3 = float(self.problem.limits.jerk_m_s3)
 
     def _build_nlp(self, n: int) -> None:
-        X = ca.SX.sym("X", NX, n + 1)
-        U = ca.SX.sym("U", NU, n)
-        S = ca.SX.sym("S", n)
-        x_est, push = ca.SX.sym("x_est", NX), ca.SX.sym("push", 2)
-        w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+        """Bounds, sizes and the linearisation's pieces (module docstring: rows in order
+        initial state, continuity, state rows at nodes 1..N, per interval the jerk norm
+        and box, per node 1..N the soft swing limit's three rows)."""
+        ns = self.state_limits.size
+        self.n_w = NX * (n + 1) + NU * n + n
         zmax = self.problem.zeta_max_rad * _DEG
-        g, lo, hi = [X[:, 0] - x_est], [np.zeros(NX)], [np.zeros(NX)]
-        for k in range(n):
-            g.append(self.step(X[:, k], U[:, k], push, self.h_s) - X[:, k + 1])
-            lo.append(np.zeros(NX))
-            hi.append(np.zeros(NX))
-        for k in range(1, n + 1):
-            g.append(self.state_rows(X[:, k]))
-            lo.append(np.full(self.state_limits.size, -np.inf))
-            hi.append(self.state_limits)
+        jmax = self.jerk_max_m_s3
+        inf = np.inf
+        self.lbg = np.concatenate([np.zeros(NX * (n + 1)), np.full(ns * n, -inf),
+                                   np.tile([-inf, -jmax, -jmax], n),
+                                   np.tile([-inf, -zmax, 0.0], n)])  # fmt: skip
+        self.ubg = np.concatenate([np.zeros(NX * (n + 1)), np.tile(self.state_limits, n),
+                                   np.tile([1.0, jmax, jmax], n),
+                                   np.tile([zmax, inf, inf], n)])  # fmt: skip
+        self.n_g = self.lbg.size
+        self._build_interval()
+        self._build_pattern(n)
+
+    def _build_interval(self) -> None:
+        """``interval``: one interval's nonlinear rows linearised, (x_k, u_k, x_k+1, push)
+        -> (the Jacobians' nonzeros, J z - r at the point), and ``linearise``: it mapped
+        over the horizon on the iterate w."""
+        x, u, x1 = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("x1", NX)
+        push = ca.SX.sym("push", 2)
+        f = self.step(x, u, push, self.h_s)
+        r = self.state_rows(x1)
+        d = self.input_row(u)
+        blocks = [(f, x, x), (f, u, u), (r, x1, x1), (d, u, u)]
+        jacs = [ca.jacobian(e, z) for e, z, _ in blocks]
+        self._block_sparsity = [j.sparsity().get_triplet() for j in jacs]
+        vals = ca.vertcat(*[v for j in jacs for v in j.nonzeros()])
+        offs = ca.vertcat(ca.mtimes(jacs[0], x) + ca.mtimes(jacs[1], u) - f,
+                          ca.mtimes(jacs[2], x1) - r, ca.mtimes(jacs[3], u) - d)
+        self.interval = ca.Function("rti_interval", [x, u, x1, push], [vals, offs])
+        """Function (x_k, u_k, x_k+1, push) -> (nonzeros of d step/d x_k, d step/d u_k,
+        d state rows/d x_k+1, d jerk row/d u_k; each block's J z - value at the point)."""
+        n = self.n
+        mapped = self.interval.map("rti_intervals", "serial", n, [3], [])
+        w, p = ca.MX.sym("w", self.n_w), ca.MX.sym("push", 2)
+        a = NX * (n + 1)
+        vals_k, offs_k = mapped(ca.reshape(w[: NX * n], NX, n),
+                                ca.reshape(w[a : a + NU * n], NU, n),
+                                ca.reshape(w[NX : a], NX, n), p)  # fmt: skip
+        self.linearise = ca.Function("rti_linearise", [w, p], [ca.vec(vals_k), ca.vec(offs_k)])
+        """Function (w, push) -> every interval's ``interval`` outputs, interval after
+        interval (the nonzeros' values and the bounds' shifts of the nonlinear rows)."""
+
+    def _build_pattern(self, n: int) -> None:
+        """The constraint Jacobian's fixed CSC pattern, its constant values, and where
+        ``linearise``'s values and shifts go (``var_pos`` into the CSC data, ``off_rows``
+        into the rows)."""
+        ns = self.state_limits.size
+        k = np.arange(n)
+        col_x, col_u, col_s = NX * k, NX * (n + 1) + NU * k, NX * (n + 1) + NU * n + k
+        row_f, row_r = NX + NX * k, NX * (n + 1) + ns * k
+        row_j = NX * (n + 1) + ns * n + 3 * k
+        row_z = row_j[-1] + 3 + 3 * k
+        (ar, ac), (br, bc), (cr, cc), (dr, dc) = [np.asarray(t, dtype=np.int64).reshape(2, -1)
+                                                  for t in self._block_sparsity]  # fmt: skip
+        # variable entries, interval-major as ``linearise`` gives them
+        var_rows = np.hstack([row_f[:, None] + ar, row_f[:, None] + br, row_r[:, None] + cr,
+                              row_j[:, None] + dr]).ravel()  # fmt: skip
+        var_cols = np.hstack([col_x[:, None] + ac, col_u[:, None] + bc,
+                              col_x[:, None] + NX + cc, col_u[:, None] + dc]).ravel()
+        self.off_rows = np.hstack([row_f[:, None] + np.arange(NX), row_r[:, None] + np.arange(ns),
+                                   row_j[:, None]]).ravel()  # fmt: skip
+        one, z6 = np.ones(n), col_x + NX + 6
+        i = np.arange(NX)
+        const = [(i, i, np.ones(NX)),  # X_0 = x_est
+                 ((row_f[:, None] + i).ravel(), (col_x[:, None] + NX + i).ravel(),
+                  -np.ones(NX * n)),  # - X_k+1 in the continuity
+                 (row_j + 1, col_u, one), (row_j + 2, col_u + 1, one),  # the jerk box
+                 (row_z, z6, one * _DEG), (row_z, col_s, -one),  # z - S <= zeta_max
+                 (row_z + 1, z6, one * _DEG), (row_z + 1, col_s, one),  # z + S >= -zeta_max
+                 (row_z + 2, col_s, one)]  # S >= 0  # fmt: skip
+        rows = np.concatenate([var_rows] + [c[0] for c in const])
+        cols = np.concatenate([var_cols] + [c[1] for c in const])
+        data = np.concatenate([np.zeros(var_rows.size)] + [c[2] for c in const])
+        order = np.lexsort((rows, cols))
+        rows, cols = rows[order], cols[order]
+        if np.any((np.diff(rows) == 0) & (np.diff(cols) == 0)):
+            raise AssertionError("the RTI's constraint Jacobian pattern repeats an entry")
+        self.jac_indices = rows.astype(np.int32)
+        self.jac_indptr = np.searchsorted(cols, np.arange(self.n_w + 1)).astype(np.int32)
+        self.jac_data = data[order]
+        """The Jacobian's CSC pattern (row indices, column pointers) and its constant
+        values (zeros where ``linearise`` writes)."""
+        position = np.empty(order.size, dtype=np.int64)
+        position[order] = np.arange(order.size)
+        self.var_pos = position[: var_rows.size]
+
+    def constraints(self):
+        """The constraints g(w; x_est, push) over the whole horizon as one SX expression:
+        (w, g, [x_est; push]) symbols, for a full solve (:meth:`nlp`)."""
+        n = self.n
+        X, U, S = ca.SX.sym("X", NX, n + 1), ca.SX.sym("U", NU, n), ca.SX.sym("S", n)
+        x_est, push = ca.SX.sym("x_est", NX), ca.SX.sym("push", 2)
+        g = [X[:, 0] - x_est]
+        g += [self.step(X[:, k], U[:, k], push, self.h_s) - X[:, k + 1] for k in range(n)]
+        g += [self.state_rows(X[:, k]) for k in range(1, n + 1)]
         for k in range(n):
             g += [self.input_row(U[:, k]), U[:, k]]
-            lo += [[-np.inf], np.full(NU, -self.jerk_max_m_s3)]
-            hi += [[1.0], np.full(NU, self.jerk_max_m_s3)]
         for k in range(1, n + 1):
             z_deg = X[6, k] * _DEG
             g += [z_deg - S[k - 1], z_deg + S[k - 1], S[k - 1]]
-            lo += [[-np.inf], [-zmax], [0.0]]
-            hi += [[zmax], [np.inf], [np.inf]]
-        g = ca.vertcat(*g)
-        par = ca.vertcat(x_est, push)
-        self.n_w, self.n_g = int(w.numel()), int(g.numel())
-        self.lbg = np.concatenate([np.ravel(v) for v in lo]).astype(float)
-        self.ubg = np.concatenate([np.ravel(v) for v in hi]).astype(float)
-        self.w_sym, self.g_sym, self.par_sym = w, g, par
-        jac = ca.jacobian(g, w)
-        self.linearise = ca.Function("rti_linearise", [w, par], [g, jac])
-        """Function (w, [x_est; push]) -> (constraints, their Jacobian)."""
-        self.jac_sparsity = jac.sparsity()
+        w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+        return w, ca.vertcat(*g), ca.vertcat(x_est, push)
 
     def _build_cost(self, n: int) -> None:
         s = self.spec
@@ -166,6 +241,16 @@ class RtiProblem:
         self.linear = np.concatenate([np.zeros(NX * (n + 1) + NU * n),
                                       np.full(n, s.zeta_slack_weight)])  # fmt: skip
         """The cost's linear term (the slacks' L1 penalty)."""
+
+    def linearise_function(self) -> ca.Function:
+        """``linearise`` compiled to C once per problem (``spec.compiled``; CasADi's
+        interpreter otherwise, or without a C compiler)."""
+        if self._linearise_fn is None:
+            fn = self.linearise
+            if self.spec.compiled:
+                fn = compile_function(fn, flags=("-O2",)).function
+            self._linearise_fn = fn
+        return self._linearise_fn
 
     # ---- helpers
     def target(self, ref_r_ned_m: np.ndarray, ref_v_ned_m_s: np.ndarray) -> np.ndarray:
@@ -192,11 +277,10 @@ class RtiProblem:
 
     def nlp(self, x_est, push, target):
         """The NLP with fixed parameters, for a full solve (IPOPT): dict(x, f, g), lbg, ubg."""
-        w = self.w_sym
+        w, g, par = self.constraints()
         f = ca.sum1(ca.DM(self.weights) * (w - ca.DM(target)) ** 2) + ca.dot(
             ca.DM(self.linear), w)  # fmt: skip
-        par = ca.DM(np.concatenate([x_est, push]))
-        g = ca.substitute(self.g_sym, self.par_sym, par)
+        g = ca.substitute(g, par, ca.DM(np.concatenate([x_est, push])))
         return {"x": w, "f": f, "g": g}, self.lbg, self.ubg
 
 
@@ -222,22 +306,33 @@ class RtiSolver:
         self.nlp = nlp
         spec = nlp.spec
         self._p = sp.diags(2.0 * nlp.weights + 1e-9, format="csc")
-        colind, row = nlp.jac_sparsity.get_ccs()
-        self._pattern = (np.asarray(row), np.asarray(colind))
-        data = np.ones(len(row))
-        a = sp.csc_matrix((data, *self._pattern), shape=(nlp.n_g, nlp.n_w))
-        self._a = a
+        data = nlp.jac_data.copy()
+        data[nlp.var_pos] = 1.0  # OSQP's pattern: every entry structurally nonzero
+        self._a = sp.csc_matrix((data, nlp.jac_indices, nlp.jac_indptr),
+                                shape=(nlp.n_g, nlp.n_w))  # fmt: skip
         self.solver = osqp.OSQP()
-        self.solver.setup(P=self._p, q=np.zeros(nlp.n_w), A=a, l=np.full(nlp.n_g, -1.0),
+        self.solver.setup(P=self._p, q=np.zeros(nlp.n_w), A=self._a, l=np.full(nlp.n_g, -1.0),
                           u=np.full(nlp.n_g, 1.0), verbose=False, warm_starting=True,
                           polishing=False, max_iter=spec.qp_max_iter, eps_abs=spec.eps_abs,
                           eps_rel=spec.eps_rel, adaptive_rho=True,
                           check_termination=5)  # fmt: skip
-        self._linearise = nlp.linearise
-        if spec.compiled:
-            from slungload.core.codegen import compile_function
+        self._call = BufferedCall(nlp.linearise_function())
+        self._shift = np.zeros(nlp.n_g)
 
-            self._linearise = compile_function(nlp.linearise, flags=("-O1",)).function
+    def qp_data(self, w_bar: np.ndarray, x_est: np.ndarray,
+                push: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:  # fmt: skip
+        """The QP's constraints linearised at ``w_bar``: (A, l, u) with l <= A w <= u.
+        A is this solver's matrix, its values overwritten by the next call."""
+        nlp, call = self.nlp, self._call
+        call.inputs[0][:] = w_bar
+        call.inputs[1][:] = push
+        call()
+        vals, offs = call.outputs
+        self._a.data[nlp.var_pos] = vals
+        shift = self._shift
+        shift[nlp.off_rows] = offs
+        shift[:NX] = x_est
+        return self._a, nlp.lbg + shift, nlp.ubg + shift
 
     def solve(self, w_bar: np.ndarray, x_est: np.ndarray, push: np.ndarray,
               target: np.ndarray) -> RtiStep:  # fmt: skip
@@ -245,14 +340,10 @@ class RtiSolver:
         ``push`` (2, NED m/s^2) and the cost's target (:meth:`RtiProblem.target`)."""
         nlp = self.nlp
         t0 = time.perf_counter()
-        g, jac = self._linearise(w_bar, np.concatenate([x_est, push]))
-        g = np.asarray(g).ravel()
-        self._a.data = np.asarray(jac.nonzeros(), float)
-        shift = self._a @ w_bar - g
-        lo, hi = nlp.lbg + shift, nlp.ubg + shift
+        a, lo, hi = self.qp_data(w_bar, x_est, push)
         q = -2.0 * nlp.weights * target + nlp.linear
         t1 = time.perf_counter()
-        self.solver.update(q=q, l=lo, u=hi, Ax=self._a.data)
+        self.solver.update(q=q, l=lo, u=hi, Ax=a.data)
         self.solver.warm_start(x=w_bar)
         res = self.solver.solve(raise_error=False)
         t2 = time.perf_counter()
