@@ -92,7 +92,8 @@ class NmpcController:
         self._k = -1
         mid0 = self.nlp.mid0_ned_m
         self._sp = {i: mid0[0:2] + self._offsets[i] for i in (1, 2)}
-        self._plans: dict[int, np.ndarray] = {}  # solve tick -> plan (w)
+        self._plans: dict[int, np.ndarray] = {}  # solve tick -> _plan_ahead of its plan
+        self._v_ref = np.zeros((self.every, 2))  # the reference's velocity this interval
         self._w = None
         v0 = self._reference.velocity(np.array([0.0]))[0, 0:2]
         self._lead_off = self.lead_ticks * self.dt_s * v0
@@ -119,7 +120,7 @@ class NmpcController:
         x[6:8] = np.asarray(inputs["x_hat_1"], float)
         tau = self.delay_ticks * self.dt_s
         if tau > 0:  # the vehicles' part is this tick's: its acceleration stands for t_d ago
-            ahead = np.asarray(self.nlp.step(x, np.zeros(NU), _NO_PUSH, tau)).ravel()
+            ahead = self.solver.integrate(x, np.zeros(NU), _NO_PUSH, tau)
             x[6:8] = ahead[6:8]
         if predicted is not None:
             gain = self.spec.swing_feedback
@@ -151,8 +152,10 @@ class NmpcController:
             LOGGER.warning("nonlinear MPC: OSQP status %r at tick %d (t = %.2f s): the last "
                            "plan kept (fallback %d)", status, k, t_s, self.fallback_count)
         self._w = step.w if ok else w_bar
-        self._plans[k] = self._w
+        self._plans[k] = self._plan_ahead(self._w)
         self._plans.pop(k - 3 * self.every, None)
+        ticks = k + np.arange(self.every)
+        self._v_ref = self._reference.velocity(ticks * self.dt_s)[:, 0:2]
         self.swing_slack_deg.append(slack)
         self.stats.solve_s.append(time.perf_counter() - t0)
         self.stats.iterations.append(iterations)
@@ -160,16 +163,17 @@ class NmpcController:
         self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard
         self.stats.bound_violation.append(0.0)  # the jerk box is a row of the QP
 
-    def _plan_at(self, k_plan: int, tick: int) -> np.ndarray:
-        """The midpoint's planned horizontal position (NED m) at ``tick`` from the plan
-        solved at ``k_plan`` (the jerk held in each interval: exact cubics)."""
-        X, U, _ = self.nlp.split(self._plans[k_plan])
+    def _plan_ahead(self, w: np.ndarray) -> np.ndarray:
+        """The midpoint's planned horizontal position (NED m) at the ticks after the solve
+        that the set points use (up to an interval, the link delay and the lead, row i:
+        i ticks on), from the plan ``w`` (the jerk held in each interval: exact cubics)."""
+        X, U, _ = self.nlp.split(w)
         h = self.nlp.h_s
-        tau = (tick - k_plan) * self.dt_s
-        i = min(int(tau // h), self.nlp.n - 1)
-        s = tau - i * h
+        tau = np.arange(self.every + self.delay_ticks + self.lead_ticks + 2) * self.dt_s
+        i = np.minimum(tau // h, self.nlp.n - 1).astype(int)
+        s = (tau - i * h)[:, None]
         x, u = X[i], U[i]
-        return x[0:2] + x[2:4] * s + x[4:6] * (s * s / 2) + u * (s**3 / 6)
+        return x[:, 0:2] + x[:, 2:4] * s + x[:, 4:6] * (s * s / 2) + u * (s**3 / 6)
 
     def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
@@ -187,11 +191,10 @@ class NmpcController:
         out, ahead = {}, k + 1 + self.lead_ticks
         # the lead makes up for the cascades' lag, not for the reference's own motion: its
         # distance over the lead, smoothed (the reference's speed may step), is taken off
-        v_ref = self._reference.velocity(np.array([t_s]))[0, 0:2]
-        lead_m = self.lead_ticks * self.dt_s * v_ref
+        lead_m = self.lead_ticks * self.dt_s * self._v_ref[k - last]
         self._lead_off += min(self.dt_s / LEAD_SMOOTHING_S, 1.0) * (lead_m - self._lead_off)
         for i, k_plan in ((1, last), (2, seen_2)):
-            mid = self._plan_at(k_plan, ahead) - self._lead_off
+            mid = self._plans[k_plan][ahead - k_plan] - self._lead_off
             out[f"a_pc_{i}"], self._sp[i] = place_setpoint(
                 mid + self._offsets[i], self._sp[i], inputs[f"r_sp_{i}"], self.dt_s,
                 self.speed_limit_m_s)  # fmt: skip

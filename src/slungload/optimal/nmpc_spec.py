@@ -45,8 +45,8 @@ class NMPCSpec(Record):
     swing_feedback : how much of the measured swing's departure from the last plan's
         prediction the next plan starts from (1: the measurement; 0: the plan alone, open
         loop).
-    compiled : generate and compile C for the linearisation (about 3x faster per solve;
-        compiling takes a minute per problem, cached on disk).
+    compiled : compile the per-interval linearisation to C (seconds per problem, cached
+        on disk); false runs it on CasADi's interpreter (several times slower per solve).
     """
 
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0

@@ -21,10 +21,15 @@ residual one variable over its Bryson scale: the midpoint's position and velocit
 target path, the acceleration, the swing and its rate, the jerk; the last node's weights
 ``terminal_factor`` times a node's. Its Hessian is therefore constant and exact.
 
-One solve (:meth:`RtiSolver.solve`) linearises the constraints at the current iterate
-(one CasADi function gives their values and their Jacobian, whose sparsity is fixed) and
+One solve (:meth:`RtiSolver.solve`) linearises the constraints at the current iterate and
 solves the QP in w itself on OSQP (set up once, its A's values, q, l and u updated, warm
-started from the iterate): a full SQP step with a Gauss-Newton Hessian. Between solves
+started from the iterate): a full SQP step with a Gauss-Newton Hessian. The linearisation
+is per interval: one small function (:attr:`RtiProblem.interval`: the step's Jacobians in
+x and u, the state rows' in x, the jerk row's in u, and each block's J z - value) mapped
+over the horizon in one call (:attr:`RtiProblem.linearise`, compiled to C by default),
+its values written into the Jacobian's fixed CSC pattern, and the bounds' shifts into
+their rows, by index arrays built once; the linear rows (initial state, the continuity's
+-x_k+1, the jerk box, the soft swing limit) are constant. Between solves
 :meth:`RtiSolver.shift` moves the iterate on by one interval (the last interval's jerk
 held and integrated once more), so the next linearisation point is the last plan.
 """
@@ -71,7 +76,7 @@ class RtiProblem:
         self._build_dynamics()
         self._build_nlp(n)
         self._build_cost(n)
-        self._linearise_fn: ca.Function | None = None
+        self._compiled: dict[str, ca.Function] = {}
 
     # ---- the reduced model
     def full_state(self, x, push=None):
@@ -242,15 +247,16 @@ class RtiProblem:
                                       np.full(n, s.zeta_slack_weight)])  # fmt: skip
         """The cost's linear term (the slacks' L1 penalty)."""
 
-    def linearise_function(self) -> ca.Function:
-        """``linearise`` compiled to C once per problem (``spec.compiled``; CasADi's
-        interpreter otherwise, or without a C compiler)."""
-        if self._linearise_fn is None:
-            fn = self.linearise
+    def compiled(self, name: str) -> ca.Function:
+        """The function ``name`` (``"linearise"`` or ``"step"``) compiled to C once per
+        problem (``spec.compiled``; CasADi's interpreter otherwise, or without a C
+        compiler)."""
+        if name not in self._compiled:
+            fn = getattr(self, name)
             if self.spec.compiled:
                 fn = compile_function(fn, flags=("-O2",)).function
-            self._linearise_fn = fn
-        return self._linearise_fn
+            self._compiled[name] = fn
+        return self._compiled[name]
 
     # ---- helpers
     def target(self, ref_r_ned_m: np.ndarray, ref_v_ned_m_s: np.ndarray) -> np.ndarray:
@@ -316,8 +322,18 @@ class RtiSolver:
                           polishing=False, max_iter=spec.qp_max_iter, eps_abs=spec.eps_abs,
                           eps_rel=spec.eps_rel, adaptive_rho=True,
                           check_termination=5)  # fmt: skip
-        self._call = BufferedCall(nlp.linearise_function())
+        self._call = BufferedCall(nlp.compiled("linearise"))
+        self._step = BufferedCall(nlp.compiled("step"))
         self._shift = np.zeros(nlp.n_g)
+
+    def integrate(self, x: np.ndarray, u: np.ndarray, push: np.ndarray,
+                  h_s: float) -> np.ndarray:  # fmt: skip
+        """:attr:`RtiProblem.step`: the reduced state (8) after ``h_s`` s of jerk ``u``."""
+        call = self._step
+        for slot, value in zip(call.inputs, (x, u, push, h_s), strict=True):
+            slot[:] = value
+        call()
+        return call.outputs[0].copy()
 
     def qp_data(self, w_bar: np.ndarray, x_est: np.ndarray,
                 push: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:  # fmt: skip
@@ -359,6 +375,6 @@ class RtiSolver:
         integrated once more for the new last node."""
         nlp = self.nlp
         X, U, S = nlp.split(w)
-        last = np.asarray(nlp.step(X[-1], U[-1], push, nlp.h_s)).ravel()
+        last = self.integrate(X[-1], U[-1], push, nlp.h_s)
         return nlp.join(np.vstack([X[1:], last]), np.vstack([U[1:], U[-1:]]),
                         np.concatenate([S[1:], S[-1:]]))
