@@ -13,7 +13,8 @@ This machine's scheduler adds pauses to any single measurement, so the run's SQP
 (the same iterates, estimates and targets) are replayed ``--repeats`` times on a fresh
 solver and the per-step minimum over the live run and the replays is reported as
 ``solve_ms`` (the live run's own figures are ``solve_ms_live``).
-Targets: solve median < 5 ms, closed loop >= 20x real time. ``--json`` prints one JSON
+The linearisation is compiled to C (the default); ``--interpreted`` runs it on CasADi's
+interpreter. Targets: solve median < 5 ms, closed loop >= 20x real time. ``--json`` prints one JSON
 object.
 """
 
