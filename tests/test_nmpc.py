@@ -45,10 +45,13 @@ def _target(nlp):
     return nlp.target(np.tile([20.0, 0.0], (n + 1, 1)), np.zeros((n + 1, 2)))
 
 
-def test_linearisation_per_interval_equals_the_whole_horizon_jacobian(short_nlp):
+@pytest.mark.parametrize("compiled", [True, False], ids=["C", "interpreter"])
+def test_linearisation_per_interval_equals_the_whole_horizon_jacobian(case2, short_nlp,
+                                                                      compiled):
     """The QP's (A, l, u), assembled from per-interval Jacobians into the fixed CSC pattern,
     equal CasADi's Jacobian of the whole horizon's constraints at random iterates."""
-    nlp = short_nlp
+    nlp = short_nlp if compiled else RtiProblem(
+        transfer_problem(case2, zeta_max_deg=2.0), SHORT.model_copy(update={"compiled": False}))
     w_sym, g_sym, par_sym = nlp.constraints()
     whole = ca.Function("whole", [w_sym, par_sym], [g_sym, ca.jacobian(g_sym, w_sym)])
     solver = RtiSolver(nlp)
