@@ -925,7 +925,10 @@ def _parameters(mode: str | None, context) -> dict:
 
 def _initial_state(_mode: str | None, context) -> dict:
     """The per-tick component's state at tick 0: the set points at the formation's
-    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks."""
+    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks; zeros with payload
+    control off (the stage's outputs are not used, and nothing was prepared)."""
+    if not context.pc:
+        return {name: np.zeros(MPC_STATE.width(name)) for name in MPC_STATE.names}
     offsets = context.preparation("payload_controller").offsets_ned_m
     ini = context.scenario.initial
     r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))

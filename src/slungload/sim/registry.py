@@ -6,8 +6,9 @@ parts by these names. Built in:
 
 - estimators: ``fgdf`` (the paper's filter), ``kf`` (Kalman filter with process noise),
   ``ideal`` (the true swing t_d late; simulation only);
-- payload controllers: ``pd`` (Eq. 47), ``mpc`` (:mod:`slungload.control.payload_mpc`,
-  plain Python: stepped engine), ``damper`` (a toy: Eq. 47's rate term reversed),
+- payload controllers: ``pd`` (Eq. 47), ``mpc`` (:mod:`slungload.control.swing_mpc`:
+  compiled, its solve on OSQP's embedded code), ``damper`` (a toy: Eq. 47's rate term
+  reversed),
   ``shaper`` (:mod:`slungload.control.input_shaper`: a ZV / ZVD input shaper on the
   reference, no feedback), ``ocp`` (:mod:`slungload.optimal.controller`: the time-optimal
   transfer flown through the set-point generators, plain Python).

@@ -8,7 +8,7 @@ plots per scenario (seed 0): swing angle, formation error and agent 1's shaft po
 
 Controllers: ``"off"`` (no payload control) and every payload controller of the registry
 (:mod:`slungload.sim.registry`): ``"pd"`` (Eq. 47), ``"mpc"``
-(:mod:`slungload.control.swing_mpc`, plain Python, in the scenario's ``mpc.mode``, by
+(:mod:`slungload.control.swing_mpc`, compiled, in the scenario's ``mpc.mode``, by
 default ``transport``: it plans the set points through the ``feedforward`` law),
 ``"shaper"`` (a ZV / ZVD input shaper on the reference,
 :mod:`slungload.control.input_shaper`, which tunes itself to the linearised closed loop
