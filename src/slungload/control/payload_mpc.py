@@ -125,7 +125,9 @@ class MPCStats:
     :meth:`~slungload.control.swing_mpc.SwingMPC.step` (s: both agents' shares, observer and
     QP), iterations, status,
     max tilt slack (m/s^2, force over m), fallbacks (tick indices), OSQP's bound excess
-    before the clip (m/s^2) and the applied increments (m/s^2)."""
+    before the clip (m/s^2) and the applied increments (m/s^2). In the compiled engine the
+    MPC's ticks between solves run in C: ``call_s`` and ``u_applied`` stay empty (their
+    summaries NaN; the run's log has a_PC,1)."""
 
     solve_s: list = field(default_factory=list)
     call_s: list = field(default_factory=list)
@@ -152,7 +154,7 @@ class MPCStats:
                 "call_ms": {"median": pct(c, 50), "p99": pct(c, 99),
                             "max": float(c.max()) if c.size else math.nan},
                 "iterations_median": pct(np.asarray(self.iterations), 50),
-                "max_abs_a_pc_m_s2": float(np.abs(u).max()) if u.size else 0.0,
+                "max_abs_a_pc_m_s2": float(np.abs(u).max()) if u.size else math.nan,
                 "max_bound_violation_before_clip_m_s2": float(max(self.bound_violation,
                                                                   default=0.0)),
                 "max_slack_m_s2": float(slack.max()) if slack.size else 0.0}  # fmt: skip
