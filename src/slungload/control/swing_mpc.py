@@ -73,6 +73,7 @@ import math
 import time
 from dataclasses import dataclass
 from functools import partial
+from types import SimpleNamespace
 
 import numpy as np
 import osqp
@@ -231,6 +232,13 @@ class QPSolve:
     iterations: int
     status: str
     solve_time_s: float
+
+    @property
+    def info(self) -> SimpleNamespace:
+        """The fields as OSQP's Python result names them (``iter``, ``status``,
+        ``solve_time``), for code written against it."""
+        return SimpleNamespace(iter=self.iterations, status=self.status,
+                               solve_time=self.solve_time_s)
 
 
 def set_point_speed_limit(spec: MPCSpec, smoother) -> float:
