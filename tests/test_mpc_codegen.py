@@ -183,6 +183,18 @@ def test_c_solve_tick_equals_the_numpy_one(case2, model, mode):
         assert c_mpc.stats.status[-1] == py.stats.status[-1]
 
 
+@needs_gcc
+def test_two_runs_of_one_compiled_mpc_at_once_are_an_error(case2, model):
+    """Two MPCs of the same QP share its compiled solver's state: the one reset first
+    cannot solve after the other was reset (instead of solving on the other's state)."""
+    a = make(case2, model, solver="embedded")
+    b = make(case2, model, solver="embedded")
+    pc, st = _pc_inputs(np.random.default_rng(2), a)
+    with pytest.raises(RuntimeError, match="one after the other"):
+        a.solve_at(0, pc, st)
+    b.solve_at(0, pc, st)
+
+
 def test_compiled_per_tick_part_equals_the_python_one(case2, model):
     """The CasADi per-tick part against SwingMPC._apply over ticks with blocks that
     drive the set point into the speed clip: the same a_PC and set points (transport,

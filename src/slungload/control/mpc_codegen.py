@@ -298,6 +298,7 @@ class EmbeddedQP:
         self._q, self._x_warm, self._x = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         self._l, self._u, self.y = np.zeros(self.m), np.zeros(self.m), np.zeros(self.m)
         self._iter, self._status = ctypes.c_int(), ctypes.c_int()
+        self.owner = None  # who runs on this library's state now (its caller's business)
         ptr = ctypes.c_void_p
         self._args = [ptr(a.ctypes.data) for a in (self._q, self._l, self._u, self._x_warm,
                                                     self._x, self.y)]  # fmt: skip

@@ -626,6 +626,7 @@ class SwingMPC:
                                                 compile_embedded(self.solver, mpc=self)))
             self._embedded = hit[1]
             self._embedded.reset()  # the generated state: the fresh solver's
+            self._embedded.owner = self  # one run at a time per library (its state is C's)
         self._ref_r = self._ref_v = None
         if context is not None and self.spec.mode == "transport":
             self._reference_path(context.n_ticks)
@@ -813,6 +814,11 @@ class SwingMPC:
             raise ParameterError("SwingMPC.solve_at runs on the embedded solver "
                                  "(solver='embedded')")  # fmt: skip
         emb = self._embedded
+        if emb.owner is not self:
+            raise RuntimeError("SwingMPC: another MPC of the same QP was reset since this one "
+                               "was; their compiled solver holds one run's state, so runs of "
+                               "one MPC go one after the other in a process (or in separate "
+                               "processes)")  # fmt: skip
         if self._transport and (self._ref_r is None or k + self.points[-1] >= len(self._ref_r)):
             self._reference_path(k + self.points[-1] + 1)
         path = (self._ref_r, self._ref_v) if self._transport else (self._no_path,) * 2
