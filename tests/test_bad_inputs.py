@@ -29,7 +29,7 @@ BAD_SCENARIO_FILES = {
     "long.toml": None,  # case2 with duration_s = 1e12
     "short_cable.toml": None,  # case2 with a 6 m cable at 10 m separation
     "wind.toml": None,  # case2 in a 30 m/s wind
-    "mpc.toml": None,  # case2 with the MPC, which has no C form
+    "mpc.toml": None,  # case2 with the MPC in regulate mode, which has no C form
     "prior_neg.toml": None,  # case1 with payload_mass_prior_kg = -5
     "prior_zero.toml": None,  # ... = 0
     "prior_nan.toml": None,  # ... = nan
@@ -210,7 +210,7 @@ CASES = [
     (["export", "onboard", "case2", "--out", "results"], 2, "pass --overwrite"),
     (["export", "onboard", "case2", "--out", "ob", "--duration", "nan"], 2, "--duration = nan"),
     (["export", "onboard", "mpc.toml", "--out", "ob"], 2,
-     "payload_control.controller = 'mpc': a plain-Python plug-in"),
+     "mpc.mode = 'regulate': the on-board export has the transport MPC only"),
 ]  # fmt: skip
 
 
@@ -246,7 +246,8 @@ def tree(tmp_path_factory):
     case2.updated({"system.cable.length_m": 6.0}).to_toml(work / "short_cable.toml")
     case2.updated({"system.environment.wind_ned_m_s": [30.0, 0.0, 0.0]}).to_toml(
         work / "wind.toml")
-    case2.updated({"payload_control.controller": "mpc"}).to_toml(work / "mpc.toml")
+    case2.updated({"payload_control.controller": "mpc", "mpc.mode": "regulate"}).to_toml(
+        work / "mpc.toml")
     case1 = load_scenario("case1").to_toml()
     for name, value in (("neg", "-5.0"), ("zero", "0.0"), ("nan", "nan")):
         (work / f"prior_{name}.toml").write_text(case1.replace(
