@@ -186,7 +186,7 @@ def _plugin(kind: str, name: str) -> Plugin:
     if plugin.component is None:
         exportable = [n for n in registry.names(kind)
                       if registry.lookup(kind, n).component is not None]  # fmt: skip
-        if kind == "payload_controller":
+        if kind == "payload_controller" and onboard_mpc.MPC_NAME not in exportable:
             exportable.append(onboard_mpc.MPC_NAME)
         raise ParameterError(f"{label} = {name!r}: a plain-Python plug-in with no CasADi "
                              "component, so it cannot be exported as C; export with one of "

@@ -24,11 +24,10 @@ import math
 import numpy as np
 
 from slungload.control.cascade import CascadeGains
-from slungload.control.swing_mpc import SwingMPC
+from slungload.control.swing_mpc import PYTHON_MPC_PLUGIN, SwingMPC
 from slungload.core.layout import Layout
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
-from slungload.sim import registry
 from slungload.sim.prepare import prepare_run
 from slungload.sim.scenario import Scenario
 
@@ -64,14 +63,14 @@ def is_mpc(scenario: Scenario) -> bool:
 
 
 def python_plugin(scenario: Scenario) -> Plugin:
-    """The registry's ``mpc`` held to its plain-Python form (so the run builds no compiled
-    MPC and hands the :class:`SwingMPC` object over); ParameterError for a mode other than
-    ``transport``."""
+    """The whole MPC in plain Python on OSQP's Python interface
+    (:data:`~slungload.control.swing_mpc.PYTHON_MPC_PLUGIN`, the reference the compiled
+    MPC is checked against: the run builds no compiled MPC and hands the
+    :class:`SwingMPC` object over); ParameterError for a mode other than ``transport``."""
     if scenario.mpc.mode != "transport":
         raise ParameterError(f"mpc.mode = {scenario.mpc.mode!r}: the on-board export has "
                              "the transport MPC only; use mpc.mode = 'transport'")
-    return dataclasses.replace(registry.lookup("payload_controller", MPC_NAME),
-                               component=None)  # fmt: skip
+    return PYTHON_MPC_PLUGIN
 
 
 def swing_mpc_of(run) -> SwingMPC:
@@ -170,7 +169,7 @@ class _Recorder:
             plan, status, res = inner(x0, u2_fixed, target_r, target_v)
             x = np.array(res.x, float) if plan is not None else np.full(q.size, np.nan)
             self.solves.append((mpc._k, q, lo, hi, warm, x, plan is not None,
-                                int(res.info.iter)))  # fmt: skip
+                                int(res.iterations)))  # fmt: skip
             return plan, status, res
 
         mpc.solve = solve
