@@ -32,9 +32,9 @@ outputs one call late, which a flight computer running the chain once a cycle ha
 Outputs (:data:`ONBOARD_OUTPUTS`): tick k's swing estimate, the trace of its covariance,
 zeta_m and a_PC,1; tick k-1's u^_1 and mass estimate.
 
-With the transport MPC (``mpc``, which has no CasADi component: it solves a QP every
-``mpc.solve_every_ticks`` ticks) the CasADi part stops at the estimator and the MPC
-follows it in C (:mod:`slungload.onboard.mpc`); the chain then also reads both set points
+With the transport MPC (``mpc``: a QP solved every ``mpc.solve_every_ticks`` ticks,
+which the simulation's compiled tick calls out for) the CasADi part stops at the
+estimator and the whole MPC follows it in C (:mod:`slungload.onboard.mpc`); the chain then also reads both set points
 without payload control (:data:`~slungload.onboard.mpc.MPC_EXTRA_INPUTS`) and returns
 agent 2's a_PC and the solve's iterations (:data:`~slungload.onboard.mpc.MPC_EXTRA_OUTPUTS`),
 as the simulation's MPC serves both agents from agent 1's side.
