@@ -34,9 +34,10 @@ zeta_m and a_PC,1; tick k-1's u^_1 and mass estimate.
 
 With the transport MPC (``mpc``: a QP solved every ``mpc.solve_every_ticks`` ticks,
 which the simulation's compiled tick calls out for) the CasADi part stops at the
-estimator and the whole MPC follows it in C (:mod:`slungload.onboard.mpc`); the chain then also reads both set points
-without payload control (:data:`~slungload.onboard.mpc.MPC_EXTRA_INPUTS`) and returns
-agent 2's a_PC and the solve's iterations (:data:`~slungload.onboard.mpc.MPC_EXTRA_OUTPUTS`),
+estimator and the whole MPC follows it in C (:mod:`slungload.onboard.mpc`); the chain
+then also reads both set points without payload control
+(:data:`~slungload.onboard.mpc.MPC_EXTRA_INPUTS`) and returns agent 2's a_PC, agent 1's
+planned block and the solve's iterations (:data:`~slungload.onboard.mpc.MPC_EXTRA_OUTPUTS`),
 as the simulation's MPC serves both agents from agent 1's side.
 """
 
