@@ -151,8 +151,7 @@ class RtiProblem:
         f = self.step(x, u, push, self.h_s)
         r = self.state_rows(x1)
         d = self.input_row(u)
-        blocks = [(f, x, x), (f, u, u), (r, x1, x1), (d, u, u)]
-        jacs = [ca.jacobian(e, z) for e, z, _ in blocks]
+        jacs = [ca.jacobian(e, z) for e, z in ((f, x), (f, u), (r, x1), (d, u))]
         self._block_sparsity = [j.sparsity().get_triplet() for j in jacs]
         vals = ca.vertcat(*[v for j in jacs for v in j.nonzeros()])
         offs = ca.vertcat(ca.mtimes(jacs[0], x) + ca.mtimes(jacs[1], u) - f,
