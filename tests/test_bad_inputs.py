@@ -1,8 +1,12 @@
-"""Bad inputs through the real command line (a subprocess per case): each must exit with
+"""Bad inputs through the real command line (a process per case): each must exit with
 the right status and exactly one line on stderr naming the field or path, no traceback,
 and leave the disk as it was (no results, no temporary files, the user's files intact).
 
-Bad input fails before any simulation, so a case costs about one interpreter start."""
+Bad input fails before any simulation, so a case would cost about one interpreter start:
+the cases run in processes forked from one interpreter that has imported the command line
+(:mod:`forked_cli`), each still a process of its own with the real exit status and output;
+a few calls go through a plain subprocess, and two cases are checked to give the same
+either way."""
 
 from __future__ import annotations
 
@@ -15,6 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from forked_cli import ForkedCli
 
 CLI = [sys.executable, "-m", "slungload.cli"]
 LIN = ["linearize"]
@@ -290,17 +296,28 @@ def tree(tmp_path_factory):
     return root
 
 
-def _cli(args, cwd, **kw):
-    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+ENV = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+
+
+def _cli(args, cwd):
+    """``python -m slungload.cli *args`` in a subprocess of its own."""
     return subprocess.run(CLI + list(args), cwd=cwd, capture_output=True, text=True,
-                          timeout=120, env=env, **kw)  # fmt: skip
+                          timeout=120, env=ENV)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cli():
+    """The command line in a process forked per call (:class:`forked_cli.ForkedCli`)."""
+    forked = ForkedCli(ENV)
+    yield forked.run
+    forked.close()
 
 
 @pytest.mark.parametrize("argv, status, needle", CASES, ids=[" ".join(c[0])[:60] for c in CASES])
-def test_bad_input_is_one_line_and_touches_nothing(tree, argv, status, needle):
+def test_bad_input_is_one_line_and_touches_nothing(tree, cli, argv, status, needle):
     work = tree / "work"
     before = _tree(tree)
-    res = _cli(argv, work)
+    res = cli(argv, work)
     lines = res.stderr.strip().splitlines()
     assert res.returncode == status, res.stderr
     assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr  # one line only
@@ -308,6 +325,16 @@ def test_bad_input_is_one_line_and_touches_nothing(tree, argv, status, needle):
     assert res.stdout == ""
     assert _tree(tree) == before  # nothing written, nothing removed, nothing half-done
     assert len(lines[0]) < 600  # a message, not a dump of the input
+
+
+@pytest.mark.parametrize("argv", [["run", "case2", "--duration", "inf"],
+                                  ["run", "short_cable.toml"]])
+def test_a_forked_call_is_the_subprocess_call(tree, cli, argv):
+    """The forked process gives what a subprocess gives: status, stdout, stderr."""
+    forked, plain = cli(argv, tree / "work"), _cli(argv, tree / "work")
+    assert (forked.returncode, forked.stdout, forked.stderr) == (
+        plain.returncode, plain.stdout, plain.stderr)
+    assert forked.returncode == 2 and forked.stderr
 
 
 def test_data_loss_cases_keep_the_sentinel(tree):
@@ -346,19 +373,19 @@ def _strict(text: str):
     ["run", "case2", "--duration", "6", "--json"],
     ["compare", "case2", "--controllers", "off", "--duration", "6", "--json"],
 ])  # fmt: skip
-def test_json_output_is_strict_json(tmp_path, argv):
-    res = _cli(argv, tmp_path)
+def test_json_output_is_strict_json(tmp_path, cli, argv):
+    res = cli(argv, tmp_path)
     assert res.returncode == 0, res.stderr
     assert isinstance(_strict(res.stdout), dict)
 
 
-def test_campaign_json_is_strict_and_resumes_into_its_own_directory(tree, tmp_path):
+def test_campaign_json_is_strict_and_resumes_into_its_own_directory(tree, cli, tmp_path):
     (tmp_path / "ok.toml").write_text(CAMPAIGNS["ok.toml"])
     args = ["campaign", "ok.toml", "--scheduler", "inline", "--out", "c", "--json"]
-    first = _cli(args, tmp_path)
+    first = cli(args, tmp_path)
     assert first.returncode == 0, first.stderr
     assert _strict(first.stdout)["runs"] == 1
-    again = _cli(args, tmp_path)  # resumes: its own marked directory, nothing re-run
+    again = cli(args, tmp_path)  # resumes: its own marked directory, nothing re-run
     assert again.returncode == 0 and _strict(again.stdout)["runs"] == 1
 
 
