@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from slungload.core.codegen import compile_function
+from slungload.core.codegen import DEFAULT_FLAGS, compile_function
 from slungload.model.plant import build_plant
 from slungload.model.simulator import PlantSimulator
 from slungload.model.trim import trim
@@ -87,7 +87,8 @@ def main() -> None:
     if args.json:
         print(json.dumps(result))
         return
-    print(f"symbolic build {build_s:.2f} s, gcc -O3 compile {compile_s:.2f} s (empty cache)")
+    flags = " ".join(DEFAULT_FLAGS)
+    print(f"symbolic build {build_s:.2f} s, gcc {flags} compile {compile_s:.2f} s (empty cache)")
     print(f"compiled:   {rtf:.0f} x real time, {result['us_per_tick']:.1f} us per 10 ms tick, "
           f"{result['us_per_rk4_step']:.2f} us per RK4 step (target >= 500 x)")
     print(f"uncompiled: {rtf_slow:.1f} x real time; compiled / uncompiled = "

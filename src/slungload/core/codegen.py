@@ -7,8 +7,8 @@ plant itself (``benchmarks/buffer_call.py`` measures both). This module removes 
 
 :func:`compile_function`
     Generates C for a Function with :class:`casadi.CodeGenerator`, compiles it with
-    ``$CC`` (default ``gcc``) ``-O3 -shared -fPIC`` into the cache directory and loads it
-    with :func:`casadi.external`. The library's file name is
+    ``$CC`` (default ``gcc``) :data:`DEFAULT_FLAGS` ``-shared -fPIC`` into the cache
+    directory and loads it with :func:`casadi.external`. The library's file name is
     ``<function name>-<sha256>.so``, the hash taken over the generated C source, the
     compiler command and flags, the first line of ``<compiler> --version``, the CasADi
     version and the platform, so an unchanged function is compiled once per machine and
@@ -61,6 +61,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
+    "DEFAULT_FLAGS",
     "CompiledFunction",
     "BufferedCall",
     "cache_dir",
@@ -74,6 +75,13 @@ _APP_NAME = "slungload"
 # (CASADI_PREFIX), so it is fixed: the source, and so the hash, must not depend on it.
 _SOURCE_NAME = "slungload_codegen.c"
 _LINK_FLAGS = ("-shared", "-fPIC")
+DEFAULT_FLAGS = ("-O1",)
+"""The optimisation flags of :func:`compile_function`. CasADi's generated code is long
+straight-line arithmetic: on the closed-loop tick (400 kB of C) gcc ``-O1`` takes about
+60 % of ``-O3``'s compile time and the tick runs about 8 % slower (``-O2`` compiles as
+slowly as ``-O3``). On x86-64 the results are the same bit for bit (neither level
+reorders floating-point arithmetic there); where gcc fuses multiply-adds (e.g. on ARM)
+levels can differ in the last bits. Pass ``flags=("-O3",)`` for the fastest code."""
 _LIBS = ("-lm",)
 
 
@@ -223,7 +231,7 @@ def compile_function(
     fn: ca.Function,
     *,
     cache_dir: Path | str | None = None,
-    flags: Sequence[str] = ("-O3",),
+    flags: Sequence[str] = DEFAULT_FLAGS,
     force: bool = False,
 ) -> CompiledFunction:
     """Compile a CasADi Function to C and load it, reusing a cached library when possible.

@@ -33,7 +33,7 @@ from slungload.control.interface import PAYLOAD_CONTROL_INPUTS, PAYLOAD_CONTROL_
 from slungload.control.px4_trajectory import px4_trajectory_parameters
 from slungload.control.setpoint import reference_parameters, smoother_parameters
 from slungload.core.cache import BoundedCache
-from slungload.core.codegen import BufferedCall, CompiledFunction, compile_function
+from slungload.core.codegen import DEFAULT_FLAGS, BufferedCall, CompiledFunction, compile_function
 from slungload.core.plugin import Plugin
 from slungload.estimation.interface import ESTIMATOR_INPUTS, ESTIMATOR_OUTPUTS
 from slungload.estimation.mass_observer import (
@@ -71,7 +71,6 @@ __all__ = ["ENGINES", "Build", "get_build", "clear_build_cache", "flight_paramet
            "initial_loop_state", "run_loop"]
 
 ENGINES = ("compiled", "stepped")
-DEFAULT_FLAGS = ("-O3",)
 
 
 @dataclass(eq=False)
