@@ -79,19 +79,26 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
+from slungload.control.mpc_codegen import EmbeddedQP, compile_embedded, embedded_settings_problem
+from slungload.control.mpc_component import MPC_STATE, mpc_component
 from slungload.control.payload_mpc import MPCSpec, MPCStats
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["PredictionModel", "SwingMPC", "block_lengths", "with_wind_load", "MPC_PLUGIN",
-           "TRANSPORT_PLUGIN"]
+__all__ = ["PredictionModel", "QPSolve", "SwingMPC", "block_lengths", "with_wind_load",
+           "set_point_speed_limit", "MPC_PLUGIN", "TRANSPORT_PLUGIN", "PYTHON_MPC_PLUGIN"]
 
 LOGGER = logging.getLogger(__name__)
 _SOLVED = "solved"
 _STRUCTURES: BoundedCache = BoundedCache("swing-MPC QP structures", 8)
 """(id(model), spec, speed limit, noise) -> the model, the QP's and observer's matrices:
 runs of one model share them (building them takes about a second)."""
+_EMBEDDED: BoundedCache = BoundedCache("swing-MPC embedded solvers", 8)
+"""The same key as :data:`_STRUCTURES` -> (the model, the QP's compiled embedded OSQP
+(:mod:`slungload.control.mpc_codegen`; generating its sources takes a while))."""
+_N_INPUTS, _N_STATE = PAYLOAD_CONTROL_INPUTS.size, MPC_STATE.size
 _USABLE = (_SOLVED, "solved inaccurate", "maximum iterations reached")
 """OSQP statuses whose iterate is used: a fixed iteration budget per solve (the box is
 clipped; the swing and tilt rows may then hold only to the iterate's accuracy)."""
@@ -170,6 +177,18 @@ def with_wind_load(model: PredictionModel) -> PredictionModel:
                            gamma_bar_m=model.gamma_bar_m, n_load=1)  # fmt: skip
 
 
+_LOADED_MODELS: BoundedCache = BoundedCache("swing-MPC models with the wind load", 8)
+
+
+def _with_wind_load_cached(model: PredictionModel) -> PredictionModel:
+    """:func:`with_wind_load` of ``model``, kept per model (its steady-state solve takes
+    about half a second)."""
+    hit = _LOADED_MODELS.get(id(model))
+    if hit is None or hit[0] is not model:
+        hit = _LOADED_MODELS.put(id(model), (model, with_wind_load(model)))
+    return hit[1]
+
+
 def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Distance d(tau) >= 0 and its rate of the fastest closing of a gap d0 (m) starting at
@@ -202,6 +221,27 @@ def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
     return np.array(dist), np.array(speed)
 
 
+@dataclass(frozen=True)
+class QPSolve:
+    """One QP solve: the solution ``x`` (None when there is none), OSQP's ``iterations``
+    and ``status``, and ``solve_time_s`` (Python OSQP's own ADMM time; the embedded
+    solver's: the whole call, vector update and warm start included)."""
+
+    x: np.ndarray | None
+    iterations: int
+    status: str
+    solve_time_s: float
+
+
+def set_point_speed_limit(spec: MPCSpec, smoother) -> float:
+    """The set points' speed bound of the MPC's plan (m/s): in transport just below the
+    generator's limit (never into its own clip), else inf."""
+    speed = math.inf
+    if spec.mode == "transport" and smoother is not None:
+        speed = float(smoother.speed_xy_max_m_s)
+    return speed * (1.0 - 1e-6)
+
+
 def block_lengths(horizon_ticks: int, n_blocks: int, first: int) -> list[int]:
     """Move-blocking lengths in ticks: ``first``, then n_blocks - 1 blocks growing
     linearly (1, 2, 3, ... parts) to fill ``horizon_ticks``."""
@@ -228,10 +268,23 @@ class SwingMPC:
         ``"regulate"``)
     scenario : the run's scenario (reference trajectory, initial set point, sensor noise)
     smoother : the set-point generator's settings (speed limit in transport), or None
+    solver : ``"python"`` (OSQP's Python interface, the default) or ``"embedded"`` (the
+        QP's OSQP embedded C, :mod:`slungload.control.mpc_codegen`: same settings and
+        iterations, solutions within 1e-6; no polishing, no time limit)
+
+    The compiled engine runs the ticks between solves in C (:mod:`.mpc_component`) and
+    calls :meth:`solve_at` at the solve ticks; :meth:`step` is the whole MPC in Python.
     """
 
     def __init__(self, model: PredictionModel, spec: MPCSpec, *, scenario,
-                 smoother=None) -> None:  # fmt: skip
+                 smoother=None, solver: str = "python") -> None:  # fmt: skip
+        if solver not in ("python", "embedded"):
+            raise ParameterError(f"SwingMPC solver = {solver!r}: must be 'python' or "
+                                 "'embedded'")  # fmt: skip
+        if solver == "embedded" and (why := embedded_settings_problem(spec)) is not None:
+            raise ParameterError(why)
+        self.solver_kind = solver
+        self._embedded: EmbeddedQP | None = None
         if spec.mode not in ("transport", "regulate"):
             raise ParameterError(f"mpc.mode = {spec.mode!r}: SwingMPC runs 'transport' or "
                                  "'regulate'")  # fmt: skip
@@ -240,7 +293,7 @@ class SwingMPC:
                                  "set-point generators: run it with pc_law 'feedforward' "
                                  f"(the run has {model.law!r})")  # fmt: skip
         self.base_model = model
-        model = model if model.n_load else with_wind_load(model)
+        model = model if model.n_load else _with_wind_load_cached(model)
         self.model, self.spec, self.scenario = model, spec, scenario
         self.dt_s, self.delay_ticks = model.dt_s, model.delay_ticks
         self._ff = model.law == "feedforward"
@@ -255,15 +308,13 @@ class SwingMPC:
         step = max(1, int(round(spec.point_every_s / self.dt_s)))
         self.points = np.arange(step, self.horizon_ticks + 1, step)
         self._tau_list = [float(v) for v in self.points * self.dt_s]
-        speed = math.inf
-        if spec.mode == "transport" and smoother is not None:
-            speed = float(smoother.speed_xy_max_m_s)
-        self.speed_limit_m_s = speed * (1.0 - 1e-6)  # at the limit, never into its clip
+        self.speed_limit_m_s = set_point_speed_limit(spec, smoother)
         self._offsets = {i: np.asarray(model.offsets_ned_m[i], float) for i in (1, 2)}
         sens = scenario.sensors
         self._sigma_pos = max(sens.sigma_pos_xy_m if sens.enabled else 1e-3, 1e-3)
         key = (id(self.base_model), spec.model_dump_json(), self.speed_limit_m_s,
                self._sigma_pos)  # fmt: skip
+        self._key = key
         hit = _STRUCTURES.get(key)
         if hit is not None and hit[0] is self.base_model:
             self.__dict__.update(hit[1])
@@ -558,6 +609,15 @@ class SwingMPC:
                 raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
                                      f"run has {context.pc_law!r}")  # fmt: skip
         self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        self._no_path = np.zeros(2)
+        self._bound = None  # the arrays the C solve tick reads
+        if self.solver_kind == "embedded":
+            hit = _EMBEDDED.get(self._key)
+            if hit is None or hit[0] is not self.base_model:
+                hit = _EMBEDDED.put(self._key, (self.base_model,
+                                                compile_embedded(self.solver, mpc=self)))
+            self._embedded = hit[1]
+            self._embedded.reset()  # the generated state: the fresh solver's
         self._ref_r = self._ref_v = None
         if context is not None and self.spec.mode == "transport":
             self._reference_path(context.n_ticks)
@@ -577,6 +637,11 @@ class SwingMPC:
         self.last_solution = None
         self.inexact_ticks: list[int] = []  # solves whose iterate ran out of iterations
         self.swing_slack_deg: list[float] = []  # per solve: the plan's largest swing slack
+
+    @property
+    def every_ticks(self) -> int:
+        """The solve period, ticks (the compiled engine calls :meth:`solve_at` so often)."""
+        return self.every
 
     @property
     def fallback_count(self) -> int:
@@ -602,7 +667,8 @@ class SwingMPC:
         """r_r, v_r (horizontal, NED m, m/s) at ticks 0 .. n_ticks (+ a horizon)."""
         t = np.arange(n_ticks + self.horizon_ticks + 1) * self.dt_s
         ref = self.scenario.reference
-        self._ref_r, self._ref_v = ref.position(t)[:, 0:2], ref.velocity(t)[:, 0:2]
+        self._ref_r = np.ascontiguousarray(ref.position(t)[:, 0:2])  # rows for the C tick
+        self._ref_v = np.ascontiguousarray(ref.velocity(t)[:, 0:2])
 
     def _transport_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The reference path r_r(t) plus the set point's present offset from it, closed
@@ -656,18 +722,39 @@ class SwingMPC:
         ``u2_fixed`` (2,) and the target path (n_points, 2). Returns (plan (nb, 4) or None,
         status, OSQP result)."""
         q, lo, hi = self.qp_vectors(x0, u2_fixed, target_r, target_v)
-        self.solver.update(q=q, l=lo, u=hi)
-        if self.last_solution is not None:
-            self.solver.warm_start(x=self._shifted(self.last_solution))
-        res = self.solver.solve(raise_error=False)
-        status = str(res.info.status)
+        return self._solve_vectors(q, lo, hi)
+
+    def _solve_vectors(self, q, lo, hi):
+        """The QP with these vectors, warm-started from the last plan: (plan, status,
+        :class:`QPSolve`)."""
+        warm = None if self.last_solution is None else self._shifted(self.last_solution)
+        res = self.solve_qp(q, lo, hi, warm)
+        return self._plan_of(res), res.status, res
+
+    def _plan_of(self, res: QPSolve):
+        """The plan (n_blocks, 4) of a usable solve, else None; keeps the solution for the
+        next warm start."""
         plan = None
-        if status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
+        if res.status in _USABLE and res.x is not None and np.all(np.isfinite(res.x)):
             plan = np.array(res.x[:self._nu]).reshape(-1, 4)
             self.last_solution = np.array(res.x)
         else:
             self.last_solution = None
-        return plan, status, res
+        return plan
+
+    def solve_qp(self, q, lo, hi, warm) -> QPSolve:
+        """One solve of the QP with these vectors, the primal iterate warm-started from
+        ``warm`` (None: the last solve's iterates as they are), on this MPC's solver."""
+        if self._embedded is not None:
+            t0 = time.perf_counter()
+            x, iterations, status = self._embedded.solve(q, lo, hi, warm)
+            return QPSolve(x, iterations, status, time.perf_counter() - t0)
+        self.solver.update(q=q, l=lo, u=hi)
+        if warm is not None:
+            self.solver.warm_start(x=warm)
+        res = self.solver.solve(raise_error=False)
+        x = None if res.x is None else np.array(res.x)
+        return QPSolve(x, int(res.info.iter), str(res.info.status), float(res.info.solve_time))
 
     def _shifted(self, z: np.ndarray) -> np.ndarray:
         """The last solution moved on by one solve period: each block takes the old block
@@ -705,6 +792,37 @@ class SwingMPC:
         self.stats.call_s.append(time.perf_counter() - t0)
         return {"a_pc_1": a1, "a_pc_2": a2}
 
+    def solve_at(self, k: int, inputs: dict, state: dict) -> dict:
+        """The solve of tick ``k`` for the compiled per-tick part (:mod:`.mpc_component`),
+        one C call (:mod:`.mpc_solve_tick`): ``inputs`` the payload controller's inputs
+        this tick (packed, :data:`~slungload.control.interface.PAYLOAD_CONTROL_INPUTS`),
+        ``state`` that component's state (packed, :data:`~.mpc_component.MPC_STATE`: the
+        set points after the last tick); returns its new blocks ``u_1``,
+        ``u2_new`` (agent 2's from this solve) and ``u2_old`` (from the last one), which
+        it applies until the next solve as :meth:`step` would."""
+        self._k = k
+        if self._embedded is None or not self._embedded.has_mpc:
+            raise ParameterError("SwingMPC.solve_at runs on the embedded solver "
+                                 "(solver='embedded')")  # fmt: skip
+        emb = self._embedded
+        if self._transport and (self._ref_r is None or k + self.points[-1] >= len(self._ref_r)):
+            self._reference_path(k + self.points[-1] + 1)
+        path = (self._ref_r, self._ref_v) if self._transport else (self._no_path,) * 2
+        if self._bound is None or self._bound[2] is not path[0]:
+            self._bound = (np.zeros(_N_INPUTS), np.zeros(_N_STATE), *path)
+            emb.bind_tick(*self._bound)
+        self._bound[0][:], self._bound[1][:] = inputs, state
+        t0 = time.perf_counter()
+        out = emb.mpc_tick(k)
+        solve_s = time.perf_counter() - t0
+        status = self._embedded.status_text(int(out[6]))
+        used = bool(out[10])
+        self._u1 = out[0:2].copy()
+        self._u2_sent[k] = out[2:4].copy()
+        self._u2_sent.pop(k - 3 * self.every, None)
+        self._record(k, status, int(out[7]), used, float(out[8]), float(out[9]), solve_s)
+        return {"u_1": self._u1, "u2_new": self._u2_sent[k], "u2_old": out[4:6].copy()}
+
     def _apply(self, i: int, u: np.ndarray, r_sp_in: np.ndarray) -> np.ndarray:
         """Agent i's a_PC (3,) for the model input u (2,), and its set point after this
         tick. Transport: the a_PC that puts the set point on the planned one."""
@@ -730,28 +848,41 @@ class SwingMPC:
         u2_fixed = self._u2_at(k)
         target_r, target_v = self._target(k, inputs)
         plan, status, res = self.solve(x0, u2_fixed, target_r, target_v)
-        self.last_status = status
-        if status != _SOLVED and plan is not None:
-            self.inexact_ticks.append(k)
+        self._use_plan(k, t_s, plan, status, res)
+
+    def _use_plan(self, k: int, t_s: float, plan, status: str, res: QPSolve) -> None:
+        """Take the solve of tick k: its first blocks (clipped to the box), or on a failed
+        solve the previous plan's next block; the statistics."""
+        used = plan is not None
         if plan is None:
-            self.stats.fallback_ticks.append(k)
-            LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
-                           "the previous plan's next block (fallback %d)", status, k, t_s,
-                           res.info.iter, self.fallback_count)  # fmt: skip
             prev = self._plan.reshape(-1, 4)
             plan = np.vstack([prev[1:], prev[-1:]])
             slack = math.nan
         else:
             slack = float(np.max(res.x[self._nu:])) if self._ns else 0.0
-        self.swing_slack_deg.append(slack)
         self._plan = plan.ravel()
         amax = self.spec.a_max_m_s2
         self._u1 = np.clip(plan[0, 0:2], -amax, amax)
         self._u2_sent[k] = np.clip(plan[0, 2:4], -amax, amax)
         self._u2_sent.pop(k - 3 * self.every, None)
-        self.stats.bound_violation.append(float(max(np.max(np.abs(plan)) - amax, 0.0)))
-        self.stats.solve_s.append(float(res.info.solve_time))
-        self.stats.iterations.append(int(res.info.iter))
+        self._record(k, status, res.iterations, used, slack,
+                     float(max(np.max(np.abs(plan)) - amax, 0.0)), res.solve_time_s)
+
+    def _record(self, k: int, status: str, iterations: int, used: bool, slack: float,
+                excess: float, solve_s: float) -> None:
+        """The statistics of the solve of tick k (a failed one logged)."""
+        self.last_status = status
+        if status != _SOLVED and used:
+            self.inexact_ticks.append(k)
+        if not used:
+            self.stats.fallback_ticks.append(k)
+            LOGGER.warning("swing MPC: OSQP status %r at tick %d (t = %.2f s, %d iterations): "
+                           "the previous plan's next block (fallback %d)", status, k,
+                           k * self.dt_s, iterations, self.fallback_count)  # fmt: skip
+        self.swing_slack_deg.append(slack)
+        self.stats.bound_violation.append(excess)
+        self.stats.solve_s.append(solve_s)
+        self.stats.iterations.append(iterations)
         self.stats.status.append(status)
         self.stats.slack_m_s2.append(0.0)  # the tilt rows are hard here
 
@@ -777,24 +908,60 @@ def _prepare(mode: str | None, context):
     return context.closed_loop.prediction_model(context.pc_law)
 
 
-def _python(mode: str | None, context):
+def _make(mode: str | None, solver: str, context) -> SwingMPC:
     return SwingMPC(context.preparation("payload_controller"), _spec(context, mode),
-                    scenario=context.scenario, smoother=context.smoother)
+                    scenario=context.scenario, smoother=context.smoother, solver=solver)
+
+
+def _parameters(mode: str | None, context) -> dict:
+    """The per-tick component's parameters (:data:`~.mpc_component.MPC_PARAMS`)."""
+    spec = _spec(context, mode)
+    limit = set_point_speed_limit(spec, context.smoother)
+    return {"dt_s": context.dt_s, "speed_limit_m_s": min(limit, 1e30),  # 1e30: none
+            "every": float(spec.solve_every_ticks), "delay": float(context.delay_ticks),
+            "transport": float(spec.mode == "transport"),
+            "feedforward": float(context.pc_law == "feedforward")}
+
+
+def _initial_state(_mode: str | None, context) -> dict:
+    """The per-tick component's state at tick 0: the set points at the formation's
+    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks."""
+    offsets = context.preparation("payload_controller").offsets_ned_m
+    ini = context.scenario.initial
+    r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
+    v_mid0 = 0.5 * (np.asarray(ini.v1_ned_m_s, float) + np.asarray(ini.v2_ned_m_s, float))
+    out = {f"sp_r_{i}": r_mid0 + np.asarray(offsets[i], float) for i in (1, 2)}
+    out |= {f"sp_v_{i}": v_mid0 for i in (1, 2)}
+    return out | {n: np.zeros(2) for n in MPC_STATE.names if n.startswith("u")}
 
 
 def _plugin(mode: str | None) -> Plugin:
-    """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``."""
+    """The ``mpc`` plug-in with the scenario's ``mpc.mode`` (``mode`` None) or ``mode``:
+    the ticks between solves compiled (:mod:`.mpc_component`), the solve at its rate on
+    the embedded OSQP (:meth:`SwingMPC.solve_at`)."""
     label = "mpc.mode transport or regulate" if mode is None else f"mode {mode!r}"
     return Plugin("mpc", "payload_controller", "model-predictive payload control on OSQP "
-                  f"(plain Python; {label})", python=partial(_python, mode),
+                  f"(compiled, OSQP's embedded solver; {label})", component=mpc_component,
+                  parameters=partial(_parameters, mode),
+                  initial_state=partial(_initial_state, mode),
+                  python=partial(_make, mode, "python"),
+                  periodic=partial(_make, mode, "embedded"),
                   prepare=partial(_prepare, mode), pc_law=partial(_pc_law, mode))  # fmt: skip
 
 
 MPC_PLUGIN = _plugin(None)
 """The registry's ``mpc``: :class:`SwingMPC` in the scenario's ``mpc.mode``, its prediction
 model built when the run starts (``prepare``), flown with the ``feedforward`` PC law in
-``transport`` (unless the run names another)."""
+``transport`` (unless the run names another). Both engines run its compiled per-tick part
+and its solve on OSQP's embedded code."""
 
 TRANSPORT_PLUGIN = _plugin("transport")
 """The ``mpc`` plug-in held to ``mpc.mode = "transport"`` (not registered: the campaign's
 ``mpc-transport`` controller passes it)."""
+
+PYTHON_MPC_PLUGIN = Plugin("mpc-python", "payload_controller", "the payload MPC in plain "
+                           "Python on OSQP's Python interface (stepped engine)",
+                           python=partial(_make, None, "python"), prepare=partial(_prepare, None),
+                           pc_law=partial(_pc_law, None))  # fmt: skip
+"""The whole MPC in Python (:meth:`SwingMPC.step`, OSQP's Python interface; not
+registered): the reference the compiled MPC is checked against, stepped engine only."""

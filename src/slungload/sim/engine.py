@@ -14,6 +14,11 @@ delay and pair of plug-ins; its C libraries are kept in the disk cache of
 :mod:`slungload.core.codegen`. Divergence: the tick raises an alarm flag when a check of
 :mod:`slungload.model.simulator` might fire; the loop then runs the check exactly and
 stops with :class:`~slungload.model.simulator.SimulationDiverged` naming what and when.
+
+A run's vectors, the parameters P and the loop state X0 at tick 0, are made once from its
+build and context by :func:`loop_inputs` and handed to :func:`run_loop` as one
+:class:`RunInputs` (:func:`slungload.sim.prepare.prepare_run` makes the whole of it from a
+scenario).
 """
 
 from __future__ import annotations
@@ -63,12 +68,13 @@ from slungload.sim.flight_software import (
     MODEL_GRID_SIZE,
     FlightSoftware,
     build_flight_software,
+    control_inputs_function,
 )
 from slungload.sim.scenario import MAX_PAYLOAD_CHANGES, Scenario
 from slungload.sim.sensors import NOISE_LAYOUT, noise_vectors
 
-__all__ = ["ENGINES", "Build", "get_build", "clear_build_cache", "flight_parameters",
-           "initial_loop_state", "run_loop"]
+__all__ = ["ENGINES", "Build", "RunInputs", "get_build", "clear_build_cache", "loop_inputs",
+           "run_loop"]
 
 ENGINES = ("compiled", "stepped")
 
@@ -84,7 +90,9 @@ class Build:
     trims: dict = field(default_factory=dict, repr=False)
 
     def compiled(self, name: str) -> ca.Function:
-        """The compiled ``tick``, ``plant_step`` or stage ``name`` (compiled on first use)."""
+        """The compiled ``tick``, ``plant_step``, ``control_inputs``
+        (:func:`~slungload.sim.flight_software.control_inputs_function`) or stage ``name``
+        (compiled on first use)."""
         return self.compile(name).function
 
     def compile(self, name: str) -> CompiledFunction:
@@ -92,8 +100,11 @@ class Build:
         hit = self._compiled.get(name)
         if hit is None:
             fs = self.software
-            fn = ({"tick": fs.tick, "plant_step": fs.plant_step}
-                  | {s.name: s.function for s in fs.stages})[name]
+            if name == "control_inputs":
+                fn = control_inputs_function(fs)
+            else:
+                fn = ({"tick": fs.tick, "plant_step": fs.plant_step}
+                      | {s.name: s.function for s in fs.stages})[name]
             if fn is None:
                 raise ValueError(f"{name!r}: this build has a plain-Python plug-in; run it "
                                  "with engine='stepped'")  # fmt: skip
@@ -167,7 +178,55 @@ def get_build(scenario: Scenario, gains: CascadeGains, estimator: Plugin,
 
 
 # --------------------------------------------------------------------------- run vectors
-def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class RunInputs:
+    """What one run needs, made once (:func:`loop_inputs`) and handed down.
+
+    build : the :class:`Build` (its flight software, compiled functions and trims);
+    context : the run's :class:`~slungload.sim.context.RunContext` (options, start, noise,
+    wind, on-board model, what the plug-ins prepared); parameters : P,
+    (``build.software.params.size``,), read-only; initial_state : X = [Xp; S] at tick 0,
+    read-only; estimator, payload_controller : the plain-Python plug-in objects that run
+    in place of their stages (stepped engine only), or None; settings : the
+    :class:`~slungload.control.px4_params.FlightSettings` the run's gains and set-point
+    generator came from (None when made without them); periodic : the Python part of
+    the compiled payload controller that runs every so many ticks
+    (:attr:`~slungload.core.plugin.Plugin.periodic`: the MPC's solve), or None.
+    """
+
+    build: Build
+    context: RunContext
+    parameters: np.ndarray
+    initial_state: np.ndarray
+    estimator: object | None = None
+    payload_controller: object | None = None
+    settings: object | None = None
+    periodic: object | None = None
+
+    @property
+    def software(self) -> FlightSoftware:
+        return self.build.software
+
+    @property
+    def generator(self) -> str:
+        """The set-point generator: ``"px4"`` or ``"smoother"``."""
+        return "px4" if self.context.trajectory is not None else "smoother"
+
+
+def loop_inputs(build: Build, ctx: RunContext, *, estimator=None, payload_controller=None,
+                settings=None, periodic=None) -> RunInputs:  # fmt: skip
+    """The run's P and X0 from ``build`` and ``ctx`` (the plant's parameters worked out
+    once for both), with the plain-Python plug-in objects and flight settings handed on."""
+    fs = build.software
+    plant_p = plant_parameters(ctx.scenario.system)
+    par = _flight_parameters(fs, ctx, plant_p)
+    x0 = _initial_loop_state(fs, ctx, plant_p)
+    for v in (par, x0):
+        v.flags.writeable = False
+    return RunInputs(build, ctx, par, x0, estimator, payload_controller, settings, periodic)
+
+
+def _flight_parameters(fs: FlightSoftware, ctx: RunContext, plant_p: np.ndarray) -> np.ndarray:
     """P for one run: the composition's own parameters and every component's."""
     sc = ctx.scenario
     sysp = sc.system
@@ -175,7 +234,7 @@ def flight_parameters(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
     form = sc.formation
     est = sc.estimation
     values = {
-        "plant": plant_parameters(sysp), "g_fc": ctx.g_fc, "u_ff": ctx.u_ff, "yaw": ctx.yaw_rad,
+        "plant": plant_p, "g_fc": ctx.g_fc, "u_ff": ctx.u_ff, "yaw": ctx.yaw_rad,
         "has_estimator": float(ctx.has_estimator), "pc_on": float(ctx.pc),
         "pc_feedforward": float(ctx.pc_law == "feedforward"), "offset_1": form.offset_m(1),
         "offset_2": form.offset_m(2), "gamma_bar_m": form.gamma_bar, "mass_kg": m,
@@ -282,10 +341,9 @@ def _mass_values(fs: FlightSoftware, ctx: RunContext) -> dict:
     return out | {"model_grid_kg": grid, "model_table": table}
 
 
-def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
-    """X = [Xp; S] at tick 0."""
+def _initial_loop_state(fs: FlightSoftware, ctx: RunContext, p: np.ndarray) -> np.ndarray:
+    """X = [Xp; S] at tick 0 (``p``: the plant's parameters)."""
     plant = fs.plant
-    p = plant_parameters(ctx.scenario.system)
     x0 = ctx.x0
     wind0 = ctx.winds[0] if ctx.n_ticks else np.asarray(
         ctx.scenario.system.environment.wind_ned_m_s, float)
@@ -325,29 +383,55 @@ def initial_loop_state(fs: FlightSoftware, ctx: RunContext) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the loops
-def run_loop(build: Build, ctx: RunContext, engine: str = "compiled", *, estimator=None,
-             payload_controller=None, progress=None, stop=None) -> np.ndarray:
-    """Run ``ctx``; returns the log, (n_ticks, LOG_LAYOUT.size). ``estimator`` and
-    ``payload_controller``: plain-Python plug-in objects (``step(inputs) -> outputs``) in
-    place of their stages (stepped engine only). ``stop``: optional ``(every, fn)``:
-    ``fn(log, k)`` is called after every ``every`` ticks with the k rows logged so far;
-    when it returns True the loop ends there and returns those k rows."""
+def run_loop(inputs: RunInputs, engine: str = "compiled", *, progress=None,
+             stop=None) -> np.ndarray:  # fmt: skip
+    """Run ``inputs``; returns the log, (n_ticks, LOG_LAYOUT.size). Its plain-Python
+    plug-in objects (``step(inputs) -> outputs``), if any, run in place of their stages
+    (stepped engine only); its ``periodic`` part of a compiled payload controller (the
+    MPC's solve) runs every ``periodic.every_ticks`` ticks in either engine. ``stop``:
+    optional ``(every, fn)``: ``fn(log, k)`` is called after every ``every`` ticks with
+    the k rows logged so far; when it returns True the loop ends there and returns those
+    k rows."""
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: must be one of {', '.join(ENGINES)}")
-    fs = build.software
-    x0 = initial_loop_state(fs, ctx)
-    par = flight_parameters(fs, ctx)
+    build, ctx = inputs.build, inputs.context
+    x0, par = inputs.initial_state, inputs.parameters
+    estimator, payload_controller = inputs.estimator, inputs.payload_controller
     noise = noise_vectors(ctx.noise)
-    checker = _Checker(fs, par)
+    checker = _Checker(build.software, par)
+    periodic = inputs.periodic
+    if periodic is not None:
+        if payload_controller is not None or "pc" not in build.software.components:
+            raise ValueError("a periodic part runs beside its compiled payload controller")
+        periodic.reset(ctx)
     if engine == "compiled":
         if estimator is not None or payload_controller is not None:
             raise ValueError("plain-Python plug-ins run in the stepped engine only")
-        return _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop)
+        return _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop, periodic)
     return _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                         payload_controller, stop)  # fmt: skip
+                         payload_controller, stop, periodic)  # fmt: skip
 
 
-def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> np.ndarray:
+class _Periodic:
+    """The compiled payload controller's periodic part (the MPC's solve): at ticks k = 0,
+    every, 2 every, ... it reads the controller's inputs and its component's state and
+    writes the state it returns, before the controller's stage runs."""
+
+    def __init__(self, obj, fs: FlightSoftware, offset: int) -> None:
+        self.obj, self.every = obj, int(obj.every_ticks)
+        block = fs.block("pc")
+        self.block = slice(offset + block.start, offset + block.stop)
+        self.state = {n: slice(offset + sl.start, offset + sl.stop)
+                      for n, sl in ((n, fs.state[f"pc.{n}"])
+                                    for n in fs.components["pc"].state.names)}  # fmt: skip
+
+    def __call__(self, k: int, pc_in: np.ndarray, x: np.ndarray) -> None:
+        for n, value in self.obj.solve_at(k, pc_in, x[self.block]).items():
+            x[self.state[n]] = value
+
+
+def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None,
+                   periodic=None) -> np.ndarray:  # fmt: skip
     call = BufferedCall(build.compiled("tick"))
     X, noise_in, wind_in, t_in, p_in = call.inputs
     X_next, log_k, monitor = call.outputs
@@ -359,10 +443,22 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
     alarm = monitor.size - 1
     xp = slice(0, build.software.plant_side.size)
     watch = _Watch(n, progress, stop)
+    part, every = None, 1
+    if periodic is not None:
+        part = _Periodic(periodic, build.software, xp.stop)
+        every = part.every
+        probe = BufferedCall(build.compiled("control_inputs"))
+        probe_x, probe_noise, probe_wind, probe_t, probe_p = probe.inputs
+        probe_p[:] = par
+        pc_in = probe.outputs[0]
     for k in range(n):
         noise_in[:] = noise[k]
         wind_in[:] = winds[k]
         t_in[0] = k * dt
+        if part is not None and k % every == 0:  # the periodic part on this tick's inputs
+            probe_x[:], probe_noise[:], probe_wind[:], probe_t[0] = X, noise_in, wind_in, t_in[0]
+            probe.evaluate()
+            part(k, pc_in, X)
         evaluate()
         if monitor[alarm]:
             checker.check(k, X[xp], X_next[xp], wind_in, monitor)
@@ -374,7 +470,7 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None) -> 
 
 
 def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
-                  payload_controller, stop=None) -> np.ndarray:  # fmt: skip
+                  payload_controller, stop=None, periodic=None) -> np.ndarray:  # fmt: skip
     fs = build.software
     bus = fs.bus
     plugins = {"estimator": (estimator, ctx.has_estimator, "est"),
@@ -382,8 +478,10 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     for obj, _, _ in plugins.values():
         if obj is not None and hasattr(obj, "reset"):
             obj.reset(ctx)
-    steps = []
+    steps, control = [], -1
     for stage in fs.stages:
+        if stage.plugin == "payload_controller":
+            control = len(steps)
         obj = plugins[stage.plugin][0] if stage.plugin else None
         if obj is None:
             call = BufferedCall(build.compiled(stage.name))
@@ -407,13 +505,20 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
     log = np.empty((n, LOG_LAYOUT.size))
     alarm = monitor.size - 1
     watch = _Watch(n, progress, stop)
+    part, every = None, 1
+    if periodic is not None:
+        part = _Periodic(periodic, fs, 0)
+        every = part.every
+        pc_in = _block_slice(bus, "pc_in")
     for k in range(n):
         b[sl["t_s"]] = k * dt
         b[noise_sl] = noise[k]
         b[sl["wind"]] = winds[k]
         for name in ("x", "u_prev", "energy_j"):
             b[sl[name]] = xp_in[xs[name]]
-        for step in steps:
+        for j, step in enumerate(steps):
+            if j == control and part is not None and k % every == 0:  # before its stage
+                part(k, b[pc_in], s)
             if isinstance(step, _PythonStage):
                 step(b)
                 continue
@@ -433,6 +538,11 @@ def _stepped_loop(build, x0, par, noise, ctx, checker, progress, estimator,
         if watch.done(k, log):
             return log[: k + 1]
     return log
+
+
+def _block_slice(layout, prefix: str) -> slice:
+    sl = [v for name, v in layout.slices.items() if name.startswith(prefix + ".")]
+    return slice(sl[0].start, sl[-1].stop)
 
 
 class _Watch:
