@@ -163,3 +163,45 @@ def test_zero_integral_gain_is_frozen_and_swing_mode_api():
     assert 0.5 < sw.frequency_rad_s < 0.9
     with pytest.raises(ValueError):
         law_parameters("nonsense")
+
+
+def test_a_quadrotor_scenario_linearises_about_its_own_hover():
+    """lab-quad (1.5 kg quadrotors, 0.4 kg on 1.8 m cables 1 m apart): the hover scenario
+    is made from its on-board system alone (vehicles, payload, cable, site; mass bounds
+    about its payload, no other scenario's settings), and the fixed point holds its
+    formation at its hover with the payload straight under the midpoint, hanging between
+    the unstretched cables' depth and that plus the stretch T / K; the swing mode lies
+    below the pinned pendulum's sqrt(g / h) (the cascade lets the hooks follow) and within
+    10 % of it."""
+    from slungload.sim.linear_tick import _hover_scenario
+    from slungload.sim.onboard_model import onboard_model
+    from slungload.sim.scenario import load_scenario
+
+    ob = onboard_model(load_scenario("lab-quad"))
+    gamma, r_mid = np.array(ob.gamma_bar_m), np.array(ob.hover_ned_m)
+    hover = _hover_scenario(ob.system, gamma, r_mid, 0.4, ob.delay_ticks, ob.dt_s)
+    assert hover.system.vehicle == ob.system.vehicle and hover.system.rotor == ob.system.rotor
+    assert hover.system.payload == ob.system.payload and hover.system.cable == ob.system.cable
+    assert hover.estimation.mass_bounds_kg[0] < 0.4 < hover.estimation.mass_bounds_kg[1]
+    assert hover.formation.r_sph_m < 0.5 and not hover.sensors.enabled
+    loop = build_closed_loop(gamma, delay_ticks=ob.delay_ticks, system=ob.system,
+                             r_mid_ned_m=r_mid, feedforward_payload_kg=0.4)
+    x, res = equilibrium(loop, law_parameters("off"))
+    assert res < 1e-9
+    n = loop.plant.n_rotors
+    r1, r2 = x[plant_vehicle_slices(1, n)["r"]], x[plant_vehicle_slices(2, n)["r"]]
+    np.testing.assert_allclose((r1 + r2) / 2, r_mid, atol=1e-9)
+    np.testing.assert_allclose(r1 - r2, gamma, atol=1e-9)
+    names = loop.state_names
+    r_l = x[[names.index(f"rl_{a}") for a in "xyz"]]
+    np.testing.assert_allclose(r_l[:2], r_mid[:2], atol=1e-6)
+    cable = ob.system.cable
+    half = 0.5 * np.linalg.norm(gamma)
+    depth = math.sqrt(cable.length_m**2 - half**2)  # hooks to payload, unstretched
+    tension = 0.5 * 0.4 * ob.g_m_s2 * cable.length_m / depth
+    hook_below_cg_m = float(loop.plant.geometry.hook_b[2])  # FRD, the vehicles ~level
+    below_hooks = r_l[2] - r_mid[2] - hook_below_cg_m
+    assert depth - 1e-3 < below_hooks < depth + tension / cable.stiffness_n_m + 1e-3
+    mode = closed_loop_modes(loop, law_parameters("off")).swing
+    pendulum = math.sqrt(ob.g_m_s2 / depth)
+    assert 0.9 * pendulum < mode.frequency_rad_s < pendulum

@@ -47,7 +47,7 @@ from slungload.params import SystemParams
 from slungload.sim.context import run_context
 from slungload.sim.engine import Build, RunInputs, loop_inputs
 from slungload.sim.flight_software import FlightSoftware, build_flight_software
-from slungload.sim.scenario import load_scenario
+from slungload.sim.scenario import Scenario
 
 __all__ = ["LAWS", "ClosedLoop", "law_parameters", "build_closed_loop", "equilibrium",
            "INPUT_PLUGIN"]
@@ -176,21 +176,29 @@ def _state_names(fs: FlightSoftware) -> tuple[str, ...]:
 
 
 def _hover_scenario(system: SystemParams, gamma_bar, r_mid, m_ff, delay: int, dt_s: float):
-    """The scenario whose tick is linearised: hover at r_mid, no noise, no wind."""
+    """The scenario whose tick is linearised, made from ``system`` alone (its vehicles,
+    payload, cable and site; no other scenario's settings): the formation ``gamma_bar``
+    hovering at ``r_mid`` with the reference held there, ``m_ff`` known on board, the ideal
+    estimator and Eq. 47, no noise, no wind, no disturbances, t_d = ``delay`` ticks."""
     offset = 0.5 * gamma_bar
     sysd = system.model_dump(mode="json", exclude={"formation", "sampling"})
     sysd["environment"]["wind_ned_m_s"] = [0.0] * 3
-    return load_scenario("case2").updated({
+    span = float(np.linalg.norm(gamma_bar))
+    return Scenario.model_validate({
+        "name": "hover", "duration_s": 10 * dt_s, "stop": {"hold_s": 0.0},  # (one tick runs)
         "system": sysd,
-        "initial.r1_ned_m": list(r_mid + offset), "initial.r2_ned_m": list(r_mid - offset),
-        "initial.eta1_deg": None, "initial.eta2_deg": None,
-        "reference.segments": [{"t_start_s": 0.0, "r0_ned_m": list(r_mid),
-                                "v_ned_m_s": [0.0] * 3}],
-        "formation.gamma_bar_m": list(gamma_bar),
-        "formation.r_sph_m": min(2.0, float(np.linalg.norm(gamma_bar)) / 4),  # (no effect)
-        "estimation.payload_mass_kg": m_ff,
-        "estimation.estimator": "ideal", "payload_control.controller": "pd",
-        "sensors.enabled": False, "sensors.delay_s": delay * dt_s, "disturbances": [],
+        "initial": {"r1_ned_m": list(r_mid + offset), "r2_ned_m": list(r_mid - offset),
+                    "v1_ned_m_s": [0.0] * 3, "v2_ned_m_s": [0.0] * 3},
+        "reference": {"segments": [{"t_start_s": 0.0, "r0_ned_m": list(r_mid),
+                                    "v_ned_m_s": [0.0] * 3}]},
+        # collision avoidance: the schema's K_a, R_sph kept below |gamma_bar| / 2; its
+        # gradient and Jacobian vanish at gamma = gamma_bar, the hover's
+        "formation": {"gamma_bar_m": list(gamma_bar), "r_sph_m": min(2.0, span / 4)},
+        # the mass is known: the mass estimators and their guard are log-only (frozen)
+        "estimation": {"payload_mass_kg": m_ff, "estimator": "ideal",
+                       "mass_bounds_kg": [m_ff / 10, 10 * m_ff]},
+        "payload_control": {"enabled": True, "controller": "pd"},
+        "sensors": {"enabled": False, "delay_s": delay * dt_s},
     })  # fmt: skip
 
 
