@@ -12,7 +12,7 @@ import scipy.optimize
 
 from slungload.analysis.closed_loop import build_closed_loop, closed_loop_modes, law_parameters
 from slungload.control.cascade import CascadeGains
-from slungload.control.payload_mpc import MPCSpec
+from slungload.control.payload_mpc import MPCSpec, TransportSettings
 from slungload.control.setpoint import SetpointSmoother
 from slungload.control.swing_mpc import SwingMPC, _closing, block_lengths
 from slungload.params import ParameterError
@@ -298,3 +298,29 @@ def test_the_retired_lq_mode_points_to_its_replacement(capsys):
     assert main(["run", "case2", "--payload-controller", "mpc", "--mpc-mode", "lq"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'lq' is retired" in err[0]
+
+
+def test_the_transport_table_sets_the_closing_acceleration(case2, model, tmp_path):
+    """``[mpc.transport] closing_accel_m_s2`` is the target path's: from rest 20 m short of
+    Case 2's reference, the target midpoint moves 0.5 a tau^2 at speed a tau until the
+    speed limit, for a = 0.25 and 1.0 m/s^2. The flat field it replaced is an error naming
+    its new place; the table reads from a file."""
+    for acc in (0.25, 1.0):
+        mpc = transport(case2, model, transport=TransportSettings(closing_accel_m_s2=acc))
+        target_r, target_v = mpc._target(0, None)
+        tau = mpc.points * mpc.dt_s
+        early = tau < mpc.speed_limit_m_s / acc
+        assert early.sum() >= 3 and not early.all()
+        np.testing.assert_allclose(target_r[early, 0], 0.5 * acc * tau[early] ** 2, atol=1e-9)
+        np.testing.assert_allclose(target_v[early, 0], acc * tau[early], atol=1e-9)
+    with pytest.raises(ParameterError, match=r"Scenario.mpc: transport_accel_m_s2 has moved "
+                                             r"to mpc.transport.closing_accel_m_s2 \(field "
+                                             r"closing_accel_m_s2 of table \[mpc.transport\]"):
+        case2.updated({"mpc.transport_accel_m_s2": 0.7})
+    path = tmp_path / "s.toml"
+    case2.to_toml(path)
+    path.write_text(path.read_text().replace("closing_accel_m_s2 = 0.5",
+                                             "closing_accel_m_s2 = 0.8"))
+    assert load_scenario(path).mpc.transport.closing_accel_m_s2 == 0.8
+    with pytest.raises(ParameterError, match=r"mpc.regulate: unknown field"):
+        case2.updated({"mpc.regulate": {"closing_accel_m_s2": 0.5}})

@@ -1,8 +1,12 @@
 """The payload MPC's settings and run statistics (:mod:`slungload.control.swing_mpc`).
 
 :class:`MPCSpec` is the scenario's ``[mpc]`` section: the mode (``transport``, the
-default, or ``regulate``), horizon, weights (Bryson scales), bounds and OSQP settings of
-:class:`~slungload.control.swing_mpc.SwingMPC`. :class:`MPCStats` records its solves.
+default, or ``regulate``) and the settings both modes read (horizon, weights as Bryson
+scales, bounds, OSQP settings) of :class:`~slungload.control.swing_mpc.SwingMPC`, with the
+settings of one mode in its own table: ``[mpc.transport]`` (:class:`TransportSettings`,
+read in transport only). ``regulate`` has no settings of its own. A flat ``[mpc]`` field
+that belongs to a mode is an error naming where it moved (:data:`MOVED_FIELDS`): each
+setting has one place, whichever mode the run flies. :class:`MPCStats` records the solves.
 
 The short-horizon ``lq`` mode (a 20-state hand-made model of the cascade, re-solved every
 tick) is retired: it measured worse than ``transport`` on the paper's cases (Case 2 t_m
@@ -23,16 +27,34 @@ from pydantic import Field, model_validator
 
 from slungload.params import NonNegative, Positive, Record
 
-__all__ = ["MPCSpec", "MPCStats", "RETIRED_FIELDS", "N_INPUTS"]
+__all__ = ["MPCSpec", "TransportSettings", "MPCStats", "RETIRED_FIELDS", "MOVED_FIELDS",
+           "N_INPUTS"]
 
 N_INPUTS = 4  # a_PC,1x, a_PC,1y, a_PC,2x, a_PC,2y
 RETIRED_FIELDS = ("horizon_steps", "model", "tilt_slack_weight", "tau_xy_s", "tau_z_s",
                   "sigma_force_n", "max_iter", "rho", "adaptive_rho")
 """``[mpc]`` fields of the retired ``lq`` mode: an error when given."""
+MOVED_FIELDS = {"transport_accel_m_s2": "transport.closing_accel_m_s2"}
+"""Flat ``[mpc]`` fields that moved into a mode's table: old name -> new dotted path under
+``mpc``; an error naming the new place when given."""
+
+
+class TransportSettings(Record):
+    """``[mpc.transport]``: what only the ``transport`` mode reads.
+
+    Attributes
+    ----------
+    closing_accel_m_s2 : the acceleration at which the QP's target path closes the set
+        point's present offset from the reference path (the set points' own acceleration
+        is bounded by ``mpc.a_max_m_s2``), m/s^2.
+    """
+
+    closing_accel_m_s2: Positive = 0.5
 
 
 class MPCSpec(Record):
-    """Weights, horizon, bounds and solver settings of the payload MPC.
+    """The payload MPC's mode, the settings both modes read (weights, horizon, bounds,
+    solver) and each mode's own table.
 
     Weights are given as Bryson scales: a state or input at its scale costs 1 per tick
     (weight = 1 / scale^2); a scale of 0 ... is not allowed, use a large scale to drop a
@@ -55,9 +77,6 @@ class MPCSpec(Record):
     hard_every_s : spacing of its tilt and set-point speed constraints, s.
     zeta_slack_weight : the swing limit's penalty per deg of excess and point (cost units:
         a state at its Bryson scale costs 1 per tick).
-    transport_accel_m_s2 : in transport, the acceleration of the target path that closes
-        the set point's offset from the reference (the QP's target; the set points' own
-        acceleration is bounded by ``a_max_m_s2``), m/s^2.
     swing_max_iter : OSQP iteration budget per solve: at the limit its iterate is used
         (counted as inexact); its ADMM step starts at 0.1 and adapts.
     zeta_scale_deg, zeta_dot_scale_deg_s : swing angle and rate scales.
@@ -72,9 +91,12 @@ class MPCSpec(Record):
     eps_abs, eps_rel : OSQP tolerances.
     time_limit_s : OSQP time limit per solve, s (0: none).
     polishing : OSQP's solution polishing (off: it costs time; on for exact tests).
+    transport : :class:`TransportSettings`, ``[mpc.transport]``, read in transport only
+        (it may be given whatever the mode, so one file serves both).
 
-    ``transport_accel_m_s2`` is read in ``transport`` only; every other field serves both
-    modes. The fields of the retired ``lq`` mode (:data:`RETIRED_FIELDS`) are errors.
+    Every field above ``transport`` serves both modes. A flat field that moved into a
+    mode's table (:data:`MOVED_FIELDS`) and the fields of the retired ``lq`` mode
+    (:data:`RETIRED_FIELDS`) are errors naming the replacement.
     """
 
     mode: Literal["transport", "regulate"] = "transport"
@@ -86,7 +108,6 @@ class MPCSpec(Record):
     hard_every_s: Annotated[float, Field(ge=0.05, le=5.0)] = 1.0
     zeta_slack_weight: Positive = 1.0e5
     swing_max_iter: Annotated[int, Field(ge=1)] = 100
-    transport_accel_m_s2: Positive = 0.5
     zeta_scale_deg: Positive = 1.0
     zeta_dot_scale_deg_s: Positive = 1.0
     formation_scale_m: Positive = 0.5
@@ -100,6 +121,7 @@ class MPCSpec(Record):
     eps_rel: Positive = 1e-3
     time_limit_s: NonNegative = 0.0
     polishing: bool = False
+    transport: TransportSettings = TransportSettings()
 
     @model_validator(mode="before")
     @classmethod
@@ -111,6 +133,13 @@ class MPCSpec(Record):
                              "cascade model); use 'transport' (the default, pc_law "
                              "'feedforward') or 'regulate' (either law), both on the "
                              "flight software's own linearised tick")
+        moved = []
+        for name in sorted(set(data) & set(MOVED_FIELDS)):
+            table, key = MOVED_FIELDS[name].split(".", 1)
+            moved.append(f"{name} has moved to mpc.{MOVED_FIELDS[name]} (field {key} of "
+                         f"table [mpc.{table}]): a {table}-mode setting")
+        if moved:
+            raise ValueError("; ".join(moved))
         gone = sorted(set(data) & set(RETIRED_FIELDS))
         if gone:
             raise ValueError(f"{', '.join(gone)}: settings of the retired mode 'lq', no longer "

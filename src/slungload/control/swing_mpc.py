@@ -18,8 +18,9 @@ Two modes (``MPCSpec.mode``):
   where the generator would go this tick without payload control), which cancels the
   generator's own pull towards the reference. The target is the scenario's reference
   trajectory r_r(t) over the horizon (known in advance) plus the set point's present
-  offset from it, closed at the fastest rate ``transport_accel_m_s2`` and the speed limit
-  allow (a feasible target: the QP trades time against swing instead of saturating); the
+  offset from it, closed at the fastest rate ``mpc.transport.closing_accel_m_s2`` and the
+  speed limit allow (a feasible target: the QP trades time against swing instead of
+  saturating); the
   set-point speed is bounded by the generator's speed limit.
 - ``"regulate"``: the set points are the flight software's; the MPC damps the swing
   about them (either law). The target is the set-point generator's path extrapolated at
@@ -606,9 +607,10 @@ class SwingMPC:
 
     def _transport_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The reference path r_r(t) plus the set point's present offset from it, closed
-        along its direction at the fastest rate the limits allow (``transport_accel_m_s2``,
-        the set-point speed limit less the reference's speed): a feasible target, so the
-        QP trades time against swing instead of saturating everywhere."""
+        along its direction at the fastest rate the limits allow
+        (``mpc.transport.closing_accel_m_s2``, the set-point speed limit less the
+        reference's speed): a feasible target, so the QP trades time against swing instead
+        of saturating everywhere."""
         if self._ref_r is None or k + self.points[-1] >= len(self._ref_r):
             self._reference_path(k + self.points[-1] + 1)
         r_path, v_path = self._ref_r[k + self.points], self._ref_v[k + self.points]
@@ -618,7 +620,7 @@ class SwingMPC:
         if d0 < 1e-6:
             return r_path, v_path
         n = e0 / d0
-        acc = self.spec.transport_accel_m_s2
+        acc = self.spec.transport.closing_accel_m_s2
         v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
         v_max = max(min(self.speed_limit_m_s, 1e3) - v_ref, 0.5)
         d, rt = _closing(d0, min(float(ev @ n), 0.0), acc, v_max, self._tau_list)
