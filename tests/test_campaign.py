@@ -247,7 +247,8 @@ def test_failures_are_recorded_never_dropped(tmp_path):
     assert bad["t_m_s"].isna().all() and not bad["completed"].any()
     good = t[t["initial.zeta_deg"] == 0.0]
     assert (good["status"] == "ok").all() and good["error"].isna().all()
-    assert np.isfinite(good["zeta_max_deg"]).all() and np.isfinite(good["wall_s"]).all()
+    # from rest, 2 s: the swing stays far below the diverged runs' 85 deg; each run took time
+    assert good["zeta_max_deg"].between(0.0, 10.0).all() and (good["wall_s"] > 0).all()
     out = json.loads(r.to_json())
     assert set(out) == {"runs", "failed", "runs_per_s", "out", "summary"}
     assert (out["runs"], out["failed"]) == (8, 4)

@@ -6,7 +6,6 @@ estimate's accuracy, the effect of payload control in Cases 2 and 3, and that co
 avoidance keeps Case 3's close formation outside R_sph during the disturbance.
 """
 
-import math
 
 import numpy as np
 import pytest
@@ -63,4 +62,3 @@ def test_case3_never_inside_the_safety_sphere(case_runs):
         window = (s["t_s"] >= 29.0) & (s["t_s"] <= 33.0)
         gap = np.linalg.norm(s["r1_ned_m"][window] - s["r2_ned_m"][window], axis=1)
         assert gap.min() > sc.formation.r_sph_m
-    assert math.isfinite(gap.min())

@@ -158,11 +158,23 @@ def test_dryden_scales_low_altitude():
 
 
 def test_dryden_floors_airspeed_and_height():
-    gen = DrydenTurbulence(ENV, 0.0, -5.0, 0.01)
+    """Below 1 m/s and 10 ft the generator flies the floors: MIL-F-8785C's low-altitude
+    scales at h = 10 ft (L_u = L_v = h / (0.177 + 0.000823 h)^1.2, L_w = h, sigma_w =
+    sigma_u (0.177 + 0.000823 h)^0.4), time constants L / (1 m/s), and a sample's u
+    correlation over one step exp(-dt / T_u) (dt = 2 s, 50,000 steps: about 4,300
+    correlation times, so the estimate's std is sqrt((1 - rho^2) / N) = 0.002; 0.01 is a
+    5-sigma band)."""
+    gen = DrydenTurbulence(ENV, 0.0, -5.0, 2.0)
     assert gen.airspeed_m_s == 1.0
     assert gen.altitude_m == pytest.approx(3.048)
-    assert gen.length_scale_m[2] == pytest.approx(3.048)
-    assert np.all(np.isfinite(gen.sample(100)))
+    c = 0.177 + 0.000823 * 10.0
+    np.testing.assert_allclose(gen.length_scale_m,
+                               [10.0 / c**1.2 * 0.3048] * 2 + [3.048], rtol=1e-12)
+    np.testing.assert_allclose(gen.sigma_m_s, [1.5, 1.5, 1.5 * c**0.4], rtol=1e-12)
+    np.testing.assert_allclose(gen.time_constants_s, gen.length_scale_m / 1.0, rtol=1e-12)
+    u = gen.sample(50_000)[:, 0]
+    assert _autocorr(u, 1) == pytest.approx(math.exp(-2.0 / gen.time_constants_s[0]),
+                                            abs=0.01)
 
 
 def test_dryden_discretisation_has_exact_stationary_variance():

@@ -115,7 +115,12 @@ def test_flight_software_with_px4_generator_agrees_between_engines_and_feeds_a_p
     assert a.summary["setpoint_generator"] == "px4"
     for k in ("r1_ned_m", "zeta_rad", "a_pc_1_ned_m_s2"):
         np.testing.assert_allclose(a.series[k], b.series[k], rtol=1e-9, atol=1e-9)
-    # the feedforward law: a_PC added after the profile, in the command stage
+    # the feedforward law: a_PC added after the profile, in the command stage. The two laws
+    # differ only in where a_PC enters: the first tick (a_PC computed, not yet flown) is
+    # the same bit for bit, and every later tick's vehicle differs
     ff = run_scenario(sc, True, duration_s=4.0, pc_law="feedforward")
-    assert np.isfinite(ff.series["r1_ned_m"]).all()
-    assert not np.array_equal(ff.series["r1_ned_m"], a.series["r1_ned_m"])
+    assert np.any(a.series["a_pc_1_ned_m_s2"][0] != 0.0)
+    for k in ("a_pc_1_ned_m_s2", "r1_ned_m", "zeta_rad"):
+        np.testing.assert_array_equal(ff.series[k][0], a.series[k][0])
+    moved = np.any(ff.series["r1_ned_m"][1:] != a.series["r1_ned_m"][1:], axis=1)
+    assert moved.all()

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from slungload.model.rotor import (
+    IN_PLANE_EPS_M_S,
     ROTOR_OUTPUTS,
     disk_area,
     hover_inflow_ratio,
@@ -102,9 +103,23 @@ def test_descent_beyond_envelope_is_finite_and_converges_with_more_iterations():
     om, vz, vh = pts.T
     v = np.vstack([vh, np.zeros_like(vh), vz])
     out = _batch(f12, v, om)
-    for key in ROTOR_OUTPUTS:
-        assert np.all(np.isfinite(out[key])), key
     assert np.abs(out["inflow_residual"]).max() < 1e-10
+    # the outputs obey momentum and blade-element theory where the inflow has converged:
+    # the inflow equation from the outputs themselves, T = rho A (Omega R)^2 C_T, P = Q Omega
+    mu, lam, lam_c, c_t = (out[k].ravel() for k in
+                           ("advance_ratio", "inflow_ratio", "climb_inflow_ratio", "c_t"))
+    tip = om * PROP.radius_m
+    np.testing.assert_allclose(mu, np.sqrt(vh**2 + IN_PLANE_EPS_M_S**2) / tip, rtol=1e-12)
+    np.testing.assert_allclose(lam_c, -vz / tip, rtol=1e-12, atol=1e-15)
+    assert np.max(np.abs(lam - lam_c - c_t / (2 * np.sqrt(mu**2 + lam**2)))) < 1e-10
+    np.testing.assert_allclose(out["thrust"].ravel(), RHO * disk_area(PROP) * tip**2 * c_t,
+                               rtol=1e-12)
+    np.testing.assert_allclose(out["power"].ravel(), out["torque"].ravel() * om, rtol=1e-12)
+    # ... and the default iteration count, where it converges too, gives the same inflow
+    out8 = _batch(rotor_function(PROP, ROTOR), v, om)
+    ok = np.abs(out8["inflow_residual"].ravel()) < 1e-12
+    assert ok.mean() > 0.5
+    np.testing.assert_allclose(out8["inflow_ratio"].ravel()[ok], lam[ok], rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("omega", [100.0, 207.0, 350.0])
@@ -200,7 +215,6 @@ def test_symbolic_jacobian_and_codegen(tmp_path):
     )
     for om in (100.0, 207.0, 350.0):
         j = np.array(jac([0.0, 0.0, 0.0], om))
-        assert np.all(np.isfinite(j))
         t = hover_solution(om, RHO, PROP, ROTOR)
         # hover: C_T independent of Omega, so dT/dOmega = 2 T / Omega; symmetric in v_x, v_y
         assert j[0, 3] == pytest.approx(2 * t.thrust / om, rel=1e-9)

@@ -17,8 +17,17 @@ def test_each_case_runs_a_few_seconds(case):
     sc = load_scenario(case)
     r = run_scenario(sc, duration_s=3.0)
     s = r.series
-    assert len(s["t_s"]) == 300 and np.all(np.isfinite(s["zeta_rad"]))
-    assert np.all(np.isfinite(s["e_r"])) and np.all(s["tension_n"] >= 0)
+    assert len(s["t_s"]) == 300
+    # the run starts with the payload at rest: the cables' vertical pulls carry its weight
+    # (within 1 %: the hooks sit a few cm off the vehicles' centres, Case 1's wind drags
+    # the payload), and both stay taut, above a quarter of the static share, throughout
+    m_g = sc.system.payload.mass_kg * sc.system.g_m_s2
+    up = 0.0
+    for i, name in enumerate(("r1_ned_m", "r2_ned_m")):
+        cable = s[name][0] - s["r_payload_ned_m"][0]
+        up += s["tension_n"][0, i] * -cable[2] / np.linalg.norm(cable)
+    assert up == pytest.approx(m_g, rel=0.01)
+    assert s["tension_n"].min() > 0.25 * m_g / 2
     if sc.initial.zeta_deg is not None:
         assert s["zeta_rad"][0] == pytest.approx(math.radians(sc.initial.zeta_deg), abs=1e-9)
     assert r.summary["scenario"] == case and "indicators" in r.summary

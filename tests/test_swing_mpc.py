@@ -250,7 +250,7 @@ def test_runs_are_deterministic_and_keep_the_bounds(case2):
     assert np.all(np.abs(mpc._u1) <= mpc.spec.a_max_m_s2)
     # transport: the set point moves towards the goal from the start
     assert a.series["r1_ned_m"][-1, 0] > 1.0
-    assert math.isfinite(float(np.abs(a.series["a_pc_1_ned_m_s2"]).max()))
+    assert np.all(a.series["a_pc_1_ned_m_s2"][:, 2] == 0.0)  # it plans horizontally only
 
 
 @pytest.mark.slow
