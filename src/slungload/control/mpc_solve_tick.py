@@ -299,7 +299,7 @@ def solve_tick_source(mpc, prefix: str) -> str:
            "@NDYN@": str(mpc._rows_dyn.size), "@NB@": str(len(mpc.blocks)),
            "@TRANSPORT@": str(int(mpc.spec.mode == "transport")),
            "@VCAP@": repr(float(min(mpc.speed_limit_m_s, 1e3))),
-           "@ACC@": repr(float(mpc.spec.transport_accel_m_s2)),
+           "@ACC@": repr(float(mpc.spec.transport.closing_accel_m_s2)),
            "@AMAX@": repr(float(mpc.spec.a_max_m_s2)),
            "@SLACK_W@": repr(float(mpc.spec.zeta_slack_weight))}  # fmt: skip
     sub |= {f"@I_{k}@": str(v.start) for k, v in PAYLOAD_CONTROL_INPUTS.slices.items()}

@@ -127,7 +127,7 @@ def scalars(mpc: SwingMPC) -> dict[str, float | int]:
             "n_points": len(mpc.points), "n_segments": len(mpc.scenario.reference.segments),
             "every": mpc.every, "delay": mpc.delay_ticks, "dt_s": mpc.dt_s,
             "a_max_m_s2": sp.a_max_m_s2, "speed_limit_m_s": mpc.speed_limit_m_s,
-            "transport_accel_m_s2": sp.transport_accel_m_s2,
+            "transport_accel_m_s2": sp.transport.closing_accel_m_s2,
             "slack_weight": sp.zeta_slack_weight}  # fmt: skip
 
 
