@@ -74,6 +74,7 @@ import math
 import time
 from dataclasses import dataclass
 from functools import partial
+from types import SimpleNamespace
 
 import numpy as np
 import osqp
@@ -232,6 +233,13 @@ class QPSolve:
     iterations: int
     status: str
     solve_time_s: float
+
+    @property
+    def info(self) -> SimpleNamespace:
+        """The fields as OSQP's Python result names them (``iter``, ``status``,
+        ``solve_time``), for code written against it."""
+        return SimpleNamespace(iter=self.iterations, status=self.status,
+                               solve_time=self.solve_time_s)
 
 
 def set_point_speed_limit(spec: MPCSpec, smoother) -> float:
@@ -619,6 +627,7 @@ class SwingMPC:
                                                 compile_embedded(self.solver, mpc=self)))
             self._embedded = hit[1]
             self._embedded.reset()  # the generated state: the fresh solver's
+            self._embedded.owner = self  # one run at a time per library (its state is C's)
         self._ref_r = self._ref_v = None
         if context is not None and self.spec.mode == "transport":
             self._reference_path(context.n_ticks)
@@ -807,6 +816,11 @@ class SwingMPC:
             raise ParameterError("SwingMPC.solve_at runs on the embedded solver "
                                  "(solver='embedded')")  # fmt: skip
         emb = self._embedded
+        if emb.owner is not self:
+            raise RuntimeError("SwingMPC: another MPC of the same QP was reset since this one "
+                               "was; their compiled solver holds one run's state, so runs of "
+                               "one MPC go one after the other in a process (or in separate "
+                               "processes)")  # fmt: skip
         if self._transport and (self._ref_r is None or k + self.points[-1] >= len(self._ref_r)):
             self._reference_path(k + self.points[-1] + 1)
         path = (self._ref_r, self._ref_v) if self._transport else (self._no_path,) * 2
@@ -927,7 +941,10 @@ def _parameters(mode: str | None, context) -> dict:
 
 def _initial_state(_mode: str | None, context) -> dict:
     """The per-tick component's state at tick 0: the set points at the formation's
-    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks."""
+    midpoint plus each offset (as :meth:`SwingMPC.reset`), no blocks; zeros with payload
+    control off (the stage's outputs are not used, and nothing was prepared)."""
+    if not context.pc:
+        return {name: np.zeros(MPC_STATE.width(name)) for name in MPC_STATE.names}
     offsets = context.preparation("payload_controller").offsets_ned_m
     ini = context.scenario.initial
     r_mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
