@@ -47,7 +47,8 @@ def test_cli_compare_tune_and_mpc_run(capsys):
     assert main(["run", "case2", "--payload-controller", "mpc", "--duration", "5",
                  "--json"]) == 0  # fmt: skip
     d = json.loads(capsys.readouterr().out)["runs"]["on"]
-    assert d["payload_controller"] == "mpc" and d["engine"] == "stepped"
+    # the transport MPC runs in the compiled engine (its solve through OSQP's embedded code)
+    assert d["payload_controller"] == "mpc" and d["engine"] == "compiled"
     # transport by default: one solve per mpc.solve_every_ticks (20) of the 500 ticks
     assert d["solver"]["ticks"] == 500 // 20 and d["solver"]["solve_ms"]["median"] > 0
     assert main(["tune-fgdf", "case2", "--betas", "0.99", "0.998", "--json"]) == 0
