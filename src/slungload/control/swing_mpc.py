@@ -270,6 +270,9 @@ class SwingMPC:
     """The long-horizon payload MPC (module docstring), a plain-Python payload controller
     (:class:`~slungload.control.interface.PayloadController`).
 
+    The compiled engine runs the ticks between solves in C (:mod:`.mpc_component`) and
+    calls :meth:`solve_at` at the solve ticks; :meth:`step` is the whole MPC in Python.
+
     Parameters
     ----------
     model : :class:`PredictionModel`
@@ -280,9 +283,6 @@ class SwingMPC:
     solver : ``"python"`` (OSQP's Python interface, the default) or ``"embedded"`` (the
         QP's OSQP embedded C, :mod:`slungload.control.mpc_codegen`: same settings and
         iterations, solutions within 1e-6; no polishing, no time limit)
-
-    The compiled engine runs the ticks between solves in C (:mod:`.mpc_component`) and
-    calls :meth:`solve_at` at the solve ticks; :meth:`step` is the whole MPC in Python.
     """
 
     def __init__(self, model: PredictionModel, spec: MPCSpec, *, scenario,
