@@ -38,7 +38,8 @@ import numpy as np
 from slungload.core.plugin import Plugin
 from slungload.params import ParameterError
 
-__all__ = ["OcpController", "OCP_PLUGIN", "place_setpoint", "ProblemKey", "run_problem",
+__all__ = ["OcpController", "OCP_PLUGIN", "next_tick", "place_setpoint", "ProblemKey",
+           "run_problem",
            "WASHOUT_RAD_S", "CONTROLLER_INTERVALS", "LEAD_S",
            "PLAN_SWING_FRACTION"]
 
@@ -140,12 +141,7 @@ class OcpController:
 
     def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
-        t_s = float(np.ravel(inputs["t_s"])[0])
-        k = round(t_s / self.dt_s)
-        if k != self._k + 1:
-            raise ParameterError(f"ocp payload controller: t_s = {t_s!r} s is tick {k}, after "
-                                 f"tick {self._k}: it steps every tick in order from tick 0")
-        self._k = k
+        k = self._k = next_tick(inputs, self.dt_s, self._k, "ocp")
         dt, d = self.dt_s, self.delay_ticks
         fb = {1: self._feedback(inputs["x_hat_1"], inputs["r1_1"], inputs["r2_1"], k - d),
               2: self._feedback(inputs["x_hat_2"], inputs["r1_2"], inputs["r2_2"], k - 2 * d)}
@@ -161,6 +157,17 @@ class OcpController:
                 self._r[i][n] + off, self._sp[i], inputs[f"r_sp_{i}"], dt,
                 self.speed_limit_m_s)  # fmt: skip
         return out
+
+
+def next_tick(inputs, dt_s: float, last_tick: int, name: str) -> int:
+    """The tick index of ``inputs["t_s"]`` (s), which must follow ``last_tick``: a plan
+    follower steps every tick in order from tick 0 (ParameterError naming ``name``)."""
+    t_s = float(np.ravel(inputs["t_s"])[0])
+    k = round(t_s / dt_s)
+    if k != last_tick + 1:
+        raise ParameterError(f"{name} payload controller: t_s = {t_s!r} s is tick {k}, after "
+                             f"tick {last_tick}: it steps every tick in order from tick 0")
+    return k
 
 
 def place_setpoint(target_ned_m, previous_ned_m, r_sp_ned_m, dt_s: float,

@@ -37,7 +37,7 @@ import numpy as np
 from slungload.control.payload_mpc import MPCStats
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
-from slungload.optimal.controller import ProblemKey, place_setpoint, run_problem
+from slungload.optimal.controller import ProblemKey, next_tick, place_setpoint, run_problem
 from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
 from slungload.params import ParameterError
 
@@ -178,12 +178,8 @@ class NmpcController:
     def step(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """One tick of the payload-controller protocol (both agents' a_PC, NED m/s^2)."""
         t0 = time.perf_counter()
+        k = self._k = next_tick(inputs, self.dt_s, self._k, "nmpc")
         t_s = float(np.ravel(inputs["t_s"])[0])
-        k = round(t_s / self.dt_s)
-        if k != self._k + 1:
-            raise ParameterError(f"nmpc payload controller: t_s = {t_s!r} s is tick {k}, after "
-                                 f"tick {self._k}: it steps every tick in order from tick 0")
-        self._k = k
         if k % self.every == 0:
             self._solve(k, t_s, inputs)
         last = k // self.every * self.every
