@@ -525,15 +525,19 @@ def test_interrupts_at_random_moments_end_cleanly(tmp_path):
     0.15 s are left out: the interpreter's own start, before any slungload code runs,
     is Python's (its KeyboardInterrupt traceback), out of any program's reach."""
     import random
-
-    t0 = time.monotonic()
-    whole = subprocess.run([sys.executable, "-m", "slungload", "run", "case2", "--out", "D"],
-                           cwd=tmp_path, capture_output=True, text=True, timeout=600)
-    span = time.monotonic() - t0
-    assert whole.returncode == 0, whole.stderr
     import shutil
 
-    shutil.rmtree(tmp_path / "D")
+    # The span of a whole run is timed on a second run: the first may compile the closed
+    # loop (a cold cache), and moments drawn over that longer span would mostly fall after
+    # the faster runs that follow have ended.
+    for _ in range(2):
+        t0 = time.monotonic()
+        whole = subprocess.run([sys.executable, "-m", "slungload", "run", "case2", "--out",
+                                "D"], cwd=tmp_path, capture_output=True, text=True,
+                               timeout=600)  # fmt: skip
+        span = time.monotonic() - t0
+        assert whole.returncode == 0, whole.stderr
+        shutil.rmtree(tmp_path / "D")
     rng = random.Random(24)
     delivered = 0
     while delivered < 50:
