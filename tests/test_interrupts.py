@@ -15,10 +15,11 @@ from slungload.output_dir import results_dir
 
 @pytest.fixture
 def guard():
-    previous = signal.getsignal(signal.SIGINT)
+    previous, hook = signal.getsignal(signal.SIGINT), sys.unraisablehook
     g = interrupts.install()
     yield g
     signal.signal(signal.SIGINT, previous)
+    sys.unraisablehook = hook
 
 
 def test_a_commit_is_rolled_back_when_an_interrupt_came_after_it(guard, tmp_path):
@@ -50,6 +51,48 @@ def test_a_swallowed_interrupt_stops_the_commit(guard, tmp_path):
     with pytest.raises(KeyboardInterrupt), results_dir(tmp_path / "d", "run") as tmp:
         (tmp / "a.txt").write_text("x")
     assert list(tmp_path.iterdir()) == []
+
+
+_INTERRUPT_IN_A_FINALISER = """
+import os, signal, sys
+from slungload import interrupts
+guard = interrupts.install()
+class Finalised:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10000):  # the handler runs here, inside the finaliser
+            pass
+item = Finalised()
+del item
+print("went on", file=sys.stderr)
+code = interrupts.finish(guard, 0, lambda m: print("slungload:", m, file=sys.stderr),
+                         exiting=True)
+interrupts.exit_now(code)
+"""
+
+
+def test_an_interrupt_inside_a_finaliser_ends_interrupted_without_noise():
+    """Python drops an exception raised in a finaliser and prints "Exception ignored
+    in ..."; the guard's hook keeps that quiet and the command still ends as interrupted."""
+    got = subprocess.run([sys.executable, "-c", _INTERRUPT_IN_A_FINALISER],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert got.returncode == 130
+    assert got.stderr.splitlines() == ["went on", "slungload: interrupted"]
+
+
+def test_other_unraisable_exceptions_still_reach_the_previous_hook(guard):
+    seen = []
+    hook = interrupts._quiet_about_interrupts(seen.append)
+
+    class Unraisable:
+        def __init__(self, exc):
+            self.exc_value = exc
+
+    hook(Unraisable(KeyboardInterrupt()))
+    hook(Unraisable(ValueError("a real error")))
+    assert [type(u.exc_value) for u in seen] == [ValueError]
+    assert interrupts.finish(guard, 0, print) == 0
+    assert sys.unraisablehook is not hook  # the hook before install() is back
 
 
 def test_the_guard_raises_once_then_counts(guard):

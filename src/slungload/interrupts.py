@@ -5,7 +5,8 @@ first thing the command line does, before the heavy imports). The guard counts e
 SIGINT and, while armed, raises :class:`KeyboardInterrupt` in the main thread, as Python's
 own handler does. It also remembers what the command committed (results directories
 renamed into place, :func:`committed`): an interrupt that a library swallowed (one raised
-inside a weakref callback or a finaliser is printed by Python and dropped), or one that
+inside a weakref callback or a finaliser, which Python drops; the guard's
+:func:`sys.unraisablehook` keeps it from printing "Exception ignored in ..."), or one that
 comes after the results were renamed into place, still ends the command as interrupted,
 and the commits are rolled back (the new directory removed, the replaced one restored),
 so exit 130 always means nothing was written. :func:`finish` decides the exit status with
@@ -34,6 +35,7 @@ class InterruptGuard:
         self.count = 0
         self.armed = True
         self.previous = signal.default_int_handler  # the handler install() replaced
+        self.previous_hook = sys.unraisablehook  # the hook install() replaced
         self._rollbacks: list[Callable[[], None]] = []
         self._confirms: list[Callable[[], None]] = []
 
@@ -69,7 +71,22 @@ def install() -> InterruptGuard:
     guard = InterruptGuard()
     if threading.current_thread() is threading.main_thread():
         guard.previous = signal.signal(signal.SIGINT, guard)
+        guard.previous_hook = sys.unraisablehook
+        sys.unraisablehook = _quiet_about_interrupts(guard.previous_hook)
     return guard
+
+
+def _quiet_about_interrupts(previous):
+    """An unraisable-exception hook that drops the guard's own KeyboardInterrupt raised
+    inside a finaliser or a weakref callback (the guard has counted it, so the command
+    still ends as interrupted) and passes every other one to ``previous``."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and current() is not None:
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def current() -> InterruptGuard | None:
@@ -134,6 +151,7 @@ def finish(guard: InterruptGuard, code: int, report: Callable[[str], None], *,
         if mask:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         signal.signal(signal.SIGINT, guard.previous)
+        sys.unraisablehook = guard.previous_hook
     return code
 
 
