@@ -467,6 +467,7 @@ def test_registry_payload_controllers_are_campaign_controllers():
         controller("nope")
 
 
+@pytest.mark.slow
 def test_registry_estimators_and_controllers_run_in_a_campaign(tmp_path):
     """The second estimator (a grid over the scenario's estimation.estimator) and the toy
     payload controller (the controller axis) run compiled in a campaign, like any run."""

@@ -120,6 +120,7 @@ def test_c_code_compiles_and_matches(exported, points, tmp_path):
             _assert_close(_value(compiled, lam, mu, p), _value(fn, lam, mu, p), 1e-12)
 
 
+@pytest.mark.slow
 def test_sympy_conversion_matches_casadi(points):
     syms = {"lambda": LAMBDA_SYMBOLS, "mu": MU_SYMBOLS, "p": P_SYMBOLS}
     for fn in _functions().values():

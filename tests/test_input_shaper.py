@@ -222,6 +222,7 @@ def test_campaign_tunes_the_shaper_on_the_worker(tmp_path):
     assert ((t["tilt_max_deg"] > 5.0) & (t["tilt_max_deg"] < 30.0)).all()
 
 
+@pytest.mark.slow
 def test_shaper_runs_the_same_in_both_engines():
     from slungload.sim.runner import run_scenario
 

@@ -183,6 +183,7 @@ def test_case1_pair_finds_the_mass_and_paper_returns_its_prior():
     assert r.summary["mass_used_kg"] == 80.0  # adaptation off in Case 1
 
 
+@pytest.mark.slow
 def test_payload_drop_is_followed_and_adapted_to():
     """100 -> 70 kg at 30 s, adaptation on: the estimate within 2 % of 70 kg from 15 s
     after the drop on, and u_bar follows it."""

@@ -158,6 +158,7 @@ def test_cli_run_lists_unsupported_names_and_reports_the_profile(tmp_path, capsy
     assert run["px4_unsupported"] == ["MC_YAWRATE_MAX"]
 
 
+@pytest.mark.slow
 def test_campaign_varies_px4_parameters(tmp_path):
     from slungload.studies.campaign import run_campaign
 

@@ -105,6 +105,7 @@ def test_vertical_move_uses_the_climb_speed_and_upward_acceleration():
     assert down["a"][:, 2].max() == pytest.approx(s.MPC_ACC_DOWN_MAX, abs=20.0 * DT)
 
 
+@pytest.mark.slow
 def test_flight_software_with_px4_generator_agrees_between_engines_and_feeds_a_pc():
     from slungload.sim.runner import run_scenario
     from slungload.sim.scenario import load_scenario

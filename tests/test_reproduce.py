@@ -16,7 +16,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
-    """One reproduction of all three cases (3 s each), recording the runner's calls."""
+    """One reproduction of all three cases (3 s each), recording the runner's calls; the
+    closed-loop section (about 30 s of linear analysis) has its own slow test."""
     calls, runs = [], {}
 
     def runner(scenario, payload_control, **opts):
@@ -26,7 +27,8 @@ def reproduced(tmp_path_factory):
         return run
 
     out = tmp_path_factory.mktemp("repro")
-    report = rp.reproduce(out, runner=runner, run_options=SHORT, explanations={})
+    report = rp.reproduce(out, runner=runner, run_options=SHORT, explanations={},
+                          closed_loop=False)
     return out, report, calls, runs
 
 
@@ -124,11 +126,9 @@ def _tables(text, header=False):
 def test_every_table_row_label_is_unique(reproduced):
     _, report, _, _ = reproduced
     tables = _tables(report.read_text(), header=True)
-    assert len(tables) >= 5  # the linearisation, Cases 1-3, profiles, closed loop
-    for head, *rows in tables:
-        # a row's label: its first cell; the closed-loop table's, its five parameters
-        width = 5 if head[0].startswith("gamma_bar") else 1
-        labels = [" ".join(r[:width]) for r in rows]
+    assert len(tables) >= 4  # the linearisation, Cases 1-3 (the closed loop's: below)
+    for _head, *rows in tables:
+        labels = [r[0] for r in rows]  # a row's label: its first cell
         assert len(labels) == len(set(labels)), [x for x in labels if labels.count(x) > 1]
 
 
@@ -237,8 +237,28 @@ def test_case_figures_direct_call_skips_all_nan_series(tmp_path):
     assert all(_is_png(p) for p in paths)
 
 
-def test_report_shows_the_closed_loop_swing_modes(reproduced):
+def test_report_leaves_out_the_closed_loop_section_when_asked(reproduced):
     _, report, _, _ = reproduced
-    text = report.read_text()
-    assert "## Why these gains: the linearised closed loop" in text
-    assert text.count("| [0, 10, 0] | 0.1 | paper |") == 2
+    assert "linearised closed loop" not in report.read_text()
+
+
+@pytest.mark.slow
+def test_closed_loop_section_shows_what_its_text_claims():
+    """The section's table bears out its closing sentence, at both formations and both
+    velocity-loop integral gains: Eq. 47's k_d as printed (+2) damps less than k_d = -2,
+    both damp more than no payload control, the feedforward law damps most, PX4's larger
+    integral gain (0.4) damps less than ours (0.1); no mode is unstable."""
+    text = rp.closed_loop_section()
+    assert text.startswith("## Why these gains: the linearised closed loop")
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| [")]
+    damping = {(r[0].strip(), float(r[1]), r[2].strip(), float(r[4])): float(r[5])
+               for r in rows}  # fmt: skip
+    assert len(rows) == len(damping) == 20
+    assert all(r[9].strip() == "0" for r in rows)
+    for gb in ("[0, 10, 0]", "[4, 0, 0]"):
+        for ki in (0.1, 0.4):
+            d = {(law, kd): v for (g, k, law, kd), v in damping.items() if (g, k) == (gb, ki)}
+            assert d["off", 0.0] < d["paper", 2.0] < d["paper", -2.0]
+            assert d["paper", 2.0] < d["feedforward", 2.0] < d["feedforward", -2.0]
+        for key in (("off", 0.0), ("paper", 2.0), ("feedforward", 2.0)):
+            assert damping[(gb, 0.4, *key)] < damping[(gb, 0.1, *key)]
