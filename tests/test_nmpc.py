@@ -183,3 +183,35 @@ def test_short_closed_loop_run(case2):
     assert len(c.stats.solve_s) == 8.0 / case2.nmpc.interval_s
     assert c.fallback_count == 0
     assert r.summary["pc_law"] == "feedforward"
+
+
+def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
+    """With ``nmpc.closing`` the target starts at the plan's position, closes along the
+    offset's direction no faster than the speed bound, and is on the reference path (and
+    its velocity) once closed; without it the target is the reference path."""
+    from slungload.sim.runner import run_scenario
+
+    case3 = load_scenario("case3")
+    r = run_scenario(case3, True, payload_controller="nmpc", duration_s=0.1)
+    c = r.plugins["payload_controller"]
+    t_s = 22.0
+    tau = np.arange(c.nlp.n + 1) * c.nlp.h_s
+    r_ref = case3.reference.position(t_s + tau)[:, 0:2]
+    v_ref = case3.reference.velocity(t_s + tau)[:, 0:2]
+    x_est = np.zeros(NX)
+    x_est[0:2] = r_ref[0] + np.array([-0.6, 0.8])  # 1 m off the reference
+    x_est[2:4] = v_ref[0]
+    raw = c._target(t_s, x_est)
+    assert np.allclose(raw[0], r_ref) and np.allclose(raw[1], v_ref)
+    c.spec = c.spec.model_copy(update={"closing": True})
+    pos, vel = c._target(t_s, x_est)
+    assert np.allclose(pos[0], x_est[0:2])
+    off = pos - r_ref
+    cross = off[:, 0] * 0.8 + off[:, 1] * 0.6  # across the offset's direction: none
+    assert np.allclose(cross, 0.0, atol=1e-12)
+    gap = off[:, 0] * -0.6 + off[:, 1] * 0.8  # along the offset's direction, m
+    assert gap[0] == pytest.approx(1.0) and np.all(np.diff(gap) <= 1e-12)
+    bound = max(c.speed_limit_m_s - 2.0, c.spec.closing_speed_min_m_s)
+    closing_speed = np.hypot(*(vel - v_ref).T)
+    assert np.all(closing_speed <= bound + 1e-9)
+    assert np.allclose(pos[-1], r_ref[-1]) and np.allclose(vel[-1], v_ref[-1])

@@ -35,6 +35,7 @@ import time
 import numpy as np
 
 from slungload.control.payload_mpc import MPCStats
+from slungload.control.swing_mpc import _closing
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.optimal.controller import ProblemKey, next_tick, place_setpoint, run_problem
@@ -84,6 +85,8 @@ class NmpcController:
         mid0 = self.nlp.mid0_ned_m
         self._offsets = {1: x0[0:2] - mid0[0:2], 2: x0[3:5] - mid0[0:2]}
         self._reference = sc.reference
+        self._tau_nodes = np.arange(self.nlp.n + 1) * self.nlp.h_s
+        self._tau_list = self._tau_nodes.tolist()
         self.reset(context)
 
     def reset(self, context=None) -> None:
@@ -105,9 +108,32 @@ class NmpcController:
     def fallback_count(self) -> int:
         return len(self.stats.fallback_ticks)
 
-    def _target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        t = t_s + np.arange(self.nlp.n + 1) * self.nlp.h_s
-        return self._reference.position(t)[:, 0:2], self._reference.velocity(t)[:, 0:2]
+    def _target(self, t_s: float, x_est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's target at the nodes ((N+1, 2) positions and velocities, NED m, m/s):
+        the reference path r_r(t) at the nodes' times; with ``nmpc.closing``, that plus the
+        plan's present offset from it (``x_est``'s position and velocity against the
+        reference's), closed along its direction at ``closing_accel_m_s2`` and at most the
+        set-point speed limit less the reference's speed (no less than
+        ``closing_speed_min_m_s``), as the linear transport MPC's
+        (:meth:`~slungload.control.swing_mpc.SwingMPC._transport_target`): a target the
+        plan can fly, so the position and velocity terms do not pull against each other at
+        the speed limit."""
+        t = t_s + self._tau_nodes
+        r_path = self._reference.position(t)[:, 0:2]
+        v_path = self._reference.velocity(t)[:, 0:2]
+        if not self.spec.closing:
+            return r_path, v_path
+        e0 = x_est[0:2] - r_path[0]
+        ev = x_est[2:4] - v_path[0]
+        d0 = float(np.hypot(*e0))
+        if d0 < 1e-6:
+            return r_path, v_path
+        n = e0 / d0
+        v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
+        v_max = max(self.speed_limit_m_s - v_ref, self.spec.closing_speed_min_m_s)
+        d, rate = _closing(d0, min(float(ev @ n), 0.0), self.spec.closing_accel_m_s2, v_max,
+                           self._tau_list)  # fmt: skip
+        return r_path + d[:, None] * n, v_path + rate[:, None] * n
 
     def _estimate(self, inputs, predicted: np.ndarray | None) -> np.ndarray:
         """The plan's start: the vehicles' part from the last plan (or the start), the
@@ -134,7 +160,7 @@ class NmpcController:
         w_bar = None if first else self.solver.shift(self._w, push)
         predicted = None if first else self.nlp.split(w_bar)[0][0]
         x_est = self._estimate(inputs, predicted)
-        target = self.nlp.target(*self._target(t_s))
+        target = self.nlp.target(*self._target(t_s, x_est))
         iterations, status, ok, slack = 0, "", True, 0.0
         if first:
             w_bar = self.nlp.rest(x_est)

@@ -47,6 +47,11 @@ class NMPCSpec(Record):
         loop).
     compiled : compile the per-interval linearisation to C (seconds per problem, cached
         on disk); false runs it on CasADi's interpreter (several times slower per solve).
+    closing : track a closing target in place of the reference path: the reference plus
+        the plan's present offset from it, closed along its direction at
+        ``closing_accel_m_s2`` (m/s^2) and at most the set-point speed limit less the
+        reference's speed, but no less than ``closing_speed_min_m_s`` (m/s), as the linear
+        transport MPC's target. Off by default: it made Cases 2 and 3 slower.
     """
 
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
@@ -67,6 +72,9 @@ class NMPCSpec(Record):
     eps_rel: Positive = 1e-4
     swing_feedback: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     compiled: bool = True
+    closing: bool = False
+    closing_accel_m_s2: Positive = 0.5
+    closing_speed_min_m_s: Annotated[float, Field(ge=0.0)] = 0.5
 
     @model_validator(mode="after")
     def _grid(self) -> NMPCSpec:
