@@ -5,9 +5,13 @@ functions, the RTI's CasADi functions: ``setup_s``). The timed run records every
 of :class:`~slungload.optimal.nmpc.NmpcController`: the whole SQP step (``solve_ms``:
 linearisation plus QP, the first solve, iterated from rest, left out and reported as
 ``first_solve_ms``), its two parts, OSQP's iterations and failed solves, and gives
-``closed_loop_real_time_factor`` = simulated / wall time of ``run_scenario``. The same run
-with the ``ocp`` controller (plain Python too, its plan solved by the warm-up) gives the
-stepped engine's own speed for scale (``ocp_real_time_factor``).
+``closed_loop_real_time_factor`` = simulated / wall time of ``run_scenario`` (the registry's
+``nmpc``: its ticks between solves compiled, in the compiled engine, as a run takes it).
+For scale, alternated with it ``--loops`` times (medians reported): the same in the
+stepped engine (``stepped_real_time_factor``), the controller stepped in Python every tick
+(``PYTHON_NMPC_PLUGIN``, stepped engine: ``python_real_time_factor``), and the ``ocp``
+controller (plain Python, its plan solved by the warm-up: the stepped engine and the
+set-point placement alone, ``ocp_real_time_factor``).
 
 This machine's scheduler adds pauses to any single measurement, so the run's SQP steps
 (the same iterates, estimates and targets) are replayed ``--repeats`` times on a fresh
@@ -28,7 +32,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from slungload.optimal.nmpc import FIRST_SOLVE_ITERATIONS
+from slungload.optimal.nmpc import FIRST_SOLVE_ITERATIONS, PYTHON_NMPC_PLUGIN
 from slungload.optimal.rti import RtiSolver
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
@@ -67,9 +71,10 @@ def _replayed_ms(record: list, repeats: int) -> np.ndarray:
     return best
 
 
-def _timed(scenario, controller: str, duration_s):
+def _timed(scenario, controller, duration_s, engine=None):
     t0 = time.perf_counter()
-    result = run_scenario(scenario, True, payload_controller=controller, duration_s=duration_s)
+    result = run_scenario(scenario, True, payload_controller=controller, duration_s=duration_s,
+                          engine=engine)  # fmt: skip
     wall = time.perf_counter() - t0
     return result, wall, result.series["t_s"].size * scenario.sensors.dt_s / wall
 
@@ -79,18 +84,32 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
     ap.add_argument("--repeats", type=int, default=3, help="replays of the SQP steps")
+    ap.add_argument("--loops", type=int, default=3,
+                    help="alternated closed-loop timings of each variant (medians)")
     ap.add_argument("--interpreted", action="store_true",
                     help="the linearisation on CasADi's interpreter (nmpc.compiled = false)")
     args = ap.parse_args()
     logging.getLogger("slungload").setLevel(logging.ERROR)
     scenario = load_scenario("case2").updated({"nmpc.compiled": not args.interpreted})
     t0 = time.perf_counter()
+    variants = {"stepped": ("nmpc", "stepped"), "python": (PYTHON_NMPC_PLUGIN, None),
+                "ocp": ("ocp", None)}
     run_scenario(scenario, True, payload_controller="nmpc", duration_s=1.0)
-    run_scenario(scenario, True, payload_controller="ocp", duration_s=1.0)
+    for controller, engine in variants.values():
+        run_scenario(scenario, True, payload_controller=controller, duration_s=1.0,
+                     engine=engine)  # fmt: skip
     setup = time.perf_counter() - t0
     with recording([]) as record:
         result, wall, factor = _timed(scenario, "nmpc", args.duration)
-    _, _, ocp_factor = _timed(scenario, "ocp", args.duration)
+    factors = {name: [] for name in ("nmpc", *variants)}
+    factors["nmpc"].append(factor)
+    for loop in range(args.loops):
+        if loop:
+            factors["nmpc"].append(_timed(scenario, "nmpc", args.duration)[2])
+        for name, (controller, engine) in variants.items():
+            factors[name].append(_timed(scenario, controller, args.duration, engine)[2])
+    factor = float(np.median(factors["nmpc"]))
+    step_factor, py_factor, ocp_factor = (float(np.median(factors[n])) for n in variants)
     nmpc = result.plugins["payload_controller"]
     record = [r for r in record if r[0] is nmpc.solver][FIRST_SOLVE_ITERATIONS:]
     st = nmpc.stats
@@ -109,7 +128,9 @@ def main() -> None:
                                             for s in st.status[1:])),
            "fallbacks": len(st.fallback_ticks), "compiled": not args.interpreted,
            "setup_s": setup, "closed_loop_wall_s": wall,
-           "closed_loop_real_time_factor": factor, "ocp_real_time_factor": ocp_factor,
+           "closed_loop_real_time_factor": factor, "stepped_real_time_factor": step_factor,
+           "python_real_time_factor": py_factor, "ocp_real_time_factor": ocp_factor,
+           "real_time_factors": factors, "loops": args.loops,
            "t_m_s": ind.t_m_s, "max_zeta_deg": float(zeta.max()),
            "targets": {"solve_median_ms": 5.0, "closed_loop_real_time_factor": 20.0}}
     if args.json:
@@ -125,7 +146,8 @@ def main() -> None:
           f"{out['first_solve_ms']:.0f} ms); OSQP iterations median "
           f"{out['iterations_median']:.0f}, max {out['iterations_max']}, at the limit "
           f"{out['qp_at_iteration_limit']}; fallbacks {out['fallbacks']}; closed loop "
-          f"{factor:.1f}x real time (the same loop under ocp {ocp_factor:.1f}x); t_m "
+          f"{factor:.1f}x real time (stepped engine {step_factor:.1f}x, every tick in Python "
+          f"{py_factor:.1f}x, the same loop under ocp {ocp_factor:.1f}x); t_m "
           f"{ind.t_m_s} s, max |zeta| {out['max_zeta_deg']:.2f} deg; targets median < 5 ms, "
           ">= 20x")
 

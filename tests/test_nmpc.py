@@ -215,3 +215,21 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     closing_speed = np.hypot(*(vel - v_ref).T)
     assert np.all(closing_speed <= bound + 1e-9)
     assert np.allclose(pos[-1], r_ref[-1]) and np.allclose(vel[-1], v_ref[-1])
+
+
+@pytest.mark.parametrize("engine", ["stepped", "compiled"])
+def test_compiled_ticks_equal_the_python_controller(engine):
+    """The registry's nmpc (its ticks between solves compiled, the solves in Python) flies
+    exactly what the controller stepped in Python every tick flies: 12 s of Case 3 (a
+    moving reference, the lead's offset changing, agent 2 on the plan t_d late), in
+    either engine."""
+    from slungload.optimal.nmpc import PYTHON_NMPC_PLUGIN
+    from slungload.sim.runner import run_scenario
+
+    case3 = load_scenario("case3")
+    ref = run_scenario(case3, True, payload_controller=PYTHON_NMPC_PLUGIN, duration_s=12.0)
+    run = run_scenario(case3, True, payload_controller="nmpc", engine=engine, duration_s=12.0)
+    assert run.summary["engine"] == engine
+    for name in ("r1_ned_m", "r2_ned_m", "zeta_rad", "a_pc_1_ned_m_s2"):
+        assert np.array_equal(run.series[name], ref.series[name]), name
+    assert run.plugins["payload_controller"].stats.solve_s  # the solves ran beside it

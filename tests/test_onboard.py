@@ -197,6 +197,8 @@ def test_plugins_without_an_onboard_form_are_refused():
     case2 = load_scenario("case2")
     with pytest.raises(ParameterError, match="payload_control.controller = 'ocp'.*pd.*mpc"):
         build_chain(case2.updated({"payload_control.controller": "ocp"}))
+    with pytest.raises(ParameterError, match="controller = 'nmpc'.*periodic part.*Python"):
+        build_chain(case2.updated({"payload_control.controller": "nmpc"}))
     with pytest.raises(ParameterError, match="mpc.mode = 'regulate'.*transport"):
         build_chain(case2.updated({"payload_control.controller": "mpc",
                                    "mpc.mode": "regulate"}))

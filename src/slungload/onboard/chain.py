@@ -184,14 +184,16 @@ class OnboardChain:
 def _plugin(kind: str, name: str) -> Plugin:
     plugin = registry.lookup(kind, name)
     label = "estimation.estimator" if kind == "estimator" else "payload_control.controller"
-    if plugin.component is None:
+    if plugin.component is None or plugin.periodic is not None:
         exportable = [n for n in registry.names(kind)
-                      if registry.lookup(kind, n).component is not None]  # fmt: skip
+                      if (p := registry.lookup(kind, n)).component is not None
+                      and p.periodic is None]  # fmt: skip
         if kind == "payload_controller" and onboard_mpc.MPC_NAME not in exportable:
             exportable.append(onboard_mpc.MPC_NAME)
-        raise ParameterError(f"{label} = {name!r}: a plain-Python plug-in with no CasADi "
-                             "component, so it cannot be exported as C; export with one of "
-                             f"{', '.join(exportable)}")  # fmt: skip
+        what = ("a plain-Python plug-in with no CasADi component" if plugin.component is None
+                else "a plug-in whose periodic part (its solve) runs in Python")
+        raise ParameterError(f"{label} = {name!r}: {what}, so it cannot be exported as C; "
+                             f"export with one of {', '.join(exportable)}")  # fmt: skip
     return plugin
 
 

@@ -23,6 +23,12 @@ the model over t_d. Agent 2 receives each plan over the link: it follows the pla
 before t - t_d. A solve whose QP fails (no usable iterate) keeps the last plan, counted as
 a fallback.
 
+The registry's ``nmpc`` (:data:`NMPC_PLUGIN`) runs the ticks between solves compiled
+(:mod:`~slungload.optimal.nmpc_component`, the same arithmetic as :meth:`NmpcController.step`)
+and each solve in Python (:meth:`NmpcController.solve_at`), in either engine;
+:data:`PYTHON_NMPC_PLUGIN` runs every tick in Python (:meth:`NmpcController.step`, stepped
+engine), the reference it is checked against.
+
 Solve statistics are :class:`~slungload.control.payload_mpc.MPCStats` (``solve_s``: the
 whole SQP step, linearisation and QP; ``iterations``: OSQP's), as the linear MPC's.
 """
@@ -34,15 +40,17 @@ import time
 
 import numpy as np
 
+from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.control.payload_mpc import MPCStats
 from slungload.control.swing_mpc import _closing
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.optimal.controller import ProblemKey, next_tick, place_setpoint, run_problem
+from slungload.optimal.nmpc_component import NMPC_STATE, PLAN_ROWS, nmpc_component
 from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
 from slungload.params import ParameterError
 
-__all__ = ["NmpcController", "NMPC_PLUGIN", "FIRST_SOLVE_ITERATIONS"]
+__all__ = ["NmpcController", "NMPC_PLUGIN", "PYTHON_NMPC_PLUGIN", "FIRST_SOLVE_ITERATIONS"]
 
 LOGGER = logging.getLogger(__name__)
 FIRST_SOLVE_ITERATIONS = 30
@@ -62,7 +70,9 @@ def _rti_problem(problem, spec) -> RtiProblem:
 
 
 class NmpcController:
-    """The ``nmpc`` payload controller (module docstring); plain Python, both agents."""
+    """The ``nmpc`` payload controller (module docstring), both agents: every tick in
+    Python (:meth:`step`), or the solves only (:meth:`solve_at`) beside the compiled
+    per-tick part."""
 
     def __init__(self, context) -> None:
         sc = context.scenario
@@ -79,11 +89,9 @@ class NmpcController:
         self.nlp = _rti_problem(self.problem, spec)
         self.dt_s = context.dt_s
         self.delay_ticks = context.delay_ticks
-        self.lead_ticks = int(round(spec.lead_s / self.dt_s))
-        self.speed_limit_m_s = context.smoother.speed_xy_max_m_s * (1.0 - 1e-6)
-        x0 = self.problem.x0
-        mid0 = self.nlp.mid0_ned_m
-        self._offsets = {1: x0[0:2] - mid0[0:2], 2: x0[3:5] - mid0[0:2]}
+        self.lead_ticks = _lead_ticks(context)
+        self.speed_limit_m_s = _speed_limit(context)
+        self._offsets = _offsets(context)
         self._reference = sc.reference
         self._tau_nodes = np.arange(self.nlp.n + 1) * self.nlp.h_s
         self._tau_list = self._tau_nodes.tolist()
@@ -98,8 +106,7 @@ class NmpcController:
         self._plans: dict[int, np.ndarray] = {}  # solve tick -> _plan_ahead of its plan
         self._v_ref = np.zeros((self.every, 2))  # the reference's velocity this interval
         self._w = None
-        v0 = self._reference.velocity(np.array([0.0]))[0, 0:2]
-        self._lead_off = self.lead_ticks * self.dt_s * v0
+        self._lead_off = _lead_off0(self._reference, self.lead_ticks * self.dt_s)
         self.stats = MPCStats()
         self.swing_slack_deg: list[float] = []
         self.parts_s: list[tuple[float, float]] = []  # per solve: (linearisation, QP), s
@@ -107,6 +114,11 @@ class NmpcController:
     @property
     def fallback_count(self) -> int:
         return len(self.stats.fallback_ticks)
+
+    @property
+    def every_ticks(self) -> int:
+        """The solve period, ticks (both engines call :meth:`solve_at` so often)."""
+        return self.every
 
     def _target(self, t_s: float, x_est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plan's target at the nodes ((N+1, 2) positions and velocities, NED m, m/s):
@@ -226,12 +238,101 @@ class NmpcController:
         return out
 
 
+    def solve_at(self, k: int, inputs: np.ndarray, state: np.ndarray) -> dict:
+        """The solve of tick ``k`` for the compiled per-tick part
+        (:mod:`~slungload.optimal.nmpc_component`): ``inputs`` the payload controller's
+        inputs this tick (packed, :data:`~slungload.control.interface.PAYLOAD_CONTROL_INPUTS`),
+        ``state`` that component's state (packed, :data:`~.nmpc_component.NMPC_STATE`).
+        Returns its new tables: ``plan_new`` (this plan's midpoint from the tick after
+        the lead on, the rows :meth:`step` reads), ``plan_old`` (the last one, as shifted
+        since) and ``v_ref`` (the reference's velocity over the interval)."""
+        if self.every + self.delay_ticks + 1 > PLAN_ROWS:
+            raise ParameterError(f"nmpc.interval_s = {self.spec.interval_s!r}: the compiled "
+                                 f"nonlinear MPC holds {PLAN_ROWS} ticks of plan, the solve "
+                                 f"period and the link delay need {self.every} + "
+                                 f"{self.delay_ticks} + 1")  # fmt: skip
+        self._k = k
+        ins = {name: inputs[sl] for name, sl in PAYLOAD_CONTROL_INPUTS.slices.items()}
+        self._solve(k, float(ins["t_s"][0]), ins)
+        plan = self._plans[k][1 + self.lead_ticks:]
+        old = state[NMPC_STATE.slices["plan_new"]].copy()
+        return {"plan_new": _rows(plan), "plan_old": old, "v_ref": _rows(self._v_ref)}
+
+
+def _rows(table: np.ndarray) -> np.ndarray:
+    """``table`` (rows of 2) as :data:`PLAN_ROWS` rows, its last row repeated, row after row."""
+    out = np.empty((PLAN_ROWS, 2))
+    n = min(len(table), PLAN_ROWS)
+    out[:n] = table[:n]
+    out[n:] = table[n - 1]
+    return out.ravel()
+
+
+def _lead_ticks(context) -> int:
+    return int(round(context.scenario.nmpc.lead_s / context.dt_s))
+
+
+def _speed_limit(context) -> float:
+    """The set points' speed bound, just below the generator's limit, m/s."""
+    return context.smoother.speed_xy_max_m_s * (1.0 - 1e-6)
+
+
+def _offsets(context) -> dict[int, np.ndarray]:
+    """Each agent's horizontal offset from the formation's midpoint at the start, NED m."""
+    ini = context.scenario.initial
+    r1, r2 = np.asarray(ini.r1_ned_m, float), np.asarray(ini.r2_ned_m, float)
+    mid0 = 0.5 * (r1 + r2)
+    return {1: r1[0:2] - mid0[0:2], 2: r2[0:2] - mid0[0:2]}
+
+
+def _lead_off0(reference, lead_s: float) -> np.ndarray:
+    """The reference's distance over the lead at tick 0, NED m."""
+    return lead_s * reference.velocity(np.array([0.0]))[0, 0:2]
+
+
+def _parameters(context) -> dict:
+    """The per-tick component's parameters (:data:`~.nmpc_component.NMPC_PARAMS`)."""
+    offsets = _offsets(context)
+    spec, dt = context.scenario.nmpc, context.dt_s
+    return {"dt_s": dt, "speed_limit_m_s": _speed_limit(context),
+            "every": float(round(spec.interval_s / dt)), "delay": float(context.delay_ticks),
+            "lead_dt_s": _lead_ticks(context) * dt,
+            "smoothing": min(dt / LEAD_SMOOTHING_S, 1.0),
+            "offset_1": offsets[1], "offset_2": offsets[2]}  # fmt: skip
+
+
+def _initial_state(context) -> dict:
+    """The per-tick component's state at tick 0: the set points at the formation's
+    midpoint plus each offset, the lead's offset at the reference's first speed (as
+    :meth:`NmpcController.reset`); the plans come with the first solve."""
+    ini = context.scenario.initial
+    mid0 = 0.5 * (np.asarray(ini.r1_ned_m, float) + np.asarray(ini.r2_ned_m, float))
+    offsets = _offsets(context)
+    lead = _lead_ticks(context) * context.dt_s
+    tables = {name: np.zeros(NMPC_STATE.width(name)) for name in ("plan_new", "plan_old",
+                                                                    "v_ref")}  # fmt: skip
+    return tables | {"sp_1": mid0[0:2] + offsets[1], "sp_2": mid0[0:2] + offsets[2],
+                     "lead_off": _lead_off0(context.scenario.reference, lead)}
+
+
 def _nmpc_for_run(context):
     return NmpcController(context)
 
 
 NMPC_PLUGIN = Plugin("nmpc", "payload_controller",
                      "nonlinear MPC on the point-mass model (one SQP step per solve on OSQP) "
-                     "flown through the set-point generators (plain Python; pc_law "
-                     "'feedforward')", python=_nmpc_for_run,
+                     "flown through the set-point generators (compiled per tick, the solve "
+                     "in Python; pc_law 'feedforward')", component=nmpc_component,
+                     parameters=_parameters, initial_state=_initial_state,
+                     periodic=_nmpc_for_run,
                      pc_law=lambda _scenario: "feedforward")  # fmt: skip
+"""The registry's ``nmpc``: its ticks between solves compiled
+(:mod:`~slungload.optimal.nmpc_component`), each solve in Python
+(:meth:`NmpcController.solve_at`), in either engine."""
+
+PYTHON_NMPC_PLUGIN = Plugin("nmpc-python", "payload_controller",
+                            "the nonlinear MPC in plain Python, every tick (stepped engine)",
+                            python=_nmpc_for_run,
+                            pc_law=lambda _scenario: "feedforward")  # fmt: skip
+"""The whole nonlinear MPC in Python (:meth:`NmpcController.step`; not registered): the
+reference the compiled per-tick part is checked against, stepped engine only."""

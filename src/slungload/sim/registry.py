@@ -13,7 +13,8 @@ parts by these names. Built in:
   reference, no feedback), ``ocp`` (:mod:`slungload.optimal.controller`: the time-optimal
   transfer flown through the set-point generators, plain Python), ``nmpc``
   (:mod:`slungload.optimal.nmpc`: a nonlinear MPC on the point-mass model, real-time
-  iteration, flown the same way).
+  iteration, flown the same way; its ticks between solves compiled, each solve in
+  Python).
 
 Add your own with :func:`register` (a :class:`~slungload.core.plugin.Plugin` with a CasADi
 component is compiled into the tick like the built-in ones; one with only a ``python``
