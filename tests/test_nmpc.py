@@ -56,7 +56,7 @@ def test_linearisation_per_interval_equals_the_whole_horizon_jacobian(case2, sho
     whole = ca.Function("whole", [w_sym, par_sym], [g_sym, ca.jacobian(g_sym, w_sym)])
     solver = RtiSolver(nlp)
     rng = np.random.default_rng(7)
-    scale = np.tile([5.0, 5.0, 2.0, 2.0, 1.0, 1.0, 0.1, 0.2], nlp.n + 1)
+    scale = np.tile([5.0, 5.0, 2.0, 2.0, 1.0, 1.0, 0.1, 0.2, 0.1, 0.2], nlp.n + 1)
     for _ in range(5):
         w = nlp.join(rng.normal(size=(nlp.n + 1, NX)) * scale[:NX],
                      rng.normal(size=(nlp.n, NU)) * 3.0, rng.uniform(0, 1, nlp.n))
@@ -94,23 +94,39 @@ def converged(short_nlp):
 
 
 def test_reduced_model_is_the_acceleration_model(short_nlp):
-    """The 8-state formation model's derivative equals the 20-state model's for the
-    rigid, level formation it stands for (random states and jerks)."""
+    """The formation model's derivative equals the 20-state model's for the rigid, level
+    formation it stands for (random states and jerks), and its along-track swing is the
+    pendulum of the payload's depth below the vehicles (from the cable length and the
+    vehicles' distance) driven by the acceleration along the formation's axis."""
     rng = np.random.default_rng(5)
     full = acceleration_model()
     p = short_nlp.problem.params
+    length, g = p[2], p[3]
+    x0 = short_nlp.problem.x0
+    half = 0.5 * np.linalg.norm(x0[0:3] - x0[3:6])  # the vehicles' half distance, m
+    depth = math.sqrt(length**2 - half**2)
+    along_nlp = RtiProblem(short_nlp.problem, SHORT.model_copy(update={"along_swing": True}))
+    assert short_nlp.nx == NX and along_nlp.nx == NX + 2
+    assert along_nlp.depth_m == pytest.approx(depth, rel=1e-12)
+    axis = np.array([0.0, 1.0])  # Case 2: agent 1 10 m east of agent 2
+    assert np.allclose(along_nlp.axis_ned, axis)
     for _ in range(5):
-        x = np.concatenate([rng.normal(size=6), rng.uniform(-0.3, 0.3, 1), rng.normal(size=1)])
+        x = np.concatenate([rng.normal(size=6), rng.uniform(-0.3, 0.3, 1), rng.normal(size=1),
+                            rng.uniform(-0.1, 0.1, 1), rng.normal(size=1)])  # fmt: skip
         u = rng.normal(size=NU)
         xf = np.array(short_nlp.full_state(x)).astype(float).ravel()
         j6 = np.array([u[0], u[1], 0.0, u[0], u[1], 0.0])
         want = np.array(full.dynamics(xf, j6, p)).ravel()
-        got = np.array(short_nlp.dynamics(x, u, np.zeros(2))).ravel()
+        got = np.array(along_nlp.dynamics(x, u, np.zeros(2))).ravel()
+        base = np.array(short_nlp.dynamics(x[0:NX], u, np.zeros(2))).ravel()
+        np.testing.assert_array_equal(got[0:NX], base)
         mid = lambda v: 0.5 * (v[0:2] + v[3:5])  # noqa: E731
         np.testing.assert_allclose(got[0:2], mid(want[0:6]), atol=1e-12)  # velocity
         np.testing.assert_allclose(got[2:4], mid(want[7:13]), atol=1e-12)  # acceleration
         np.testing.assert_allclose(got[4:6], mid(want[14:20]), atol=1e-12)  # jerk
         np.testing.assert_allclose(got[6:8], [want[6], want[13]], atol=1e-10)  # swing
+        along = -(g * x[8] + axis @ x[4:6]) / depth
+        np.testing.assert_allclose(got[8:10], [x[9], along], atol=1e-12)
 
 
 def test_rti_converges_to_the_full_solve(short_nlp, converged):
@@ -203,7 +219,7 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     x_est[2:4] = v_ref[0]
     raw = c._target(t_s, x_est)
     assert np.allclose(raw[0], r_ref) and np.allclose(raw[1], v_ref)
-    c.spec = c.spec.model_copy(update={"closing": True})
+    c.spec = c.spec.model_copy(update={"closing": "offset"})
     pos, vel = c._target(t_s, x_est)
     assert np.allclose(pos[0], x_est[0:2])
     off = pos - r_ref
@@ -215,6 +231,15 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     closing_speed = np.hypot(*(vel - v_ref).T)
     assert np.all(closing_speed <= bound + 1e-9)
     assert np.allclose(pos[-1], r_ref[-1]) and np.allclose(vel[-1], v_ref[-1])
+    # split: the reference moves at the speed limit, so the part along it (x) is held and
+    # only the part across it (y) closes, at no more than closing_speed_min_m_s
+    c.spec = c.spec.model_copy(update={"closing": "split"})
+    pos, vel = c._target(t_s, x_est)
+    off = pos - r_ref
+    assert np.allclose(off[:, 0], -0.6) and np.allclose(vel[:, 0], v_ref[:, 0])
+    assert off[0, 1] == pytest.approx(0.8) and np.all(np.diff(off[:, 1]) <= 1e-12)
+    assert off[-1, 1] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.abs(vel[:, 1] - v_ref[:, 1]) <= c.spec.closing_speed_min_m_s + 1e-9)
 
 
 @pytest.mark.parametrize("engine", ["stepped", "compiled"])

@@ -47,7 +47,8 @@ from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.optimal.controller import ProblemKey, next_tick, place_setpoint, run_problem
 from slungload.optimal.nmpc_component import NMPC_STATE, PLAN_ROWS, nmpc_component
-from slungload.optimal.rti import NU, NX, RtiProblem, RtiSolver
+from slungload.optimal.rti import NU, RtiProblem, RtiSolver
+from slungload.optimal.rti import NX as NX_BASE
 from slungload.params import ParameterError
 
 __all__ = ["NmpcController", "NMPC_PLUGIN", "PYTHON_NMPC_PLUGIN", "FIRST_SOLVE_ITERATIONS"]
@@ -93,6 +94,10 @@ class NmpcController:
         self.speed_limit_m_s = _speed_limit(context)
         self._offsets = _offsets(context)
         self._reference = sc.reference
+        self._g = float(self.problem.params[3])
+        self._closing_accel = (float(self.problem.limits.acc_xy_m_s2)
+                               if spec.closing_accel_m_s2 is None
+                               else spec.closing_accel_m_s2)  # fmt: skip
         self._tau_nodes = np.arange(self.nlp.n + 1) * self.nlp.h_s
         self._tau_list = self._tau_nodes.tolist()
         self.reset(context)
@@ -122,39 +127,61 @@ class NmpcController:
 
     def _target(self, t_s: float, x_est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plan's target at the nodes ((N+1, 2) positions and velocities, NED m, m/s):
-        the reference path r_r(t) at the nodes' times; with ``nmpc.closing``, that plus the
-        plan's present offset from it (``x_est``'s position and velocity against the
-        reference's), closed along its direction at ``closing_accel_m_s2`` and at most the
-        set-point speed limit less the reference's speed (no less than
-        ``closing_speed_min_m_s``), as the linear transport MPC's
-        (:meth:`~slungload.control.swing_mpc.SwingMPC._transport_target`): a target the
-        plan can fly, so the position and velocity terms do not pull against each other at
-        the speed limit."""
+        the reference path r_r(t) at the nodes' times (``nmpc.closing = "none"``), or that
+        plus the plan's present offset from it (``x_est``'s position and velocity against
+        the reference's) closed at the fastest rate the limits allow: a target the plan can
+        fly, so the position and velocity terms do not pull against each other at the speed
+        limit. ``"offset"``: as the linear transport MPC's
+        (:meth:`~slungload.control.swing_mpc.SwingMPC._transport_target`), along the
+        offset's direction at the set-point speed limit less the reference's speed (no
+        less than ``closing_speed_min_m_s``). ``"split"``: the offset's parts along and
+        across the reference's velocity closed apart, the part along at the bare margin
+        (none when the reference moves at the limit: a plan behind it cannot catch up),
+        the part across at that margin but no less than ``closing_speed_min_m_s`` (it
+        closes at the cost of falling a little further behind). Both at
+        ``closing_accel_m_s2`` (default the run's horizontal acceleration limit)."""
         t = t_s + self._tau_nodes
         r_path = self._reference.position(t)[:, 0:2]
         v_path = self._reference.velocity(t)[:, 0:2]
-        if not self.spec.closing:
+        mode = self.spec.closing
+        if mode == "none":
             return r_path, v_path
         e0 = x_est[0:2] - r_path[0]
         ev = x_est[2:4] - v_path[0]
-        d0 = float(np.hypot(*e0))
-        if d0 < 1e-6:
-            return r_path, v_path
-        n = e0 / d0
         v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
-        v_max = max(self.speed_limit_m_s - v_ref, self.spec.closing_speed_min_m_s)
-        d, rate = _closing(d0, min(float(ev @ n), 0.0), self.spec.closing_accel_m_s2, v_max,
-                           self._tau_list)  # fmt: skip
-        return r_path + d[:, None] * n, v_path + rate[:, None] * n
+        margin = max(self.speed_limit_m_s - v_ref, 0.0)
+        least = self.spec.closing_speed_min_m_s
+        speed_0 = float(np.hypot(*v_path[0]))
+        if mode == "offset" or speed_0 < 1e-6:
+            axes = [(e0, max(margin, least))]
+        else:
+            along = v_path[0] / speed_0
+            across = np.array([-along[1], along[0]])
+            axes = [((e0 @ along) * along, margin), ((e0 @ across) * across, max(margin, least))]
+        r, v = r_path.copy(), v_path.copy()
+        for part, v_max in axes:
+            d0 = float(np.hypot(*part))
+            if d0 < 1e-6:
+                continue
+            n = part / d0
+            if v_max <= 0.0:  # no margin: the offset held
+                r += d0 * n
+                continue
+            d, rate = _closing(d0, min(float(ev @ n), 0.0), self._closing_accel, v_max,
+                               self._tau_list)  # fmt: skip
+            r += d[:, None] * n
+            v += rate[:, None] * n
+        return r, v
 
     def _estimate(self, inputs, predicted: np.ndarray | None) -> np.ndarray:
         """The plan's start: the vehicles' part from the last plan (or the start), the
         swing from agent 1's estimate carried over the link delay by the model."""
-        x = np.zeros(NX)
+        x = np.zeros(self.nlp.nx)
         if predicted is None:
             x[0:2] = self.nlp.mid0_ned_m[0:2]
         else:
             x[0:6] = predicted[0:6]
+            x[NX_BASE:] = predicted[NX_BASE:]  # the along-track swing: the plan's, unmeasured
         x[6:8] = np.asarray(inputs["x_hat_1"], float)
         tau = self.delay_ticks * self.dt_s
         if tau > 0:  # the vehicles' part is this tick's: its acceleration stands for t_d ago
@@ -172,7 +199,13 @@ class NmpcController:
         w_bar = None if first else self.solver.shift(self._w, push)
         predicted = None if first else self.nlp.split(w_bar)[0][0]
         x_est = self._estimate(inputs, predicted)
-        target = self.nlp.target(*self._target(t_s, x_est))
+        along = None
+        if self.spec.along_swing and w_bar is not None:
+            # its target: the quasi-static angle of the last plan's acceleration along the
+            # formation's axis, so only the swing about it costs
+            X = self.nlp.split(w_bar)[0]
+            along = -(X[:, 4:6] @ self.nlp.axis_ned) / self._g
+        target = self.nlp.target(*self._target(t_s, x_est), along)
         iterations, status, ok, slack = 0, "", True, 0.0
         if first:
             w_bar = self.nlp.rest(x_est)

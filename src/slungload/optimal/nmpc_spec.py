@@ -13,7 +13,7 @@ Weights are Bryson scales: a quantity at its scale costs 1 per shooting node (we
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -72,8 +72,11 @@ class NMPCSpec(Record):
     eps_rel: Positive = 1e-4
     swing_feedback: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     compiled: bool = True
-    closing: bool = False
-    closing_accel_m_s2: Positive = 0.5
+    closing: Literal["none", "offset", "split"] = "none"
+    along_swing: bool = False
+    along_swing_scale_deg: Positive = 1.0
+    along_swing_rate_scale_deg_s: Positive = 1.0
+    closing_accel_m_s2: Positive | None = None
     closing_speed_min_m_s: Annotated[float, Field(ge=0.0)] = 0.5
 
     @model_validator(mode="after")

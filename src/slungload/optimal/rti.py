@@ -11,6 +11,15 @@ model's. A steady horizontal push w on the payload (NED m/s^2, wind drag) enters
 vehicles' accelerations less w (what the pendulum feels is the suspension's acceleration
 relative to the push).
 
+With ``spec.along_swing`` two states follow: the payload's swing along the formation's
+axis theta (rad, positive towards agent 1) and its rate. The rigid, level formation has no
+such swing, but in the closed loop the vehicles' heights give under the cables' changing
+tensions, and the payload swings along the axis as a pendulum of its depth below the
+vehicles, D: theta_ddot = -(g theta + a . e) / D, a being the formation's horizontal
+acceleration, e the axis. Its cost is on the swing about the quasi-static angle -(a . e) / g
+(the target :class:`~slungload.optimal.nmpc.NmpcController` gives it), so a steady
+acceleration costs nothing and what rings after it does.
+
 The NLP over N intervals of h (multiple shooting, ``substeps`` RK4 steps per interval):
 variables w = [X (8, N+1), U (2, N), S (N)]; X_0 is the estimate, continuity joins the
 intervals; at the nodes 1..N the problem's path constraints on the state (the vehicles'
@@ -73,6 +82,9 @@ class RtiProblem:
         self.h_s = spec.interval_s
         x0 = problem.x0
         self.mid0_ned_m = 0.5 * (x0[0:3] + x0[3:6])
+        self.nx = NX + 2 if spec.along_swing else NX
+        """States: :data:`NX`, and with ``spec.along_swing`` the along-track swing and
+        its rate (rad, rad/s)."""
         self._build_dynamics()
         self._build_nlp(n)
         self._build_cost(n)
@@ -93,10 +105,26 @@ class RtiProblem:
     def _build_dynamics(self) -> None:
         mdl = acceleration_model()
         p = ca.DM(self.problem.params)
-        x, u, w = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("w", 2)
+        x, u, w = ca.SX.sym("x", self.nx), ca.SX.sym("u", NU), ca.SX.sym("w", 2)
         h = ca.SX.sym("h")
         zdd = mdl.swing_acceleration(self.full_state(x, w), p)
+        # the along-track swing: a pendulum of the payload's depth below the vehicles,
+        # driven by the formation's acceleration along its axis
+        x0 = self.problem.x0
+        axis = x0[0:2] - x0[3:5]
+        self.axis_ned = axis / np.hypot(*axis)
+        """The formation's horizontal axis (agent 2 to agent 1), a unit NED vector."""
+        rest = np.zeros(self.nx)
+        rest[0:2] = self.mid0_ned_m[0:2]
+        r_l = np.asarray(mdl.payload_position(self.full_state(rest), p)).ravel()
+        self.depth_m = float(r_l[2] - self.mid0_ned_m[2])
+        """The payload's depth below the vehicles at rest, m (the along-track pendulum's
+        length)."""
         xdot = ca.vertcat(x[2:6], u, x[7], zdd)
+        if self.nx > NX:
+            g = float(self.problem.params[3])
+            a_axis = self.axis_ned[0] * x[4] + self.axis_ned[1] * x[5]
+            xdot = ca.vertcat(xdot, x[9], -(g * x[8] + a_axis) / self.depth_m)
         f = ca.Function("formation_f", [x, u, w], [xdot])
         xk = x
         for _ in range(self.spec.substeps):
@@ -128,14 +156,14 @@ class RtiProblem:
         initial state, continuity, state rows at nodes 1..N, per interval the jerk norm
         and box, per node 1..N the soft swing limit's three rows)."""
         ns = self.state_limits.size
-        self.n_w = NX * (n + 1) + NU * n + n
+        self.n_w = self.nx * (n + 1) + NU * n + n
         zmax = self.problem.zeta_max_rad * _DEG
         jmax = self.jerk_max_m_s3
         inf = np.inf
-        self.lbg = np.concatenate([np.zeros(NX * (n + 1)), np.full(ns * n, -inf),
+        self.lbg = np.concatenate([np.zeros(self.nx * (n + 1)), np.full(ns * n, -inf),
                                    np.tile([-inf, -jmax, -jmax], n),
                                    np.tile([-inf, -zmax, 0.0], n)])  # fmt: skip
-        self.ubg = np.concatenate([np.zeros(NX * (n + 1)), np.tile(self.state_limits, n),
+        self.ubg = np.concatenate([np.zeros(self.nx * (n + 1)), np.tile(self.state_limits, n),
                                    np.tile([1.0, jmax, jmax], n),
                                    np.tile([zmax, inf, inf], n)])  # fmt: skip
         self.n_g = self.lbg.size
@@ -146,7 +174,7 @@ class RtiProblem:
         """``interval``: one interval's nonlinear rows linearised, (x_k, u_k, x_k+1, push)
         -> (the Jacobians' nonzeros, J z - r at the point), and ``linearise``: it mapped
         over the horizon on the iterate w."""
-        x, u, x1 = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("x1", NX)
+        x, u, x1 = ca.SX.sym("x", self.nx), ca.SX.sym("u", NU), ca.SX.sym("x1", self.nx)
         push = ca.SX.sym("push", 2)
         f = self.step(x, u, push, self.h_s)
         r = self.state_rows(x1)
@@ -162,10 +190,10 @@ class RtiProblem:
         n = self.n
         mapped = self.interval.map("rti_intervals", "serial", n, [3], [])
         w, p = ca.MX.sym("w", self.n_w), ca.MX.sym("push", 2)
-        a = NX * (n + 1)
-        vals_k, offs_k = mapped(ca.reshape(w[: NX * n], NX, n),
+        a = self.nx * (n + 1)
+        vals_k, offs_k = mapped(ca.reshape(w[: self.nx * n], self.nx, n),
                                 ca.reshape(w[a : a + NU * n], NU, n),
-                                ca.reshape(w[NX : a], NX, n), p)  # fmt: skip
+                                ca.reshape(w[self.nx : a], self.nx, n), p)  # fmt: skip
         self.linearise = ca.Function("rti_linearise", [w, p], [ca.vec(vals_k), ca.vec(offs_k)])
         """Function (w, push) -> every interval's ``interval`` outputs, interval after
         interval (the nonzeros' values and the bounds' shifts of the nonlinear rows)."""
@@ -176,9 +204,10 @@ class RtiProblem:
         into the rows)."""
         ns = self.state_limits.size
         k = np.arange(n)
-        col_x, col_u, col_s = NX * k, NX * (n + 1) + NU * k, NX * (n + 1) + NU * n + k
-        row_f, row_r = NX + NX * k, NX * (n + 1) + ns * k
-        row_j = NX * (n + 1) + ns * n + 3 * k
+        nx = self.nx
+        col_x, col_u, col_s = nx * k, nx * (n + 1) + NU * k, nx * (n + 1) + NU * n + k
+        row_f, row_r = self.nx + self.nx * k, self.nx * (n + 1) + ns * k
+        row_j = self.nx * (n + 1) + ns * n + 3 * k
         row_z = row_j[-1] + 3 + 3 * k
         (ar, ac), (br, bc), (cr, cc), (dr, dc) = [np.asarray(t, dtype=np.int64).reshape(2, -1)
                                                   for t in self._block_sparsity]  # fmt: skip
@@ -186,14 +215,14 @@ class RtiProblem:
         var_rows = np.hstack([row_f[:, None] + ar, row_f[:, None] + br, row_r[:, None] + cr,
                               row_j[:, None] + dr]).ravel()  # fmt: skip
         var_cols = np.hstack([col_x[:, None] + ac, col_u[:, None] + bc,
-                              col_x[:, None] + NX + cc, col_u[:, None] + dc]).ravel()
-        self.off_rows = np.hstack([row_f[:, None] + np.arange(NX), row_r[:, None] + np.arange(ns),
-                                   row_j[:, None]]).ravel()  # fmt: skip
-        one, z6 = np.ones(n), col_x + NX + 6
-        i = np.arange(NX)
-        const = [(i, i, np.ones(NX)),  # X_0 = x_est
-                 ((row_f[:, None] + i).ravel(), (col_x[:, None] + NX + i).ravel(),
-                  -np.ones(NX * n)),  # - X_k+1 in the continuity
+                              col_x[:, None] + self.nx + cc, col_u[:, None] + dc]).ravel()
+        self.off_rows = np.hstack([row_f[:, None] + np.arange(nx),
+                                   row_r[:, None] + np.arange(ns), row_j[:, None]]).ravel()
+        one, z6 = np.ones(n), col_x + self.nx + 6
+        i = np.arange(self.nx)
+        const = [(i, i, np.ones(self.nx)),  # X_0 = x_est
+                 ((row_f[:, None] + i).ravel(), (col_x[:, None] + self.nx + i).ravel(),
+                  -np.ones(self.nx * n)),  # - X_k+1 in the continuity
                  (row_j + 1, col_u, one), (row_j + 2, col_u + 1, one),  # the jerk box
                  (row_z, z6, one * _DEG), (row_z, col_s, -one),  # z - S <= zeta_max
                  (row_z + 1, z6, one * _DEG), (row_z + 1, col_s, one),  # z + S >= -zeta_max
@@ -218,8 +247,8 @@ class RtiProblem:
         """The constraints g(w; x_est, push) over the whole horizon as one SX expression:
         (w, g, [x_est; push]) symbols, for a full solve (:meth:`nlp`)."""
         n = self.n
-        X, U, S = ca.SX.sym("X", NX, n + 1), ca.SX.sym("U", NU, n), ca.SX.sym("S", n)
-        x_est, push = ca.SX.sym("x_est", NX), ca.SX.sym("push", 2)
+        X, U, S = ca.SX.sym("X", self.nx, n + 1), ca.SX.sym("U", NU, n), ca.SX.sym("S", n)
+        x_est, push = ca.SX.sym("x_est", self.nx), ca.SX.sym("push", 2)
         g = [X[:, 0] - x_est]
         g += [self.step(X[:, k], U[:, k], push, self.h_s) - X[:, k + 1] for k in range(n)]
         g += [self.state_rows(X[:, k]) for k in range(1, n + 1)]
@@ -233,16 +262,19 @@ class RtiProblem:
 
     def _build_cost(self, n: int) -> None:
         s = self.spec
+        along = ([_DEG / s.along_swing_scale_deg, _DEG / s.along_swing_rate_scale_deg_s]
+                 if s.along_swing else [])
         node = np.array([1 / s.position_scale_m] * 2 + [1 / s.velocity_scale_m_s] * 2
                         + [1 / s.accel_scale_m_s2] * 2
-                        + [_DEG / s.zeta_scale_deg, _DEG / s.zeta_dot_scale_deg_s]) ** 2
+                        + [_DEG / s.zeta_scale_deg, _DEG / s.zeta_dot_scale_deg_s]
+                        + along) ** 2
         wx = np.tile(node, (n + 1, 1))
         wx[0] = 0.0  # the estimate: fixed
         wx[n] *= s.terminal_factor
         wu = np.full((n, NU), 1 / s.jerk_scale_m_s3**2)
         self.weights = np.concatenate([wx.ravel(), wu.ravel(), np.zeros(n)])
         """Diagonal weights of the squared residuals (w - target)."""
-        self.linear = np.concatenate([np.zeros(NX * (n + 1) + NU * n),
+        self.linear = np.concatenate([np.zeros(self.nx * (n + 1) + NU * n),
                                       np.full(n, s.zeta_slack_weight)])  # fmt: skip
         """The cost's linear term (the slacks' L1 penalty)."""
 
@@ -258,17 +290,21 @@ class RtiProblem:
         return self._compiled[name]
 
     # ---- helpers
-    def target(self, ref_r_ned_m: np.ndarray, ref_v_ned_m_s: np.ndarray) -> np.ndarray:
-        """The cost's target in w for the midpoint's path at the nodes ((N+1, 2) each)."""
-        tx = np.zeros((self.n + 1, NX))
+    def target(self, ref_r_ned_m: np.ndarray, ref_v_ned_m_s: np.ndarray,
+               along_rad: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """The cost's target in w for the midpoint's path at the nodes ((N+1, 2) each),
+        and for the along-track swing (rad, (N+1,); default none)."""
+        tx = np.zeros((self.n + 1, self.nx))
         tx[:, 0:2], tx[:, 2:4] = ref_r_ned_m, ref_v_ned_m_s
+        if along_rad is not None:
+            tx[:, 8] = along_rad
         return np.concatenate([tx.ravel(), np.zeros(NU * self.n + self.n)])
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(X (N+1, 8), U (N, 2), S (N,)) of w."""
         n = self.n
-        a, b = NX * (n + 1), NX * (n + 1) + NU * n
-        return w[:a].reshape(n + 1, NX), w[a:b].reshape(n, NU), w[b:]
+        a, b = self.nx * (n + 1), self.nx * (n + 1) + NU * n
+        return w[:a].reshape(n + 1, self.nx), w[a:b].reshape(n, NU), w[b:]
 
     def join(self, X, U, S) -> np.ndarray:
         return np.concatenate([np.ravel(X), np.ravel(U), np.ravel(S)])
@@ -346,7 +382,7 @@ class RtiSolver:
         self._a.data[nlp.var_pos] = vals
         shift = self._shift
         shift[nlp.off_rows] = offs
-        shift[:NX] = x_est
+        shift[:nlp.nx] = x_est
         return self._a, nlp.lbg + shift, nlp.ubg + shift
 
     def solve(self, w_bar: np.ndarray, x_est: np.ndarray, push: np.ndarray,
