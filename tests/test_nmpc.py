@@ -177,6 +177,8 @@ def test_bad_settings_are_named():
         NMPCSpec(interval_s=0.01)
     with pytest.raises(ParameterError, match="swing_fraction"):
         load_scenario("case2").updated({"nmpc.swing_fraction": 1.5})
+    with pytest.raises(ParameterError, match="closing"):
+        load_scenario("case2").updated({"nmpc.closing": "fast"})
 
 
 def test_nmpc_refuses_the_paper_law(case2):

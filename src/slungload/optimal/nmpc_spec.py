@@ -47,11 +47,20 @@ class NMPCSpec(Record):
         loop).
     compiled : compile the per-interval linearisation to C (seconds per problem, cached
         on disk); false runs it on CasADi's interpreter (several times slower per solve).
-    closing : track a closing target in place of the reference path: the reference plus
-        the plan's present offset from it, closed along its direction at
-        ``closing_accel_m_s2`` (m/s^2) and at most the set-point speed limit less the
-        reference's speed, but no less than ``closing_speed_min_m_s`` (m/s), as the linear
-        transport MPC's target. Off by default: it made Cases 2 and 3 slower.
+    closing : the plan's target: ``"none"``, the reference path; ``"offset"``, the linear
+        transport MPC's: the reference plus the plan's present offset from it, closed along
+        its direction at ``closing_accel_m_s2`` (m/s^2; None: the run's MPC_ACC_HOR) and at
+        most the set-point speed limit less the reference's speed, but no less than
+        ``closing_speed_min_m_s`` (m/s; at 0 an offset is held while the reference moves at
+        the limit); ``"split"``, the offset's parts along and across the reference's
+        velocity closed apart (along at the bare speed margin, held when there is none;
+        across at least ``closing_speed_min_m_s``). Off by default (docs/optimal.md: none
+        made Cases 2 and 3 faster while still closing the offset).
+    along_swing : add the payload's swing along the formation's axis to the model (a
+        pendulum of its depth below the vehicles), its swing about the quasi-static angle
+        costed at ``along_swing_scale_deg`` and ``along_swing_rate_scale_deg_s`` (deg,
+        deg/s). Off by default: it quietened Case 3's along-track swing but alone did not
+        make it faster.
     """
 
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
