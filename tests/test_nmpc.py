@@ -260,3 +260,13 @@ def test_compiled_ticks_equal_the_python_controller(engine):
     for name in ("r1_ned_m", "r2_ned_m", "zeta_rad", "a_pc_1_ned_m_s2"):
         assert np.array_equal(run.series[name], ref.series[name]), name
     assert run.plugins["payload_controller"].stats.solve_s  # the solves ran beside it
+
+
+def test_compiled_ticks_refuse_a_plan_longer_than_their_tables():
+    """A solve period and link delay beyond the component's tables is a one-line error
+    naming interval_s, before the run."""
+    from slungload.sim.runner import run_scenario
+
+    sc = load_scenario("case2").updated({"nmpc.interval_s": 1.0, "sensors.delay_s": 0.3})
+    with pytest.raises(ParameterError, match="nmpc.interval_s = 1.0.*128 ticks"):
+        run_scenario(sc, True, payload_controller="nmpc", duration_s=1.0)

@@ -279,11 +279,6 @@ class NmpcController:
         Returns its new tables: ``plan_new`` (this plan's midpoint from the tick after
         the lead on, the rows :meth:`step` reads), ``plan_old`` (the last one, as shifted
         since) and ``v_ref`` (the reference's velocity over the interval)."""
-        if self.every + self.delay_ticks + 1 > PLAN_ROWS:
-            raise ParameterError(f"nmpc.interval_s = {self.spec.interval_s!r}: the compiled "
-                                 f"nonlinear MPC holds {PLAN_ROWS} ticks of plan, the solve "
-                                 f"period and the link delay need {self.every} + "
-                                 f"{self.delay_ticks} + 1")  # fmt: skip
         self._k = k
         ins = {name: inputs[sl] for name, sl in PAYLOAD_CONTROL_INPUTS.slices.items()}
         self._solve(k, float(ins["t_s"][0]), ins)
@@ -327,8 +322,15 @@ def _parameters(context) -> dict:
     """The per-tick component's parameters (:data:`~.nmpc_component.NMPC_PARAMS`)."""
     offsets = _offsets(context)
     spec, dt = context.scenario.nmpc, context.dt_s
+    every = round(spec.interval_s / dt)
+    if every + context.delay_ticks + 1 > PLAN_ROWS:
+        raise ParameterError(f"nmpc.interval_s = {spec.interval_s!r}: the compiled nonlinear "
+                             f"MPC holds {PLAN_ROWS} ticks of plan, and the solve period and "
+                             f"the link delay need {every} + {context.delay_ticks} + 1 at this "
+                             f"tick ({dt!r} s); a shorter interval_s, or the plain-Python "
+                             "controller (PYTHON_NMPC_PLUGIN)")  # fmt: skip
     return {"dt_s": dt, "speed_limit_m_s": _speed_limit(context),
-            "every": float(round(spec.interval_s / dt)), "delay": float(context.delay_ticks),
+            "every": float(every), "delay": float(context.delay_ticks),
             "lead_dt_s": _lead_ticks(context) * dt,
             "smoothing": min(dt / LEAD_SMOOTHING_S, 1.0),
             "offset_1": offsets[1], "offset_2": offsets[2]}  # fmt: skip
