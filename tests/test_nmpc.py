@@ -244,7 +244,8 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     assert np.all(np.abs(vel[:, 1] - v_ref[:, 1]) <= c.spec.closing_speed_min_m_s + 1e-9)
 
 
-@pytest.mark.parametrize("engine", ["stepped", "compiled"])
+@pytest.mark.parametrize("engine", [pytest.param("stepped", marks=pytest.mark.slow),
+                                    "compiled"])  # fmt: skip
 def test_compiled_ticks_equal_the_python_controller(engine):
     """The registry's nmpc (its ticks between solves compiled, the solves in Python) flies
     exactly what the controller stepped in Python every tick flies: 12 s of Case 3 (a
