@@ -30,9 +30,9 @@ change rho and would run another iteration sequence.
 :func:`compile_embedded` compiles the double-precision sources with ``gcc`` (``$CC``;
 flags :data:`EMBEDDED_FLAGS`) into the compile cache of :mod:`slungload.core.codegen` (a
 file named by a hash of the sources and the command, written atomically under a
-per-library lock) and loads it with ctypes as an :class:`EmbeddedQP`. Each library holds one solver state: the process keeps
-one :class:`EmbeddedQP` per library and callers :meth:`EmbeddedQP.reset` it when a run
-starts.
+per-library lock) and loads it with ctypes as an :class:`EmbeddedQP`. Each library holds
+one solver state: the process keeps one :class:`EmbeddedQP` per library and callers
+:meth:`EmbeddedQP.reset` it when a run starts.
 """
 
 from __future__ import annotations
