@@ -247,6 +247,32 @@ def test_buffered_call_fallback_without_buffer(monkeypatch, rng):
     buffered_matches_call(toy_tick(), rng)
 
 
+@pytest.mark.parametrize("buffer", [True, False])
+def test_buffered_call_on_another_calls_inputs(monkeypatch, rng, buffer):
+    """Bound to another call's input arrays, a call reads what is written there (no copy):
+    its outputs are those of a call with its own inputs holding the same values; arrays
+    of the wrong number, size, type or layout are refused."""
+    if not buffer:
+        monkeypatch.delattr(ca.Function, "buffer")
+    fn = small_sx_function()
+    first = BufferedCall(fn)
+    shared = BufferedCall(small_sx_function("other", scale=3.0), inputs=first.inputs)
+    own = BufferedCall(small_sx_function("other", scale=3.0))
+    assert all(a is b for a, b in zip(shared.inputs, first.inputs, strict=True))
+    for _ in range(3):
+        for a, b, v in zip(first.inputs, own.inputs, random_args(fn, rng), strict=True):
+            a[:] = b[:] = v.ravel(order="F")
+        shared()
+        own()
+        for got, ref in zip(shared.outputs, own.outputs, strict=True):
+            np.testing.assert_array_equal(got, ref)
+    x, A, s = first.inputs
+    for bad in ((x, A), (x, A, np.zeros(2)), (x, A, np.zeros(1, dtype=np.float32)),
+                (x, np.zeros((2, 3)), s), (x, np.zeros(12)[::2], s), (x, A, [0.0])):
+        with pytest.raises(ValueError, match="inputs"):
+            BufferedCall(fn, inputs=bad)
+
+
 def test_buffered_call_sparse_io_is_densified(rng):
     z = ca.SX.sym("z", ca.Sparsity.diag(3))  # sparse input: only the diagonal
     w = ca.SX.sym("w", 3)

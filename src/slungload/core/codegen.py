@@ -363,6 +363,11 @@ class BufferedCall:
     ``call.evaluate()`` evaluates without that check, for the tightest loops (with a
     buffer it is CasADi's own evaluation callable).
 
+    ``inputs``: optional arrays to bind as the inputs instead of new zero ones (one per
+    input, 1-D, C-contiguous float64 of ``fn.numel_in(i)`` entries), e.g. another call's
+    ``inputs`` when two functions take the same arguments: both then read the same memory
+    with no copy between them.
+
     One instance holds one evaluation's memory: do not call it from several threads at
     once; make one instance per thread instead.
     """
@@ -370,11 +375,19 @@ class BufferedCall:
     __slots__ = ("function", "inputs", "outputs", "buffered", "evaluate", "_buffer",
                  "_in_views", "_out_views")
 
-    def __init__(self, fn: ca.Function) -> None:
+    def __init__(self, fn: ca.Function, inputs=None) -> None:
         fn = densify_function(fn)
         self.function = fn
-        self.inputs: tuple[np.ndarray, ...] = tuple(
-            np.zeros(fn.numel_in(i)) for i in range(fn.n_in()))
+        if inputs is None:
+            inputs = tuple(np.zeros(fn.numel_in(i)) for i in range(fn.n_in()))
+        elif len(inputs) != fn.n_in() or any(
+                not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.ndim != 1
+                or not a.flags.c_contiguous or a.size != fn.numel_in(i)
+                for i, a in enumerate(inputs)):  # fmt: skip
+            raise ValueError(f"BufferedCall({fn.name()!r}) inputs: {fn.n_in()} 1-D "
+                             "C-contiguous float64 arrays of "
+                             f"{[fn.numel_in(i) for i in range(fn.n_in())]} entries")
+        self.inputs: tuple[np.ndarray, ...] = tuple(inputs)
         self.outputs: tuple[np.ndarray, ...] = tuple(
             np.zeros(fn.numel_out(j)) for j in range(fn.n_out()))
         # Matrix-shaped views of the same memory, for the unbuffered fallback.

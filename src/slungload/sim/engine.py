@@ -447,16 +447,14 @@ def _compiled_loop(build, x0, par, noise, ctx, checker, progress, stop=None,
     if periodic is not None:
         part = _Periodic(periodic, build.software, xp.stop)
         every = part.every
-        probe = BufferedCall(build.compiled("control_inputs"))
-        probe_x, probe_noise, probe_wind, probe_t, probe_p = probe.inputs
-        probe_p[:] = par
+        # the controller's inputs of a tick from the tick's own input arrays (no copy)
+        probe = BufferedCall(build.compiled("control_inputs"), inputs=call.inputs)
         pc_in = probe.outputs[0]
     for k in range(n):
         noise_in[:] = noise[k]
         wind_in[:] = winds[k]
         t_in[0] = k * dt
         if part is not None and k % every == 0:  # the periodic part on this tick's inputs
-            probe_x[:], probe_noise[:], probe_wind[:], probe_t[0] = X, noise_in, wind_in, t_in[0]
             probe.evaluate()
             part(k, pc_in, X)
         evaluate()
