@@ -831,13 +831,14 @@ class SwingMPC:
         t0 = time.perf_counter()
         out = emb.mpc_tick(k)
         solve_s = time.perf_counter() - t0
-        status = self._embedded.status_text(int(out[6]))
-        used = bool(out[10])
-        self._u1 = out[0:2].copy()
-        self._u2_sent[k] = out[2:4].copy()
+        blocks = out[0:6].copy()  # the three blocks as views of one new array
+        status, iterations, slack, excess, used = out[6:11].tolist()
+        self._u1, u2_new = blocks[0:2], blocks[2:4]
+        self._u2_sent[k] = u2_new
         self._u2_sent.pop(k - 3 * self.every, None)
-        self._record(k, status, int(out[7]), used, float(out[8]), float(out[9]), solve_s)
-        return {"u_1": self._u1, "u2_new": self._u2_sent[k], "u2_old": out[4:6].copy()}
+        self._record(k, emb.status_text(int(status)), int(iterations), bool(used), slack,
+                     excess, solve_s)  # fmt: skip
+        return {"u_1": self._u1, "u2_new": u2_new, "u2_old": blocks[4:6]}
 
     def _apply(self, i: int, u: np.ndarray, r_sp_in: np.ndarray) -> np.ndarray:
         """Agent i's a_PC (3,) for the model input u (2,), and its set point after this
