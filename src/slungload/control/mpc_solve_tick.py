@@ -58,27 +58,40 @@ def _array(name: str, values, kind: str = "OSQPFloat") -> str:
 
 
 def _matrix(name: str, a: np.ndarray) -> str:
-    """A matrix as its nonzero columns (stored one after the other) and their indices: a
-    product skips the zero columns exactly (many states do not reach over a period)."""
+    """A matrix as its nonzero columns, each from its first to its last nonzero row (the
+    segments stored one after the other), with their column indices, first rows and
+    lengths: a product skips the zero columns and the zero ends of the others exactly
+    (many states do not reach over a period, and the per-tick data stay small)."""
     a = np.asarray(a, float)
     cols = np.flatnonzero(np.any(a != 0.0, axis=0))
-    return (_array(f"{name}_x", a[:, cols] if cols.size else np.zeros(1))
-            + _array(f"{name}_j", cols if cols.size else np.zeros(1), "OSQPInt")
-            + f"#define {name}_NJ {cols.size}\n#define {name}_ROWS {a.shape[0]}\n")
+    first, size, parts = [0], [0], [np.zeros(1)]  # placeholders of a zero matrix
+    if cols.size:
+        rows = [np.flatnonzero(a[:, c]) for c in cols]
+        first = [r[0] for r in rows]
+        size = [r[-1] + 1 - r[0] for r in rows]
+        parts = [a[r[0] : r[-1] + 1, c] for r, c in zip(rows, cols, strict=True)]
+    return (_array(f"{name}_x", np.concatenate(parts))
+            + _array(f"{name}_j", cols if cols.size else [0], "OSQPInt")
+            + _array(f"{name}_r", first, "OSQPInt") + _array(f"{name}_n", size, "OSQPInt")
+            + f"#define {name}_NJ {cols.size}\n")
 
 
 _CODE = r"""
-/* y += a x over the nj nonzero columns j[] of a (rows each, one after the other: the
-   inner loop runs down a column, contiguous, so the compiler vectorises it) */
-static void @P@mv_cols(const OSQPFloat *a, const OSQPInt *j, OSQPInt nj, OSQPInt rows,
-                       const OSQPFloat *x, OSQPFloat *y) {
+/* y += a x over the nj nonzero columns j[] of a, column c its n[c] entries from row r[c]
+   (one after the other: the inner loop runs down a column, contiguous, so the compiler
+   vectorises it); x and y never overlap, nor y and a */
+static void @P@mv_cols(const OSQPFloat *restrict a, const OSQPInt *j, const OSQPInt *r,
+                       const OSQPInt *n, OSQPInt nj, const OSQPFloat *x,
+                       OSQPFloat *restrict y) {
   OSQPInt i, c;
   for (c = 0; c < nj; c++) {
-    const OSQPFloat xj = x[j[c]], *col = a + (size_t)c * (size_t)rows;
-    for (i = 0; i < rows; i++) y[i] += col[i] * xj;
+    const OSQPFloat xj = x[j[c]];
+    OSQPFloat *restrict yc = y + r[c];
+    for (i = 0; i < n[c]; i++) yc[i] += a[i] * xj;
+    a += n[c];
   }
 }
-#define @P@MV(name, x, y) @P@mv_cols(name##_x, name##_j, name##_NJ, name##_ROWS, x, y)
+#define @P@MV(name, x, y) @P@mv_cols(name##_x, name##_j, name##_r, name##_n, name##_NJ, x, y)
 
 #if @TRANSPORT@
 /* the fastest closing of a gap d0 >= 0 at rate0 <= 0 (SwingMPC's _closing) at the points */
