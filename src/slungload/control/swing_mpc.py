@@ -470,10 +470,19 @@ class SwingMPC:
         self._n_rows = a_con.shape[0]
         self._dense_P, self._dense_A = p_full, a_con
 
+    @property
+    def solver(self) -> osqp.OSQP:
+        """OSQP's Python solver of the QP, fresh for each run: set up on its first use
+        after :meth:`reset` (a run on the compiled solve tick with its library already
+        built never uses it)."""
+        if self._solver is None:
+            self._setup_solver()
+        return self._solver
+
     def _setup_solver(self) -> None:
         sp_ = self.spec
         nz, npnt = self._nu + self._ns, len(self.points)
-        self.solver = osqp.OSQP()
+        self._solver = osqp.OSQP()
         settings = dict(verbose=False, warm_starting=True, polishing=sp_.polishing,
                         max_iter=sp_.swing_max_iter, eps_abs=sp_.eps_abs, eps_rel=sp_.eps_rel,
                         check_termination=5, rho=0.1, adaptive_rho=True)
@@ -481,7 +490,7 @@ class SwingMPC:
             settings["time_limit"] = sp_.time_limit_s
         q0 = np.zeros(nz)
         lo, hi = self._bounds(np.zeros((npnt, self._c.shape[0])))
-        self.solver.setup(self.qp_P, q0, self.qp_A, lo, hi, **settings)
+        self._solver.setup(self.qp_P, q0, self.qp_A, lo, hi, **settings)
 
     def _affine_maps(self) -> None:
         """The QP's q (inputs part) and bounds as affine maps of (x0, agent 2's fixed input,
@@ -617,7 +626,7 @@ class SwingMPC:
             if context.pc_law != self.model.law:
                 raise ParameterError(f"SwingMPC predicts with pc_law {self.model.law!r}, the "
                                      f"run has {context.pc_law!r}")  # fmt: skip
-        self._setup_solver()  # a fresh solver: a run never sees the last one's iterates
+        self._solver = None  # a fresh one on first use: a run never sees the last one's iterates
         self._no_path = np.zeros(2)
         self._bound = None  # the arrays the C solve tick reads
         if self.solver_kind == "embedded":
