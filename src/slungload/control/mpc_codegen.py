@@ -373,10 +373,11 @@ class EmbeddedQP:
 
 
 EMBEDDED_FLAGS = ("-O3", "-funroll-loops")
-"""The optimisation flags of :func:`compile_embedded`. ``-funroll-loops`` takes about 10 %
-off a solve: OSQP's iterations are short loops of data-dependent lengths (the LDL
-factor's columns, the sparse products' rows); unrolling keeps every operation and its
-order, so the results are the same bit for bit."""
+"""The optimisation flags of :func:`compile_embedded`. ``-funroll-loops`` takes about 8 %
+off a Case 2 solve tick's C call (its median; 10 % off the 99th percentile): OSQP's
+iterations are short loops of data-dependent lengths (the LDL factor's columns, the
+sparse products' rows). Unrolling keeps every operation and its order, so the results
+are the same bit for bit; the library's code grows from about 60 to 220 kB."""
 
 
 def compile_embedded(solver: osqp.OSQP, *, mpc=None, flags=EMBEDDED_FLAGS,
