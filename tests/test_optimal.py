@@ -164,3 +164,16 @@ def test_ocp_controller_refuses_the_paper_law(case2):
 
     with pytest.raises(ParameterError, match="feedforward"):
         run_scenario(case2, True, pc_law="paper", payload_controller="ocp", duration_s=0.1)
+
+
+def test_too_few_intervals_are_refused_before_solving(capsys):
+    """Below MIN_INTERVALS the NLP has more equalities than unknowns: a one-line error
+    naming the value and the least, from Python and from the command line."""
+    from slungload.cli import main
+    from slungload.optimal.bound import MIN_INTERVALS, transfer_bound
+
+    with pytest.raises(ParameterError, match=f"n_intervals = 9: .*at least {MIN_INTERVALS}"):
+        transfer_bound(load_scenario("case2"), 2.5, n_intervals=MIN_INTERVALS - 1)
+    assert main(["bound", "case2", "--intervals", "9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--intervals" in err[0] and "[10, 1000]" in err[0]

@@ -54,7 +54,7 @@ def test_reproduce_shows_each_run(tmp_path, capsys):
 
 @pytest.mark.parametrize("command", [
     ["run", "case2"], ["animate", "somewhere"], ["compare", "case2"], ["campaign", "x.toml"],
-    ["reproduce"], ["calibrate"],
+    ["reproduce"], ["calibrate"], ["bound", "case2"],
 ])  # fmt: skip
 def test_every_long_command_takes_quiet(command):
     args = build_parser().parse_args([*command, "--quiet"])
@@ -65,3 +65,13 @@ def test_no_bar_when_stderr_is_not_a_terminal(capsys):
     code = main(["compare", "case2", "--controllers", "off", "--duration", "6"])
     err = capsys.readouterr().err
     assert code == 0 and "run 1 of 1" not in err and "simulated s" not in err
+
+
+def test_bound_shows_each_solve(capsys, monkeypatch):
+    import slungload.cli as cli
+
+    monkeypatch.setattr(cli, "_progress", lambda args: True)  # as on a terminal
+    assert main(["bound", "case2", "--intervals", "10", "--sweep", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "case2: time-optimal transfer" in err and "2/2" in err and "solves" in err
+    assert "zeta_max 2 deg" in err  # the solve being done

@@ -372,6 +372,7 @@ def _bound_parser(sub) -> None:
     b.add_argument("--out", default=None, metavar="DIR",
                    help="write JSON, npz and figures to DIR (default: none)")
     _add_overwrite(b)
+    _add_quiet(b)
     _add_json(b)
 
 
@@ -841,6 +842,7 @@ def _cmd_bound(args: argparse.Namespace) -> int:
     from slungload.control.px4_params import load_profile
     from slungload.optimal.bound import transfer_bound
     from slungload.output_dir import check_dir, results_dir
+    from slungload.progress import progress_bar
     from slungload.sim.scenario import load_scenario
 
     if args.out is not None:
@@ -857,9 +859,15 @@ def _cmd_bound(args: argparse.Namespace) -> int:
         load_profile(args.profile)
     scenario = load_scenario(args.scenario)
     opts = {"profile": args.profile, "n_intervals": args.intervals}
-    main_bound = transfer_bound(scenario, args.zeta_max, **opts)
-    bounds = [main_bound] + [transfer_bound(scenario, z, **opts) for z in sweep
-                             if z != args.zeta_max]  # fmt: skip
+    limits = [args.zeta_max] + [z for z in sweep if z != args.zeta_max]
+    bounds = []
+    with progress_bar(len(limits), f"{scenario.name}: time-optimal transfer", "solves",
+                      enabled=_progress(args)) as bar:  # fmt: skip
+        for z in limits:
+            bar.set_postfix_str(f"zeta_max {z:g} deg")
+            bounds.append(transfer_bound(scenario, z, **opts))
+            bar.update(1)
+    main_bound = bounds[0]
     bounds_sorted = sorted(bounds, key=lambda b: b.zeta_max_deg)
     if args.out is not None:
         with results_dir(args.out, "bound", overwrite=args.overwrite) as d:

@@ -124,6 +124,6 @@ LIMITS: dict[str, Limit] = {
     "--mpc-zeta-max": Limit(0.0, 45.0, "deg", lo_open=True),
     "--target-damping": Limit(0.0, 1.0, lo_open=True),
     "--zeta-max": Limit(0.0, 45.0, "deg", lo_open=True, hi_open=True),
-    "--intervals": Limit(4, 1000, integer=True),
+    "--intervals": Limit(10, 1000, integer=True),  # optimal.bound.MIN_INTERVALS
 }
 """The stated range of every numeric option (the README's "Limits and exit codes")."""

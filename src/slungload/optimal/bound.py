@@ -20,11 +20,17 @@ from slungload.optimal.problem import TransferProblem, swing_floor_s, transfer_p
 from slungload.optimal.resimulate import ConstraintReport, Resimulation, judge, resimulate
 from slungload.optimal.shooting import solve_shooting
 from slungload.optimal.solution import Transcribed
+from slungload.params import ParameterError
 
-__all__ = ["TransferBound", "transfer_bound", "sweep", "DEFAULT_INTERVALS"]
+__all__ = ["TransferBound", "transfer_bound", "sweep", "DEFAULT_INTERVALS", "MIN_INTERVALS"]
 
 DEFAULT_INTERVALS = 60
 """Shooting intervals of :func:`transfer_bound` (about 0.25 s each for Case 2)."""
+
+MIN_INTERVALS = 10
+"""The fewest shooting intervals: N intervals have 22 N + 21 unknowns (20 states per node,
+2 jerks per interval, T) against 20 N + 40 equalities (the dynamics, both ends fixed), so
+below 10 the NLP has more equalities than unknowns."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,10 @@ def transfer_bound(scenario, zeta_max_deg: float = 2.5, *, profile=None, px4_par
     """The time-optimal transfer of ``scenario`` (a :class:`~slungload.sim.scenario.Scenario`,
     e.g. ``load_scenario("case2")``) at the swing limit ``zeta_max_deg`` with ``profile``'s
     limits (module docstring)."""
+    if not (isinstance(n_intervals, int | np.integer) and n_intervals >= MIN_INTERVALS):
+        raise ParameterError(f"n_intervals = {n_intervals!r}: must be an integer of at least "
+                             f"{MIN_INTERVALS} (fewer leave the NLP with more equalities "
+                             "than unknowns)")  # fmt: skip
     sc = scenario
     problem = transfer_problem(sc, zeta_max_deg=zeta_max_deg, profile=profile,
                                px4_params=px4_params, separation_tol_m=separation_tol_m,
