@@ -270,7 +270,6 @@ class NmpcController:
         self.stats.call_s.append(time.perf_counter() - t0)
         return out
 
-
     def solve_at(self, k: int, inputs: np.ndarray, state: np.ndarray) -> dict:
         """The solve of tick ``k`` for the compiled per-tick part
         (:mod:`~slungload.optimal.nmpc_component`): ``inputs`` the payload controller's

@@ -206,8 +206,8 @@ class RtiProblem:
         k = np.arange(n)
         nx = self.nx
         col_x, col_u, col_s = nx * k, nx * (n + 1) + NU * k, nx * (n + 1) + NU * n + k
-        row_f, row_r = self.nx + self.nx * k, self.nx * (n + 1) + ns * k
-        row_j = self.nx * (n + 1) + ns * n + 3 * k
+        row_f, row_r = nx + nx * k, nx * (n + 1) + ns * k
+        row_j = nx * (n + 1) + ns * n + 3 * k
         row_z = row_j[-1] + 3 + 3 * k
         (ar, ac), (br, bc), (cr, cc), (dr, dc) = [np.asarray(t, dtype=np.int64).reshape(2, -1)
                                                   for t in self._block_sparsity]  # fmt: skip
@@ -215,14 +215,14 @@ class RtiProblem:
         var_rows = np.hstack([row_f[:, None] + ar, row_f[:, None] + br, row_r[:, None] + cr,
                               row_j[:, None] + dr]).ravel()  # fmt: skip
         var_cols = np.hstack([col_x[:, None] + ac, col_u[:, None] + bc,
-                              col_x[:, None] + self.nx + cc, col_u[:, None] + dc]).ravel()
+                              col_x[:, None] + nx + cc, col_u[:, None] + dc]).ravel()
         self.off_rows = np.hstack([row_f[:, None] + np.arange(nx),
                                    row_r[:, None] + np.arange(ns), row_j[:, None]]).ravel()
-        one, z6 = np.ones(n), col_x + self.nx + 6
-        i = np.arange(self.nx)
-        const = [(i, i, np.ones(self.nx)),  # X_0 = x_est
-                 ((row_f[:, None] + i).ravel(), (col_x[:, None] + self.nx + i).ravel(),
-                  -np.ones(self.nx * n)),  # - X_k+1 in the continuity
+        one, z6 = np.ones(n), col_x + nx + 6
+        i = np.arange(nx)
+        const = [(i, i, np.ones(nx)),  # X_0 = x_est
+                 ((row_f[:, None] + i).ravel(), (col_x[:, None] + nx + i).ravel(),
+                  -np.ones(nx * n)),  # - X_k+1 in the continuity
                  (row_j + 1, col_u, one), (row_j + 2, col_u + 1, one),  # the jerk box
                  (row_z, z6, one * _DEG), (row_z, col_s, -one),  # z - S <= zeta_max
                  (row_z + 1, z6, one * _DEG), (row_z + 1, col_s, one),  # z + S >= -zeta_max
@@ -301,7 +301,7 @@ class RtiProblem:
         return np.concatenate([tx.ravel(), np.zeros(NU * self.n + self.n)])
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(X (N+1, 8), U (N, 2), S (N,)) of w."""
+        """(X (N+1, nx), U (N, 2), S (N,)) of w."""
         n = self.n
         a, b = self.nx * (n + 1), self.nx * (n + 1) + NU * n
         return w[:a].reshape(n + 1, self.nx), w[a:b].reshape(n, NU), w[b:]
