@@ -15,8 +15,12 @@ process's CPU time (less sensitive to other processes on the machine).
 ``solve_ms``: the wall time of each solve tick's C call (everything of the solve, not
 only OSQP's iterations), the per-solve minimum over the repeats (the runs are
 deterministic, so the i-th solve is the same QP in each; the minimum removes the
-scheduler's pauses); ``solve_ms_live`` is the first timed run's own. ``--json`` prints
-one JSON object.
+scheduler's pauses); ``solve_ms_live`` is the first timed run's own. Where the MPC's extra
+time goes: ``gap_ms`` is the median MPC run's wall time less the median PD run's,
+``solve_total_ms`` the median over the MPC runs of the sum of their solve ticks' C calls
+(so ``gap_ms - solve_total_ms`` is what the rest of the MPC build costs beyond PD's:
+the Python around each solve, the ticks), and ``ratio_without_solves`` PD's wall time
+over the MPC run's less its solves. ``--json`` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ def main() -> None:
     setup = time.perf_counter() - t0
     walls = {"mpc": [], "pd": []}
     cpus = {"mpc": [], "pd": []}
-    solves, first = [], None
+    solves, solve_totals, first = [], [], None
     for _ in range(max(1, args.repeats)):
         for controller in ("mpc", "pd"):
             result, wall, cpu = _timed(scenario, controller, args.duration)
@@ -67,6 +71,7 @@ def main() -> None:
             if controller == "mpc":
                 first = first or result
                 solves.append(np.asarray(result.plugins["payload_controller"].stats.solve_s))
+                solve_totals.append(float(solves[-1].sum()))
     simulated = first.series["t_s"].size * scenario.sensors.dt_s
     mpc = first.plugins["payload_controller"]
     rtf = {c: simulated / float(np.median(w)) for c, w in walls.items()}
@@ -85,6 +90,10 @@ def main() -> None:
            "closed_loop_real_time_factor": rtf["mpc"], "pd_real_time_factor": rtf["pd"],
            "ratio_to_pd": rtf["mpc"] / rtf["pd"],
            "ratio_to_pd_cpu": cpu_rtf["mpc"] / cpu_rtf["pd"],
+           "gap_ms": 1e3 * (float(np.median(walls["mpc"])) - float(np.median(walls["pd"]))),
+           "solve_total_ms": 1e3 * float(np.median(solve_totals)),
+           "ratio_without_solves": float(np.median(walls["pd"])) / (
+               float(np.median(walls["mpc"])) - float(np.median(solve_totals))),
            "t_m_s": ind.t_m_s, "I_zeta_deg_s": ind.I_zeta_deg_s,
            "max_zeta_deg": float(zeta.max()),
            "targets": {"ratio_to_pd": 0.8, "solve_max_ms": 2.0}}  # fmt: skip
@@ -99,7 +108,9 @@ def main() -> None:
           f"{out['inexact_solves']}, fallbacks {out['fallbacks']}; closed loop "
           f"{rtf['mpc']:.0f}x real time, PD {rtf['pd']:.0f}x in the same call: "
           f"{100 * out['ratio_to_pd']:.0f} % of PD's (CPU time: "
-          f"{100 * out['ratio_to_pd_cpu']:.0f} %; target 80 %); t_m {ind.t_m_s} s, max "
+          f"{100 * out['ratio_to_pd_cpu']:.0f} %; target 80 %); MPC run {out['gap_ms']:.0f} "
+          f"ms longer than PD's, of which the solve ticks' C calls {out['solve_total_ms']:.0f} "
+          f"ms; t_m {ind.t_m_s} s, max "
           f"|zeta| {out['max_zeta_deg']:.2f} deg")
 
 
