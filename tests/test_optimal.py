@@ -87,6 +87,16 @@ def test_bad_swing_limit_named(case2):
         transfer_problem(case2, zeta_max_deg=0.0)
 
 
+def test_start_outside_the_formation_named_in_plain_numbers():
+    """Case 1 starts off its formation: the error gives both vectors as plain numbers (no
+    NumPy scalar reprs) in m."""
+    with pytest.raises(ParameterError) as exc:
+        transfer_problem(load_scenario("case1"))
+    msg = str(exc.value)
+    assert "np.float64" not in msg
+    assert "initial r1 - r2 = [6.0, 10.4, 0.0] m" in msg and "gamma_bar = [0.0, 10.0, 0.0] m" in msg
+
+
 @pytest.mark.slow
 def test_bound_above_floor_and_resimulated_within_limits(coarse_bound):
     """T* is above the analytic floor; the optimal jerks flown again by CVODES every

@@ -178,8 +178,8 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
     r1, r2 = np.asarray(ini.r1_ned_m, float), np.asarray(ini.r2_ned_m, float)
     gb = np.asarray(scenario.formation.gamma_bar, float)
     if not np.allclose(r1 - r2, gb, atol=1e-9):
-        raise ParameterError(f"initial r1 - r2 = {list(r1 - r2)}: the transfer starts in the "
-                             f"formation, gamma_bar = {list(gb)} m")  # fmt: skip
+        raise ParameterError(f"initial r1 - r2 = {(r1 - r2).tolist()} m: the transfer starts "
+                             f"in the formation, gamma_bar = {gb.tolist()} m")  # fmt: skip
     if any(np.any(np.asarray(v, float) != 0) for v in (ini.v1_ned_m_s, ini.v2_ned_m_s)):
         raise ParameterError("initial v1_ned_m_s, v2_ned_m_s: the transfer starts at rest "
                              "(both zero)")  # fmt: skip
