@@ -154,6 +154,9 @@ def test_cli_bound_bad_input_exits_2(capsys):
     assert main(["bound", "case2", "--sweep", "1,abc"]) == 2
     assert "--sweep" in capsys.readouterr().err
     assert main(["bound", "case2", "--sweep", "1,50"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["slungload: error: --sweep = '1,50': '50' is not a finite number in "
+                   "(0, 45) deg"]
 
 
 def test_comparison_carries_the_bound_row():

@@ -847,14 +847,14 @@ def _cmd_bound(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_dir(args.out, "bound", overwrite=args.overwrite)
-    sweep = []
+    sweep, limit = [], LIMITS["--zeta-max"]
     if args.sweep is not None:
         for item in args.sweep.split(","):
             try:
-                sweep.append(LIMITS["--zeta-max"](item.strip()))
-            except (ValueError, argparse.ArgumentTypeError) as exc:
-                raise ParameterError(f"--sweep = {args.sweep!r}: {item.strip()!r}: {exc}"
-                                     ) from None  # fmt: skip
+                sweep.append(limit(item.strip()))
+            except (ValueError, argparse.ArgumentTypeError):
+                raise ParameterError(f"--sweep = {args.sweep!r}: {item.strip()!r} is not a "
+                                     f"finite number in {limit.describe()}") from None
     if args.profile is not None:
         load_profile(args.profile)
     scenario = load_scenario(args.scenario)
