@@ -179,6 +179,9 @@ def test_bad_settings_are_named():
         load_scenario("case2").updated({"nmpc.swing_fraction": 1.5})
     with pytest.raises(ParameterError, match="closing"):
         load_scenario("case2").updated({"nmpc.closing": "fast"})
+    for bad in (float("inf"), float("nan"), -0.1):  # a closing speed is finite and >= 0
+        with pytest.raises(ParameterError, match="closing_speed_min_m_s"):
+            NMPCSpec(closing_speed_min_m_s=bad)
 
 
 def test_nmpc_refuses_the_paper_law(case2):

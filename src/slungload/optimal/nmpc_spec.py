@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from slungload.params import Positive, Record
+from slungload.params import NonNegative, Positive, Record
 
 __all__ = ["NMPCSpec"]
 
@@ -86,7 +86,7 @@ class NMPCSpec(Record):
     along_swing_scale_deg: Positive = 1.0
     along_swing_rate_scale_deg_s: Positive = 1.0
     closing_accel_m_s2: Positive | None = None
-    closing_speed_min_m_s: Annotated[float, Field(ge=0.0)] = 0.5
+    closing_speed_min_m_s: NonNegative = 0.5
 
     @model_validator(mode="after")
     def _grid(self) -> NMPCSpec:
