@@ -37,6 +37,24 @@ def test_compare_rejects_unknown_controllers():
         compare(["case2"], seeds=0)
 
 
+def test_compare_poses_the_bound_before_any_run(monkeypatch):
+    """A scenario whose bound cannot be posed (Case 1 starts off its formation; a swing
+    limit of 45 deg, which mpc.zeta_max_deg allows and the bound does not) is an error
+    naming the scenario and the setting before any controller flies."""
+    import slungload.studies.compare as cmp
+    from slungload.sim.scenario import load_scenario
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a run started before the bound was posed")
+
+    monkeypatch.setattr(cmp, "run_with_controller", no_run)
+    with pytest.raises(ParameterError, match="bound of scenario 'case1'.*initial r1 - r2"):
+        compare(["case1"], ("off",), duration_s=6.0, bound=True)
+    wide = load_scenario("case2").updated({"mpc.zeta_max_deg": 45.0})
+    with pytest.raises(ParameterError, match=r"mpc.zeta_max_deg = 45 deg.*\(0, 45\)"):
+        compare([wide], ("pd",), duration_s=6.0, bound=True)
+
+
 @pytest.mark.slow  # the API's run (test_compare_rows_table_and_solve_times) stays default
 def test_cli_compare_tune_and_mpc_run(capsys):
     # durations at the stop criterion's 5 s hold: a shorter run is refused, as in a TOML

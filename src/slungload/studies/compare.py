@@ -196,6 +196,15 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
     loaded = [spec if isinstance(spec, Scenario) else load_scenario(spec) for spec in scenarios]
     for sc in loaded:  # names and memory, once, before anything runs
         check_run_start(sc, duration_s, estimator=estimator)
+    if bound:  # the bound's problem posed (cheap) before the runs, so a bad one costs none
+        from slungload.optimal.problem import transfer_problem
+
+        for sc in loaded:
+            try:
+                transfer_problem(sc, zeta_max_deg=sc.mpc.zeta_max_deg, profile=profile)
+            except ParameterError as exc:
+                raise ParameterError(f"the bound of scenario {sc.name!r} (at mpc.zeta_max_deg "
+                                     f"= {sc.mpc.zeta_max_deg:g} deg): {exc}") from None
     planned = [(sc, c, seed) for sc in loaded for c in controllers
                if c == "off" or sc.estimation.payload_mass_kg is not None  # Case 1: off only
                for seed in range(seeds)]  # fmt: skip
