@@ -288,3 +288,22 @@ def test_whole_runs_agree_with_each_other_and_the_python_mpc(case):
     for key, value in ia.items():
         if isinstance(value, float):
             assert value == pytest.approx(ic[key], rel=1e-6, nan_ok=True), key
+
+
+def test_replay_command_refuses_bad_input_in_one_line(capsys):
+    """``python -m slungload.sim.mpc_replay``: an unknown case, a duration or tolerance
+    out of range are exit 2 with one line naming the value and its range, before any run."""
+    from slungload.sim.mpc_replay import main
+
+    assert main(["nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "scenario 'nope'" in err[0]
+    for argv, name, allowed in ((["--duration", "-1"], "--duration", "(0, 86400] s"),
+                                (["--duration", "nan"], "--duration", "(0, 86400] s"),
+                                (["--tol", "nan"], "--tol", "(0, 1]"),
+                                (["--tol", "0"], "--tol", "(0, 1]")):
+        with pytest.raises(SystemExit) as exc:
+            main(["case2", *argv])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"{name} = " in err[0] and allowed in err[0], err

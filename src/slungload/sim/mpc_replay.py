@@ -15,8 +15,6 @@ iteration count and status agree, and ``ok`` when the difference is within ``tol
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import sys
 from contextlib import contextmanager
@@ -25,6 +23,10 @@ import numpy as np
 
 from slungload.control.mpc_codegen import compile_embedded
 from slungload.control.swing_mpc import SwingMPC
+from slungload.inputs import InputFileError
+from slungload.jsonout import json_text
+from slungload.limits import LIMITS, Limit
+from slungload.params import ParameterError
 
 __all__ = ["recording_qps", "replay", "replay_check"]
 
@@ -96,17 +98,35 @@ def replay_check(case: str = "case2", duration_s: float | None = None, *,
             "engine": result.summary["engine"]} | out
 
 
+TOL_LIMIT = Limit(0.0, 1.0, lo_open=True)
+"""The range of ``--tol``: a positive difference (at or below 0 nothing could pass)."""
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("case", nargs="?", default="case2")
-    ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
-    ap.add_argument("--tol", type=float, default=1e-6)
+    """The shell's entry: exit 0 when the replay agrees, 1 when it does not, 2 for bad
+    input (one line on stderr naming it), 130 on Ctrl-C (one line)."""
+    from slungload.cli import _Parser  # usage errors in one line, as the command line's
+
+    ap = _Parser(prog="python -m slungload.sim.mpc_replay", description=__doc__.splitlines()[0])
+    ap.add_argument("case", nargs="?", default="case2",
+                    help="case1, case2, case3, lab-quad or a scenario TOML file")
+    ap.add_argument("--duration", type=LIMITS["--duration"], default=None,
+                    help="simulated s (default all)")
+    ap.add_argument("--tol", type=TOL_LIMIT, default=1e-6,
+                    help="largest difference of the solutions that passes (default 1e-6)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     logging.getLogger("slungload.control").setLevel(logging.ERROR)
-    out = replay_check(args.case, args.duration, tol=args.tol)
+    try:
+        out = replay_check(args.case, args.duration, tol=args.tol)
+    except (ParameterError, InputFileError) as exc:
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{ap.prog}: interrupted", file=sys.stderr)
+        return 130
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         print(f"{out['case']}: {out['solves']} QPs over {out['simulated_s']:.2f} s replayed; "
               f"largest difference {out['max_abs_difference']:.3g} (tolerance {args.tol:g}), "
