@@ -85,6 +85,12 @@ def test_limits_under_px4_names(case2):
 def test_bad_swing_limit_named(case2):
     with pytest.raises(ParameterError, match="zeta_max_deg"):
         transfer_problem(case2, zeta_max_deg=0.0)
+    # a value of the wrong type is named too (it was a bare TypeError from math.isfinite)
+    for bad in ("2.5", None, True):
+        with pytest.raises(ParameterError, match=f"zeta_max_deg = {bad!r}: must be a number"):
+            transfer_problem(case2, zeta_max_deg=bad)
+    with pytest.raises(ParameterError, match="effort_weight = '1': must be a number"):
+        transfer_problem(case2, effort_weight="1")
 
 
 def test_start_outside_the_formation_named_in_plain_numbers():

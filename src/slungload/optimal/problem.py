@@ -162,6 +162,11 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
     of ``profile`` (:func:`~slungload.optimal.limits.transfer_limits`).
     ``payload_mass_kg``, ``cable_length_m``: the model's (default the scenario's true ones);
     ``limits``: instead of the profile's."""
+    for name, value in (("zeta_max_deg", zeta_max_deg), ("separation_tol_m", separation_tol_m),
+                        ("effort_weight", effort_weight)):
+        real = isinstance(value, int | float | np.integer | np.floating)
+        if isinstance(value, bool) or not real:
+            raise ParameterError(f"{name} = {value!r}: must be a number")
     if not (math.isfinite(zeta_max_deg) and 0.0 < zeta_max_deg < 45.0):
         raise ParameterError(f"zeta_max_deg = {zeta_max_deg!r}: must be in (0, 45) deg")
     if not (math.isfinite(separation_tol_m) and separation_tol_m > 0):
