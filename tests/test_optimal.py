@@ -93,6 +93,24 @@ def test_bad_swing_limit_named(case2):
         transfer_problem(case2, effort_weight="1")
 
 
+def test_arrival_faster_than_the_speed_limit_is_refused_before_solving(case2):
+    """A last segment faster than the transfer's speed limits cannot be arrived on: a
+    one-line error naming the segment, its speed and the limit (IPOPT reported only
+    Infeasible_Problem_Detected, exit 1)."""
+    three = load_scenario("case3")
+    at_limit = transfer_problem(three)  # Case 3 arrives at 2 m/s, the smoother's limit
+    assert at_limit.limits.speed_xy_m_s == 2.0
+    fast = three.updated({"reference.segments.1.v_ned_m_s": (2.5, 0.0, 0.0)})
+    with pytest.raises(ParameterError, match=r"reference.segments\[1\].v_ned_m_s = "
+                       r"\[2.5, 0.0, 0.0\] m/s: its horizontal speed 2.5 m/s is above the "
+                       r"transfer's limit 2 m/s"):
+        transfer_problem(fast)
+    climb = three.updated({"reference.segments.1.v_ned_m_s": (2.0, 0.0, -3.5)})
+    with pytest.raises(ParameterError, match="its climb speed 3.5 m/s is above the "
+                       "transfer's limit 3 m/s"):
+        transfer_problem(climb)
+
+
 def test_start_outside_the_formation_named_in_plain_numbers():
     """Case 1 starts off its formation: the error gives both vectors as plain numbers (no
     NumPy scalar reprs) in m."""

@@ -189,6 +189,9 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
         raise ParameterError("initial v1_ned_m_s, v2_ned_m_s: the transfer starts at rest "
                              "(both zero)")  # fmt: skip
     seg = scenario.reference.segments[-1]
+    limits = limits or transfer_limits(scenario, profile, px4_params)
+    _check_arrival_speed(np.asarray(seg.v_ned_m_s, float),
+                         len(scenario.reference.segments) - 1, limits)  # fmt: skip
     x0 = np.zeros(N_STATES)
     x0[0:3], x0[3:6] = r1, r2
     return TransferProblem(
@@ -196,10 +199,28 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
         target_r0_ned_m=np.asarray(seg.r0_ned_m, float),
         target_v_ned_m_s=np.asarray(seg.v_ned_m_s, float),
         target_t0_s=float(seg.t_start_s), gamma_bar_m=gb,
-        limits=limits or transfer_limits(scenario, profile, px4_params),
+        limits=limits,
         zeta_max_rad=math.radians(zeta_max_deg), separation_tol_m=float(separation_tol_m),
         collision_distance_m=float(scenario.formation.r_sph_m),
         effort_weight=float(effort_weight))
+
+
+def _check_arrival_speed(v_ned_m_s: np.ndarray, index: int, limits: TransferLimits) -> None:
+    """The arrival flies the last segment's velocity: above the vehicles' speed limits no
+    transfer can arrive (IPOPT would only report the problem infeasible)."""
+    where = f"reference.segments[{index}].v_ned_m_s = {v_ned_m_s.tolist()} m/s"
+    speed = float(np.hypot(v_ned_m_s[0], v_ned_m_s[1]))
+    if speed > limits.speed_xy_m_s:
+        raise ParameterError(f"{where}: its horizontal speed {speed:g} m/s is above the "
+                             f"transfer's limit {limits.speed_xy_m_s:g} m/s (MPC_XY_CRUISE, "
+                             "and the smoother's speed limit when it flies): no transfer "
+                             "can arrive on it")  # fmt: skip
+    for name, value, limit in (("climb", -v_ned_m_s[2], limits.speed_up_m_s),
+                               ("descent", v_ned_m_s[2], limits.speed_down_m_s)):
+        if value > limit:
+            raise ParameterError(f"{where}: its {name} speed {value:g} m/s is above the "
+                                 f"transfer's limit {limit:g} m/s: no transfer can arrive "
+                                 "on it")  # fmt: skip
 
 
 def swing_floor_s(distance_m: float, zeta_max_rad: float, g_m_s2: float) -> float:
