@@ -192,6 +192,9 @@ def test_comparison_carries_the_bound_row():
     assert c.to_json()["bound"] == b
     assert "bound (T* 16 s + hold)" in c.markdown() and "| 21 |" in c.markdown()
     assert "bound" not in Comparison([], [], None).to_json()
+    assert "did not converge" not in c.markdown()
+    failed = Comparison([], [], None, [b | {"success": False}])  # an unconverged bound
+    assert "bound (T* 16 s + hold; IPOPT did not converge)" in failed.markdown()
 
 
 def test_ocp_controller_refuses_the_paper_law(case2):

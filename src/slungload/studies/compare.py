@@ -105,7 +105,9 @@ class Comparison:
             lines.append(f"| {r['scenario']} | {r['controller']} | {r['runs']} | "
                          f"{r['completed']} | " + " | ".join(cells) + " |")
         for b in self.bounds or []:
-            lines.append(f"| {b['scenario']} | bound (T* {b['t_star_s']:.4g} s + hold) | - | - "
+            failed = "; IPOPT did not converge" if b.get("success") is False else ""
+            lines.append(f"| {b['scenario']} | bound (T* {b['t_star_s']:.4g} s + hold{failed}) "
+                         "| - | - "
                          f"| {b['t_m_s']:.4g} | - | - | {b['zeta_max_deg']:.4g} (limit) | - |")
         if self.solver_stats:
             lines.append("")
