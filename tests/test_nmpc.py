@@ -184,6 +184,18 @@ def test_bad_settings_are_named():
             NMPCSpec(closing_speed_min_m_s=bad)
 
 
+def test_lead_beyond_the_horizon_is_refused(case2):
+    """The set points read the plan an interval, the link delay and the lead ahead: a
+    horizon shorter than that (1 s against 0.5 + 0.04 + 1 + 0.01 s) is a one-line error
+    naming lead_s and horizon_s before the run, not the plan's last cubic extrapolated."""
+    from slungload.sim.runner import run_scenario
+
+    sc = case2.updated({"nmpc.horizon_s": 1.0, "nmpc.interval_s": 0.5, "nmpc.lead_s": 1.0})
+    with pytest.raises(ParameterError, match=r"nmpc.lead_s = 1.0: .*1.55 s ahead.*"
+                       r"horizon_s = 1.0 s"):
+        run_scenario(sc, True, payload_controller="nmpc", duration_s=1.0)
+
+
 def test_nmpc_refuses_the_paper_law(case2):
     from slungload.sim.runner import run_scenario
 

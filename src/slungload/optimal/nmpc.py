@@ -86,6 +86,15 @@ class NmpcController:
         if self.every <= context.delay_ticks:
             raise ParameterError(f"nmpc.interval_s = {spec.interval_s!r}: must exceed the "
                                  f"link delay ({context.delay_ticks} ticks)")  # fmt: skip
+        # the set points read the plan up to an interval, the link delay and the lead on
+        # (_plan_ahead); past the horizon they would fly its last cubic extrapolated
+        reach_s = (self.every + context.delay_ticks + _lead_ticks(context) + 1) * context.dt_s
+        if reach_s > spec.horizon_s + 1e-9:
+            raise ParameterError(f"nmpc.lead_s = {spec.lead_s!r}: the set points read the "
+                                 f"plan {reach_s:g} s ahead (interval_s, the link delay, "
+                                 f"lead_s and a tick), beyond horizon_s = {spec.horizon_s!r}"
+                                 " s; a shorter lead_s or interval_s, or a longer "
+                                 "horizon_s")  # fmt: skip
         self.problem = run_problem(context, "nmpc", spec.swing_fraction * sc.mpc.zeta_max_deg)
         self.nlp = _rti_problem(self.problem, spec)
         self.dt_s = context.dt_s
