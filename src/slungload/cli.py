@@ -345,7 +345,7 @@ def _export_parser(sub) -> None:
     onboard.add_argument("--duration", type=LIMITS["--duration"], default=None, metavar="S",
                          help="length of the run it is tested on (default: the scenario's)")
     onboard.add_argument("--payload-controller", default=None, metavar="NAME",
-                         help="pd, damper or mpc (the transport MPC with OSQP's generated "
+                         help="pd, damper, shaper or mpc (the transport MPC with OSQP's generated "
                          "solver; default: the scenario's)")
     _add_overwrite(onboard)
     _add_json(onboard)
