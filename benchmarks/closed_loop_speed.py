@@ -10,13 +10,18 @@ engine >= 400 x real time on one core.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 import time
 
+from slungload.cli import _Parser
+from slungload.jsonout import json_text
+from slungload.limits import Limit
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
+
+DURATION = Limit(1.0, 3600.0, "s")
+"""--duration's range (at least 100 ticks: a rate from fewer says little)."""
+REPEATS = Limit(1, 100, integer=True)
 
 
 def _median_wall(scenario, engine: str, duration: float, repeats: int) -> float:
@@ -30,10 +35,10 @@ def _median_wall(scenario, engine: str, duration: float, repeats: int) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = _Parser(prog="closed_loop_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--duration", type=DURATION, default=30.0, help="simulated seconds")
+    ap.add_argument("--repeats", type=REPEATS, default=3)
     args = ap.parse_args()
     scenario = load_scenario("case2")
     ticks = round(args.duration / 0.01)
@@ -45,7 +50,7 @@ def main() -> None:
                           "us_per_tick": 1e6 * wall / ticks}  # fmt: skip
     result["real_time_factor"] = result["compiled"]["real_time_factor"]
     if args.json:
-        print(json.dumps(result))
+        print(json_text(result))
         return
     for engine in ("compiled", "stepped"):
         r = result[engine]

@@ -25,15 +25,20 @@ over the MPC run's less its solves. ``--json`` prints one JSON object.
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import time
 
 import numpy as np
 
+from slungload.cli import _Parser
+from slungload.jsonout import json_text
+from slungload.limits import Limit
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
+
+DURATION = Limit(1.0, 3600.0, "s")
+"""--duration's range (at least a few of the MPC's solves)."""
+REPEATS = Limit(1, 100, integer=True)
 
 
 def _stats(ms: np.ndarray) -> dict:
@@ -48,11 +53,13 @@ def _timed(scenario, controller: str, duration_s):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = _Parser(prog="mpc_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--mode", choices=("transport", "regulate"), default="transport")
-    ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
-    ap.add_argument("--repeats", type=int, default=3, help="timed pairs of runs (MPC, PD)")
+    ap.add_argument("--duration", type=DURATION, default=None,
+                    help="simulated s (default all)")
+    ap.add_argument("--repeats", type=REPEATS, default=3,
+                    help="timed pairs of runs (MPC, PD)")
     args = ap.parse_args()
     logging.getLogger("slungload.control").setLevel(logging.ERROR)
     scenario = load_scenario("case2").updated({"mpc.mode": args.mode})
@@ -63,7 +70,7 @@ def main() -> None:
     walls = {"mpc": [], "pd": []}
     cpus = {"mpc": [], "pd": []}
     solves, solve_totals, first = [], [], None
-    for _ in range(max(1, args.repeats)):
+    for _ in range(args.repeats):
         for controller in ("mpc", "pd"):
             result, wall, cpu = _timed(scenario, controller, args.duration)
             walls[controller].append(wall)
@@ -98,7 +105,7 @@ def main() -> None:
            "max_zeta_deg": float(zeta.max()),
            "targets": {"ratio_to_pd": 0.8, "solve_max_ms": 2.0}}  # fmt: skip
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
         return
     s = out["solve_ms"]
     print(f"payload MPC ({args.mode}, {out['engine']} engine), Case 2, {out['solves']} solves "

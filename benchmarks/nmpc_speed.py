@@ -24,18 +24,24 @@ object.
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import time
 from contextlib import contextmanager
 
 import numpy as np
 
+from slungload.cli import _Parser
+from slungload.jsonout import json_text
+from slungload.limits import Limit
 from slungload.optimal.nmpc import FIRST_SOLVE_ITERATIONS, PYTHON_NMPC_PLUGIN
 from slungload.optimal.rti import RtiSolver
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
+
+DURATION = Limit(1.0, 3600.0, "s")
+"""--duration's range (at least a solve after the first, which is left out)."""
+COUNT = Limit(1, 100, integer=True)
+"""--repeats' and --loops' range (at none the medians have nothing to take)."""
 
 
 def _stats(ms: np.ndarray) -> dict:
@@ -80,11 +86,12 @@ def _timed(scenario, controller, duration_s, engine=None):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = _Parser(prog="nmpc_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--duration", type=float, default=None, help="simulated s (default all)")
-    ap.add_argument("--repeats", type=int, default=3, help="replays of the SQP steps")
-    ap.add_argument("--loops", type=int, default=3,
+    ap.add_argument("--duration", type=DURATION, default=None,
+                    help="simulated s (default all)")
+    ap.add_argument("--repeats", type=COUNT, default=3, help="replays of the SQP steps")
+    ap.add_argument("--loops", type=COUNT, default=3,
                     help="alternated closed-loop timings of each variant (medians)")
     ap.add_argument("--interpreted", action="store_true",
                     help="the linearisation on CasADi's interpreter (nmpc.compiled = false)")
@@ -134,7 +141,7 @@ def main() -> None:
            "t_m_s": ind.t_m_s, "max_zeta_deg": float(zeta.max()),
            "targets": {"solve_median_ms": 5.0, "closed_loop_real_time_factor": 20.0}}
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
         return
     s, lin, qp = out["solve_ms"], out["linearise_ms"], out["qp_ms"]
     lv = out["solve_ms_live"]
