@@ -13,9 +13,8 @@ from __future__ import annotations
 import statistics
 import time
 
-from slungload.cli import _Parser
 from slungload.jsonout import json_text
-from slungload.limits import Limit
+from slungload.limits import Limit, OneLineParser
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -35,7 +34,7 @@ def _median_wall(scenario, engine: str, duration: float, repeats: int) -> float:
 
 
 def main() -> None:
-    ap = _Parser(prog="closed_loop_speed.py", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="closed_loop_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--duration", type=DURATION, default=30.0, help="simulated seconds")
     ap.add_argument("--repeats", type=REPEATS, default=3)

@@ -30,9 +30,8 @@ import time
 
 import numpy as np
 
-from slungload.cli import _Parser
 from slungload.jsonout import json_text
-from slungload.limits import Limit
+from slungload.limits import Limit, OneLineParser
 from slungload.sim.runner import run_scenario
 from slungload.sim.scenario import load_scenario
 
@@ -53,7 +52,7 @@ def _timed(scenario, controller: str, duration_s):
 
 
 def main() -> None:
-    ap = _Parser(prog="mpc_speed.py", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="mpc_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--mode", choices=("transport", "regulate"), default="transport")
     ap.add_argument("--duration", type=DURATION, default=None,

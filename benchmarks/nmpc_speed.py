@@ -30,9 +30,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from slungload.cli import _Parser
 from slungload.jsonout import json_text
-from slungload.limits import Limit
+from slungload.limits import Limit, OneLineParser
 from slungload.optimal.nmpc import FIRST_SOLVE_ITERATIONS, PYTHON_NMPC_PLUGIN
 from slungload.optimal.rti import RtiSolver
 from slungload.sim.runner import run_scenario
@@ -86,7 +85,7 @@ def _timed(scenario, controller, duration_s, engine=None):
 
 
 def main() -> None:
-    ap = _Parser(prog="nmpc_speed.py", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="nmpc_speed.py", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--duration", type=DURATION, default=None,
                     help="simulated s (default all)")

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -15,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from slungload.jsonout import json_text
-from slungload.limits import LIMITS
+from slungload.limits import LIMITS, OneLineParser
 from slungload.params import (
     Formation,
     ParameterError,
@@ -30,12 +29,7 @@ __all__ = ["main", "build_parser", "add_campaign_arguments"]
 PAPER_CASE2_PAYLOAD_KG = 99.76  # the paper's Case 1 estimate, used for Eqs. 50-53
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error in one line and exits 2."""
-
-    def error(self, message: str) -> None:  # noqa: D401 - argparse API
-        message = re.sub(r"^argument ([^:]+): = ", r"\1 = ", message)  # a Limit's message
-        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
+_Parser = OneLineParser  # usage errors in one line, exit 2
 
 
 def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | None) -> None:

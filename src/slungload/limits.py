@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from dataclasses import dataclass
 
-__all__ = ["LIMITS", "Limit", "MAX_DURATION_S", "RUN_BYTES_PER_TICK", "CAMPAIGN_BYTES_PER_RUN",
-           "memory_budget_bytes", "memory_problem", "format_bytes"]  # fmt: skip
+__all__ = ["LIMITS", "Limit", "OneLineParser", "MAX_DURATION_S", "RUN_BYTES_PER_TICK",
+           "CAMPAIGN_BYTES_PER_RUN", "memory_budget_bytes", "memory_problem",
+           "format_bytes"]  # fmt: skip
 
 MAX_DURATION_S = 86400.0
 """Longest simulated run the command line accepts, s (a day; memory is checked too)."""
@@ -62,6 +64,15 @@ class Limit:
         if not self.check(value):
             raise argparse.ArgumentTypeError(f"= {text}: must be {kind} in {self.describe()}")
         return value
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line (``PROG: error: ...``, a
+    :class:`Limit`'s as ``--option = value: ...``) and exits 2."""
+
+    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+        message = re.sub(r"^argument ([^:]+): = ", r"\1 = ", message)  # a Limit's message
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
 
 
 def memory_budget_bytes() -> int:

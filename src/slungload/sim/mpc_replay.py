@@ -25,7 +25,7 @@ from slungload.control.mpc_codegen import compile_embedded
 from slungload.control.swing_mpc import SwingMPC
 from slungload.inputs import InputFileError
 from slungload.jsonout import json_text
-from slungload.limits import LIMITS, Limit
+from slungload.limits import LIMITS, Limit, OneLineParser
 from slungload.params import ParameterError
 
 __all__ = ["recording_qps", "replay", "replay_check"]
@@ -105,9 +105,8 @@ TOL_LIMIT = Limit(0.0, 1.0, lo_open=True)
 def main(argv=None) -> int:
     """The shell's entry: exit 0 when the replay agrees, 1 when it does not, 2 for bad
     input (one line on stderr naming it), 130 on Ctrl-C (one line)."""
-    from slungload.cli import _Parser  # usage errors in one line, as the command line's
-
-    ap = _Parser(prog="python -m slungload.sim.mpc_replay", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="python -m slungload.sim.mpc_replay",
+                       description=__doc__.splitlines()[0])  # fmt: skip
     ap.add_argument("case", nargs="?", default="case2",
                     help="case1, case2, case3, lab-quad or a scenario TOML file")
     ap.add_argument("--duration", type=LIMITS["--duration"], default=None,
