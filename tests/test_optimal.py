@@ -183,6 +183,18 @@ def test_cli_bound_bad_input_exits_2(capsys):
                    "(0, 45) deg"]
 
 
+def test_bound_sweep_solves_each_limit_once(capsys):
+    """A limit listed twice in --sweep (or equal to --zeta-max) is solved and listed once."""
+    import json
+
+    from slungload.cli import main
+
+    assert main(["bound", "case2", "--intervals", "10", "--zeta-max", "3",
+                 "--sweep", "4,3,4", "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert [b["zeta_max_deg"] for b in out["sweep"]] == pytest.approx([3.0, 4.0])
+
+
 def test_comparison_carries_the_bound_row():
     """compare's JSON has ``bound`` (the first scenario's) and the table a bound row."""
     from slungload.studies.compare import Comparison

@@ -853,7 +853,7 @@ def _cmd_bound(args: argparse.Namespace) -> int:
         load_profile(args.profile)
     scenario = load_scenario(args.scenario)
     opts = {"profile": args.profile, "n_intervals": args.intervals}
-    limits = [args.zeta_max] + [z for z in sweep if z != args.zeta_max]
+    limits = list(dict.fromkeys([args.zeta_max, *sweep]))  # each limit solved once
     bounds = []
     with progress_bar(len(limits), f"{scenario.name}: time-optimal transfer", "solves",
                       enabled=_progress(args)) as bar:  # fmt: skip
