@@ -95,20 +95,26 @@ def test_bad_swing_limit_named(case2):
 
 def test_arrival_faster_than_the_speed_limit_is_refused_before_solving(case2):
     """A last segment faster than the transfer's speed limits cannot be arrived on: a
-    one-line error naming the segment, its speed and the limit (IPOPT reported only
-    Infeasible_Problem_Detected, exit 1)."""
+    one-line error naming the segment's velocity, its speed and the limit, before any solve
+    (IPOPT reported only Infeasible_Problem_Detected, exit 1)."""
+    from slungload.optimal.bound import transfer_bound
+    from slungload.optimal.problem import check_arrival_speed
+
     three = load_scenario("case3")
-    at_limit = transfer_problem(three)  # Case 3 arrives at 2 m/s, the smoother's limit
-    assert at_limit.limits.speed_xy_m_s == 2.0
+    check_arrival_speed(transfer_problem(three))  # Case 3 arrives at 2 m/s, the limit
     fast = three.updated({"reference.segments.1.v_ned_m_s": (2.5, 0.0, 0.0)})
-    with pytest.raises(ParameterError, match=r"reference.segments\[1\].v_ned_m_s = "
+    with pytest.raises(ParameterError, match=r"last reference segment's v_ned_m_s = "
                        r"\[2.5, 0.0, 0.0\] m/s: its horizontal speed 2.5 m/s is above the "
                        r"transfer's limit 2 m/s"):
-        transfer_problem(fast)
+        transfer_bound(fast, n_intervals=10**9)  # refused before the (impossible) solve
+    from slungload.sim.runner import run_scenario
+
+    with pytest.raises(ParameterError, match="horizontal speed 2.5 m/s"):  # the ocp's plan
+        run_scenario(fast, True, payload_controller="ocp", duration_s=1.0)
     climb = three.updated({"reference.segments.1.v_ned_m_s": (2.0, 0.0, -3.5)})
     with pytest.raises(ParameterError, match="its climb speed 3.5 m/s is above the "
                        "transfer's limit 3 m/s"):
-        transfer_problem(climb)
+        check_arrival_speed(transfer_problem(climb))
 
 
 def test_start_outside_the_formation_named_in_plain_numbers():

@@ -16,7 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slungload.optimal.problem import TransferProblem, swing_floor_s, transfer_problem
+from slungload.optimal.problem import (
+    TransferProblem,
+    check_arrival_speed,
+    swing_floor_s,
+    transfer_problem,
+)
 from slungload.optimal.resimulate import ConstraintReport, Resimulation, judge, resimulate
 from slungload.optimal.shooting import solve_shooting
 from slungload.optimal.solution import Transcribed
@@ -119,6 +124,7 @@ def transfer_bound(scenario, zeta_max_deg: float = 2.5, *, profile=None, px4_par
     problem = transfer_problem(sc, zeta_max_deg=zeta_max_deg, profile=profile,
                                px4_params=px4_params, separation_tol_m=separation_tol_m,
                                effort_weight=effort_weight)  # fmt: skip
+    check_arrival_speed(problem)
     sol = solve_shooting(problem, n_intervals)
     return bound_from_solution(problem, sol, float(sc.stop.hold_s))
 

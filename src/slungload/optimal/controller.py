@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from slungload.core.plugin import Plugin
+from slungload.optimal.problem import check_arrival_speed
 from slungload.params import ParameterError
 
 __all__ = ["OcpController", "OCP_PLUGIN", "next_tick", "place_setpoint", "ProblemKey",
@@ -95,6 +96,7 @@ class OcpController:
                  swing_fraction: float = PLAN_SWING_FRACTION) -> None:
         sc = context.scenario
         problem = run_problem(context, "ocp", swing_fraction * sc.mpc.zeta_max_deg)
+        check_arrival_speed(problem)  # it flies a transfer that arrives on the last segment
         self.bound = _plan(ProblemKey(problem, float(sc.stop.hold_s)))
         self.dt_s = context.dt_s
         self.delay_ticks = context.delay_ticks

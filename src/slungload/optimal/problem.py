@@ -27,7 +27,7 @@ from slungload.optimal.model import N_STATES
 from slungload.params import ParameterError
 
 __all__ = ["TransferProblem", "PathConstraint", "path_constraints", "transfer_problem",
-           "swing_floor_s"]
+           "check_arrival_speed", "swing_floor_s"]
 
 
 @dataclass(frozen=True)
@@ -190,8 +190,6 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
                              "(both zero)")  # fmt: skip
     seg = scenario.reference.segments[-1]
     limits = limits or transfer_limits(scenario, profile, px4_params)
-    _check_arrival_speed(np.asarray(seg.v_ned_m_s, float),
-                         len(scenario.reference.segments) - 1, limits)  # fmt: skip
     x0 = np.zeros(N_STATES)
     x0[0:3], x0[3:6] = r1, r2
     return TransferProblem(
@@ -205,18 +203,20 @@ def transfer_problem(scenario, *, zeta_max_deg: float = 2.5, profile=None, px4_p
         effort_weight=float(effort_weight))
 
 
-def _check_arrival_speed(v_ned_m_s: np.ndarray, index: int, limits: TransferLimits) -> None:
-    """The arrival flies the last segment's velocity: above the vehicles' speed limits no
-    transfer can arrive (IPOPT would only report the problem infeasible)."""
-    where = f"reference.segments[{index}].v_ned_m_s = {v_ned_m_s.tolist()} m/s"
-    speed = float(np.hypot(v_ned_m_s[0], v_ned_m_s[1]))
-    if speed > limits.speed_xy_m_s:
+def check_arrival_speed(problem: TransferProblem) -> None:
+    """ParameterError unless ``problem``'s arrival velocity (the reference's last segment)
+    is within the vehicles' speed limits: a transfer to it must fly it, so above them none
+    exists (IPOPT would only report the problem infeasible)."""
+    v, lim = problem.target_v_ned_m_s, problem.limits
+    where = f"the last reference segment's v_ned_m_s = {v.tolist()} m/s"
+    speed = float(np.hypot(v[0], v[1]))
+    if speed > lim.speed_xy_m_s:
         raise ParameterError(f"{where}: its horizontal speed {speed:g} m/s is above the "
-                             f"transfer's limit {limits.speed_xy_m_s:g} m/s (MPC_XY_CRUISE, "
+                             f"transfer's limit {lim.speed_xy_m_s:g} m/s (MPC_XY_CRUISE, "
                              "and the smoother's speed limit when it flies): no transfer "
                              "can arrive on it")  # fmt: skip
-    for name, value, limit in (("climb", -v_ned_m_s[2], limits.speed_up_m_s),
-                               ("descent", v_ned_m_s[2], limits.speed_down_m_s)):
+    for name, value, limit in (("climb", -v[2], lim.speed_up_m_s),
+                               ("descent", v[2], lim.speed_down_m_s)):
         if value > limit:
             raise ParameterError(f"{where}: its {name} speed {value:g} m/s is above the "
                                  f"transfer's limit {limit:g} m/s: no transfer can arrive "

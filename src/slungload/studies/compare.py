@@ -199,11 +199,12 @@ def compare(scenarios, controllers=CONTROLLERS, seeds: int = 1, *, out=None,
     for sc in loaded:  # names and memory, once, before anything runs
         check_run_start(sc, duration_s, estimator=estimator)
     if bound:  # the bound's problem posed (cheap) before the runs, so a bad one costs none
-        from slungload.optimal.problem import transfer_problem
+        from slungload.optimal.problem import check_arrival_speed, transfer_problem
 
         for sc in loaded:
             try:
-                transfer_problem(sc, zeta_max_deg=sc.mpc.zeta_max_deg, profile=profile)
+                check_arrival_speed(transfer_problem(sc, zeta_max_deg=sc.mpc.zeta_max_deg,
+                                                     profile=profile))  # fmt: skip
             except ParameterError as exc:
                 raise ParameterError(f"the bound of scenario {sc.name!r} (at mpc.zeta_max_deg "
                                      f"= {sc.mpc.zeta_max_deg:g} deg): {exc}") from None
