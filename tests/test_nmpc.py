@@ -179,6 +179,10 @@ def test_bad_settings_are_named():
         load_scenario("case2").updated({"nmpc.swing_fraction": 1.5})
     with pytest.raises(ParameterError, match="closing"):
         load_scenario("case2").updated({"nmpc.closing": "fast"})
+    for name in ("horizon_s", "interval_s", "lead_s", "swing_fraction", "terminal_factor",
+                 "swing_feedback"):  # NaN is named as not finite (not as above a bound)
+        with pytest.raises(ParameterError, match=f"{name} = nan: Input should be a finite"):
+            NMPCSpec(**{name: float("nan")})
     for bad in (float("inf"), float("nan"), -0.1):  # a closing speed is finite and >= 0
         with pytest.raises(ParameterError, match="closing_speed_min_m_s"):
             NMPCSpec(closing_speed_min_m_s=bad)

@@ -63,23 +63,23 @@ class NMPCSpec(Record):
         make it faster.
     """
 
-    horizon_s: Annotated[float, Field(ge=1.0, le=30.0)] = 10.0
-    interval_s: Annotated[float, Field(ge=0.05, le=1.0)] = 0.25
+    horizon_s: Annotated[float, Field(ge=1.0, le=30.0, allow_inf_nan=False)] = 10.0
+    interval_s: Annotated[float, Field(ge=0.05, le=1.0, allow_inf_nan=False)] = 0.25
     substeps: Annotated[int, Field(ge=1, le=8)] = 2
-    lead_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
-    swing_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.8
+    lead_s: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
+    swing_fraction: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.8
     position_scale_m: Positive = 2.0
     velocity_scale_m_s: Positive = 0.5
     accel_scale_m_s2: Positive = 1.0
     jerk_scale_m_s3: Positive = 2.0
     zeta_scale_deg: Positive = 1.0
     zeta_dot_scale_deg_s: Positive = 1.0
-    terminal_factor: Annotated[float, Field(ge=1.0, le=1e4)] = 10.0
+    terminal_factor: Annotated[float, Field(ge=1.0, le=1e4, allow_inf_nan=False)] = 10.0
     zeta_slack_weight: Positive = 1.0e3
     qp_max_iter: Annotated[int, Field(ge=1, le=100000)] = 200
     eps_abs: Positive = 1e-4
     eps_rel: Positive = 1e-4
-    swing_feedback: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
+    swing_feedback: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
     compiled: bool = True
     closing: Literal["none", "offset", "split"] = "none"
     along_swing: bool = False
