@@ -201,6 +201,27 @@ def test_bound_sweep_solves_each_limit_once(capsys):
     assert [b["zeta_max_deg"] for b in out["sweep"]] == pytest.approx([3.0, 4.0])
 
 
+def test_too_few_intervals_flag_the_swing_exceeded_between_nodes(capsys):
+    """On 10 intervals the optimum's swing exceeds 2.5 deg between the nodes on the 10 ms
+    re-simulation (peak above the limit by more than the tolerance): the bound says so (!,
+    a warning, ``exceeded_constraints``), not only that the constraint is active."""
+    import json
+
+    from slungload.cli import main
+
+    assert main(["bound", "case2", "--intervals", "10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    zeta = out["constraints"]["zeta"]
+    assert zeta["peak"] > zeta["limit"] * 1.005 and "zeta" in out["exceeded_constraints"]
+    for name, c in out["constraints"].items():  # exceeded is exactly the peaks above
+        above = c["peak"] - c["limit"] > 5e-3 * max(abs(c["limit"]), 1e-9)
+        assert above == (name in out["exceeded_constraints"]), name
+    assert main(["bound", "case2", "--intervals", "10"]) == 0
+    captured = capsys.readouterr()
+    assert "  ! zeta" in captured.out
+    assert "warning: on the 10 ms re-simulation zeta exceeds its limit" in captured.err
+
+
 def test_comparison_carries_the_bound_row():
     """compare's JSON has ``bound`` (the first scenario's) and the table a bound row."""
     from slungload.studies.compare import Comparison

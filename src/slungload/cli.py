@@ -874,7 +874,8 @@ def _cmd_bound(args: argparse.Namespace) -> int:
         out = main_bound.summary()
         if sweep:
             out["sweep"] = [{k: b.summary()[k] for k in ("zeta_max_deg", "t_star_s", "t_m_s",
-                             "floor_s", "active_constraints", "success")}
+                             "floor_s", "active_constraints", "exceeded_constraints",
+                                                 "success")}
                             for b in bounds_sorted]  # fmt: skip
         print(json_text(out))
         return 0 if main_bound.solution.success else 1
@@ -887,10 +888,16 @@ def _cmd_bound(args: argparse.Namespace) -> int:
     if b.floor_s is not None:
         print(f"analytic floor 2 sqrt(D / (g tan zeta_max)) = {b.floor_s:.3f} s "
               f"(D = {b.problem.distance_m:g} m)")
-    print("constraints (peak on a 10 ms re-simulation / limit; * active):")
+    print("constraints (peak on a 10 ms re-simulation / limit; * active, ! exceeded):")
     for c in b.constraints:
-        print(f"  {'*' if c.active else ' '} {c.name:<14} {c.peak:>10.4g} / {c.limit:<10.4g} "
-              f"{c.unit}")
+        mark = "!" if c.name in b.exceeded else "*" if c.active else " "
+        print(f"  {mark} {c.name:<14} {c.peak:>10.4g} / {c.limit:<10.4g} {c.unit}")
+    if b.exceeded:
+        one = len(b.exceeded) == 1
+        _report(f"warning: on the 10 ms re-simulation {', '.join(b.exceeded)} "
+                f"{'exceeds its limit' if one else 'exceed their limits'} (marked !) between "
+                f"the nodes: this T* is not a bound at {'it' if one else 'them'}; more "
+                "--intervals")
     for x in bounds_sorted if sweep else []:
         print(f"zeta_max {x.zeta_max_deg:>5g} deg: T* = {x.t_star_s:.3f} s"
               + ("" if x.floor_s is None else f" (floor {x.floor_s:.3f} s)"))

@@ -32,6 +32,10 @@ __all__ = ["TransferBound", "transfer_bound", "sweep", "DEFAULT_INTERVALS", "MIN
 DEFAULT_INTERVALS = 60
 """Shooting intervals of :func:`transfer_bound` (about 0.25 s each for Case 2)."""
 
+EXCESS_TOLERANCE = 5e-3
+"""A constraint's peak on the re-simulation more than this fraction above its limit is
+reported as exceeded (:attr:`TransferBound.exceeded`)."""
+
 MIN_INTERVALS = 10
 """The fewest shooting intervals: N intervals have 22 N + 21 unknowns (20 states per node,
 2 jerks per interval, T) against 20 N + 40 equalities (the dynamics, both ends fixed), so
@@ -71,6 +75,13 @@ class TransferBound:
         """Names of the constraints the optimum rides (within 0.5 % of the limit)."""
         return tuple(c.name for c in self.constraints if c.active)
 
+    @property
+    def exceeded(self) -> tuple[str, ...]:
+        """Names of the constraints whose peak on the 10 ms re-simulation is more than
+        0.5 % above the limit (between the nodes: too few intervals for a bound at it)."""
+        return tuple(c.name for c in self.constraints
+                     if c.excess > EXCESS_TOLERANCE * max(abs(c.limit), 1e-9))  # fmt: skip
+
     def summary(self) -> dict:
         """A JSON-ready summary (no trajectories)."""
         s = self.solution
@@ -84,6 +95,7 @@ class TransferBound:
                 "at_earliest_arrival": bool(self.t_star_s <= self.problem.target_t0_s
                                             + 1e-6),
                 "active_constraints": list(self.active),
+                "exceeded_constraints": list(self.exceeded),
                 "constraints": {c.name: c.to_dict() for c in self.constraints},
                 "limits": self.problem.limits.px4_names(),
                 "profile": self.problem.limits.profile,
