@@ -98,6 +98,19 @@ def test_compare_runs_every_controller(capsys):
     assert max(i_zeta["pd"], i_zeta["shaper"], i_zeta["mpc"]) < i_zeta["off"]
 
 
+def test_the_nonlinear_mpc_completes_the_transfer(scenario, runs):
+    """The nonlinear MPC on its scaled ``[nmpc]`` table: the 3 m transfer completes (e_r
+    below the case's 0.1 for the hold), faster than with no payload controller, and ends
+    on the target (the paper-scale table stopped 12 cm short and never completed)."""
+    r = run_scenario(scenario, True, payload_controller="nmpc")
+    t = r.series["t_s"]
+    mid = 0.5 * (r.series["r1_ned_m"] + r.series["r2_ned_m"])
+    offset = mid - scenario.reference.position(t)
+    assert r.indicators.t_m_s is not None
+    assert r.indicators.t_m_s < runs[False].indicators.t_m_s
+    assert np.all(np.abs(np.mean(offset[t >= 30.0, 0:2], axis=0)) < 0.03)
+
+
 def test_its_gains_are_the_design_commands(scenario):
     """`slungload design lab-quad --target-damping 0.3` gives the case file's k_p, k_d,
     R* and beta (rounded as written), reaches the target, and its fragment parses."""

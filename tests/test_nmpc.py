@@ -222,6 +222,24 @@ def test_short_closed_loop_run(case2):
     assert r.summary["pc_law"] == "feedforward"
 
 
+def test_transfer_ends_at_rest_on_its_target(case2):
+    """Case 2 under nmpc: the rest-to-rest transfer ends on the target. The measured
+    swing is blended into each plan, and of the estimate's rate, which the accelerometers'
+    biases offset at rest, its departure less that departure's slow mean: a plan that
+    kept damping the offset settled 11-12 cm short of the target for good. (The slow mean
+    also takes in some of the transfer's departures, which leave a few cm for a minute.)"""
+    from slungload.sim.runner import run_scenario
+
+    r = run_scenario(case2, True, payload_controller="nmpc")
+    t = r.series["t_s"]
+    mid = 0.5 * (r.series["r1_ned_m"] + r.series["r2_ned_m"])
+    offset = mid - case2.reference.position(t)
+    late = t >= 100.0
+    assert np.all(np.abs(np.mean(offset[late, 0:2], axis=0)) < 0.02)  # its mean: the wander
+    assert np.all(np.abs(offset[late, 0:2]) < 0.05)  # (about 1-3 cm) passes
+    assert r.indicators.t_m_s is not None and r.indicators.t_m_s < 25.0
+
+
 def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     """With ``nmpc.closing`` the target starts at the plan's position, closes along the
     offset's direction no faster than the speed bound, and is on the reference path (and
@@ -268,12 +286,12 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
 def test_compiled_ticks_equal_the_python_controller(engine):
     """The registry's nmpc (its ticks between solves compiled, the solves in Python) flies
     exactly what the controller stepped in Python every tick flies: 12 s of Case 3 (a
-    moving reference, the lead's offset changing, agent 2 on the plan t_d late), in
-    either engine."""
+    moving reference, the lead's offset changing, agent 2 on the plan t_d late, the
+    measured swing blended into each plan), in either engine."""
     from slungload.optimal.nmpc import PYTHON_NMPC_PLUGIN
     from slungload.sim.runner import run_scenario
 
-    case3 = load_scenario("case3")
+    case3 = load_scenario("case3").updated({"nmpc.swing_feedback": 0.3})  # the blend too
     ref = run_scenario(case3, True, payload_controller=PYTHON_NMPC_PLUGIN, duration_s=12.0)
     run = run_scenario(case3, True, payload_controller="nmpc", engine=engine, duration_s=12.0)
     assert run.summary["engine"] == engine

@@ -18,10 +18,14 @@ follow, so the cascade gets them as feed-forward.
 
 What the plan starts from at each solve: the vehicles' part (the midpoint's position,
 velocity and acceleration) is the last plan's at this time (the set points follow the plan,
-the vehicles the set points); the swing is agent 1's estimate, t_d old, carried forward by
-the model over t_d. Agent 2 receives each plan over the link: it follows the plan solved at or
-before t - t_d. A solve whose QP fails (no usable iterate) keeps the last plan, counted as
-a fallback.
+the vehicles the set points); the swing is the last plan's, blended with agent 1's estimate
+(t_d old, carried forward by the model over t_d) by ``nmpc.swing_feedback``. The estimate's
+rate carries the accelerometers' biases (a steady rate at rest), so what is blended of the
+rate is its departure from the plan less that departure's slow mean (time constant
+``nmpc.rate_bias_tau_s``): a plan that kept damping a rate that is not there stopped short
+of its target (12 cm in Case 2). Agent 2 receives each plan over the link: it follows the
+plan solved at or before t - t_d. A solve whose QP fails (no usable iterate) keeps the last
+plan, counted as a fallback.
 
 The registry's ``nmpc`` (:data:`NMPC_PLUGIN`) runs the ticks between solves compiled
 (:mod:`~slungload.optimal.nmpc_component`, the same arithmetic as :meth:`NmpcController.step`)
@@ -118,6 +122,7 @@ class NmpcController:
         mid0 = self.nlp.mid0_ned_m
         self._sp = {i: mid0[0:2] + self._offsets[i] for i in (1, 2)}
         self._plans: dict[int, np.ndarray] = {}  # solve tick -> _plan_ahead of its plan
+        self._rate_bias = 0.0  # the slow mean of the measured rate's departure, rad/s
         self._v_ref = np.zeros((self.every, 2))  # the reference's velocity this interval
         self._w = None
         self._lead_off = _lead_off0(self._reference, self.lead_ticks * self.dt_s)
@@ -184,7 +189,9 @@ class NmpcController:
 
     def _estimate(self, inputs, predicted: np.ndarray | None) -> np.ndarray:
         """The plan's start: the vehicles' part from the last plan (or the start), the
-        swing from agent 1's estimate carried over the link delay by the model."""
+        swing the last plan's blended with agent 1's estimate carried over the link delay
+        by the model (``swing_feedback`` of the departure, its rate less the departure's
+        slow mean over ``rate_bias_tau_s``)."""
         x = np.zeros(self.nlp.nx)
         if predicted is None:
             x[0:2] = self.nlp.mid0_ned_m[0:2]
@@ -197,8 +204,13 @@ class NmpcController:
             ahead = self.solver.integrate(x, np.zeros(NU), _NO_PUSH, tau)
             x[6:8] = ahead[6:8]
         if predicted is not None:
-            gain = self.spec.swing_feedback
-            x[6:8] = predicted[6:8] + gain * (x[6:8] - predicted[6:8])
+            departure = x[6:8] - predicted[6:8]
+            tau_b = self.spec.rate_bias_tau_s
+            if tau_b > 0:  # the rate's steady departure is the estimate's bias, not a swing
+                self._rate_bias += min(self.spec.interval_s / tau_b, 1.0) * (
+                    departure[1] - self._rate_bias)
+                departure[1] -= self._rate_bias
+            x[6:8] = predicted[6:8] + self.spec.swing_feedback * departure
         return x
 
     def _solve(self, k: int, t_s: float, inputs) -> None:

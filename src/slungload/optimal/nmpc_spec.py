@@ -45,6 +45,11 @@ class NMPCSpec(Record):
     swing_feedback : how much of the measured swing's departure from the last plan's
         prediction the next plan starts from (1: the measurement; 0: the plan alone, open
         loop).
+    rate_bias_tau_s : time constant of the slow mean of the measured rate's departure
+        from the plan, s, taken off that departure before the blend (0: none). The
+        estimate's rate carries the accelerometers' biases (Case 2's: about -0.05 deg/s
+        at rest, none without them); a plan that kept damping it stopped short of its
+        target. Long against the swing's period, so a swing still passes.
     compiled : compile the per-interval linearisation to C (seconds per problem, cached
         on disk); false runs it on CasADi's interpreter (several times slower per solve).
     closing : the plan's target: ``"none"``, the reference path; ``"offset"``, the linear
@@ -80,6 +85,7 @@ class NMPCSpec(Record):
     eps_abs: Positive = 1e-4
     eps_rel: Positive = 1e-4
     swing_feedback: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
+    rate_bias_tau_s: Annotated[float, Field(ge=0.0, le=1000.0, allow_inf_nan=False)] = 10.0
     compiled: bool = True
     closing: Literal["none", "offset", "split"] = "none"
     along_swing: bool = False
