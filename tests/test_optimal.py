@@ -245,6 +245,33 @@ def test_ocp_controller_refuses_the_paper_law(case2):
         run_scenario(case2, True, pc_law="paper", payload_controller="ocp", duration_s=0.1)
 
 
+def test_an_ipopt_failure_of_the_ocp_plan_is_a_failed_run(monkeypatch, capsys):
+    """IPOPT failing on the ocp controller's plan is a failure of the run (exit 1, one
+    line naming IPOPT and its status), not bad input (exit 2)."""
+    import dataclasses
+
+    import slungload.optimal.shooting as shooting
+    from slungload.cli import main
+    from slungload.optimal import controller
+
+    solve = shooting.solve_shooting
+
+    def failing(problem, n_intervals):
+        return dataclasses.replace(solve(problem, 10), success=False,
+                                   status="Maximum_Iterations_Exceeded")  # fmt: skip
+
+    monkeypatch.setattr(shooting, "solve_shooting", failing)
+    controller._plan.cache_clear()
+    try:
+        code = main(["run", "case2", "--payload-controller", "ocp", "--duration", "10"])
+    finally:
+        controller._plan.cache_clear()  # no failed plan memoised for other tests
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert len(err) == 1 and "IPOPT did not solve" in err[0]
+    assert "Maximum_Iterations_Exceeded" in err[0]
+
+
 def test_too_few_intervals_are_refused_before_solving(capsys):
     """Below MIN_INTERVALS the NLP has more equalities than unknowns: a one-line error
     naming the value and the least, from Python and from the command line."""

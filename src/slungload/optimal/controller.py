@@ -81,9 +81,9 @@ def _plan(key: ProblemKey):
 
     problem, hold_s = key.problem, key.hold_s
     sol = solve_shooting(problem, CONTROLLER_INTERVALS)
-    if not sol.success:
-        raise ParameterError(f"ocp payload controller: IPOPT did not solve the transfer "
-                             f"({sol.status})")  # fmt: skip
+    if not sol.success:  # a solver's failure, not bad input (the command exits 1, not 2)
+        raise RuntimeError(f"ocp payload controller: IPOPT did not solve the transfer "
+                           f"({sol.status})")  # fmt: skip
     return bound_from_solution(problem, sol, hold_s)
 
 
