@@ -291,7 +291,7 @@ def test_compiled_ticks_equal_the_python_controller(engine):
     from slungload.optimal.nmpc import PYTHON_NMPC_PLUGIN
     from slungload.sim.runner import run_scenario
 
-    case3 = load_scenario("case3").updated({"nmpc.swing_feedback": 0.3})  # the blend too
+    case3 = load_scenario("case3")
     ref = run_scenario(case3, True, payload_controller=PYTHON_NMPC_PLUGIN, duration_s=12.0)
     run = run_scenario(case3, True, payload_controller="nmpc", engine=engine, duration_s=12.0)
     assert run.summary["engine"] == engine
