@@ -57,6 +57,26 @@ def test_bad_values_name_field_value_and_range(make, field, value):
     assert "greater than 0" in msg or "finite" in msg
 
 
+def test_a_field_bounded_at_both_ends_names_its_whole_range():
+    """Pydantic's message names the end a value fails; a field bounded at both ends also
+    gets its whole allowed range, with open and closed ends as declared, and nested
+    records keep their paths."""
+    from slungload.optimal.nmpc_spec import NMPCSpec
+    from slungload.sim.scenario import load_scenario
+
+    with pytest.raises(ParameterError, match=r"horizon_s = 0\.5: .*equal to 1 \(allowed "
+                       r"\[1, 30\]\)"):  # fmt: skip
+        NMPCSpec(horizon_s=0.5)
+    with pytest.raises(ParameterError, match=r"swing_fraction = 0: .*\(allowed \(0, 1\]\)"):
+        NMPCSpec(swing_fraction=0)
+    with pytest.raises(ParameterError, match=r"^Scenario\.nmpc\.horizon_s = 40: .*\(allowed "
+                       r"\[1, 30\]\)$"):  # fmt: skip
+        load_scenario("case2").updated({"nmpc.horizon_s": 40})
+    with pytest.raises(ParameterError) as one_sided:  # one end: pydantic's message says it
+        NMPCSpec(position_scale_m=-1.0)
+    assert "allowed" not in str(one_sided.value) and "greater than 0" in str(one_sided.value)
+
+
 def test_formation_must_be_horizontal_and_apart():
     with pytest.raises(ParameterError, match=r"horizontal.*gamma_z must be 0, got 0.5"):
         Formation(gamma_bar_m=(0.0, 10.0, 0.5))

@@ -57,8 +57,29 @@ class ParameterError(ValueError):
         self.issues = issues if issues is not None else [("", f": {message}")]
 
 
-def _issues(err: dict[str, Any]) -> list[tuple[str, str]]:
-    """(path, text) pairs for one pydantic error; nested ParameterErrors keep their paths."""
+_BOUND_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
+
+
+def _allowed_range(record: type[BaseModel], loc: tuple) -> str | None:
+    """The interval a bounded field of ``record`` allows, e.g. ``[1, 30]``, when both its
+    ends are bounded (pydantic's message names only the end a value fails)."""
+    field = record.model_fields.get(loc[0]) if len(loc) == 1 else None
+    lo = hi = None
+    for m in field.metadata if field is not None else ():
+        for name, side in (("gt", "("), ("ge", "["), ("lt", ")"), ("le", "]")):
+            value = getattr(m, name, None)
+            if value is not None:
+                if name in ("gt", "ge"):
+                    lo = f"{side}{value:g}"
+                else:
+                    hi = f"{value:g}{side}"
+    return f"{lo}, {hi}" if lo and hi else None
+
+
+def _issues(err: dict[str, Any], record: type[BaseModel] | None = None
+            ) -> list[tuple[str, str]]:  # fmt: skip
+    """(path, text) pairs for one pydantic error of ``record``; nested ParameterErrors keep
+    their paths; a bounded field's error gives its whole allowed range."""
     loc = ".".join(str(p) for p in err.get("loc", ()))
     inner = err.get("ctx", {}).get("error")
     if isinstance(inner, ParameterError):
@@ -68,6 +89,10 @@ def _issues(err: dict[str, Any]) -> list[tuple[str, str]]:
         return [(loc, ": unknown field")]
     if err.get("type") == "missing":
         return [(loc, ": required field is missing")]
+    if loc and record is not None and err.get("type") in _BOUND_ERRORS:
+        allowed = _allowed_range(record, tuple(err.get("loc", ())))
+        if allowed is not None:
+            msg = f"{msg} (allowed {allowed})"
     if loc:
         return [(loc, f" = {_short(err.get('input'))}: {msg}")]
     return [("", f": {msg}")]
@@ -96,7 +121,7 @@ class Record(BaseModel):
         try:
             super().__init__(**data)
         except ValidationError as exc:
-            issues = [i for e in exc.errors() for i in _issues(e)]
+            issues = [i for e in exc.errors() for i in _issues(e, type(self))]
             name = type(self).__name__
             text = "; ".join(f"{name}{'.' if path else ''}{path}{t}" for path, t in issues)
             raise ParameterError(text, issues) from None
