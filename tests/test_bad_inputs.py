@@ -523,9 +523,14 @@ def test_interrupts_at_random_moments_end_cleanly(tmp_path):
     imports, build, the compiled loop, writing, shutdown): every one exits 130 with one
     line and leaves the directory as it was (no D, no temporary beside it). The first
     0.15 s are left out: the interpreter's own start, before any slungload code runs,
-    is Python's (its KeyboardInterrupt traceback), out of any program's reach."""
+    is Python's (its KeyboardInterrupt traceback), out of any program's reach. So is
+    its end: a Ctrl-C that lands as the process exits, after the results were put in
+    place, leaves the whole run (exit 0, the directory marked complete); such a moment
+    is not counted among the 50."""
     import random
     import shutil
+
+    from slungload.output_dir import MARKER
 
     # The span of a whole run is timed on a second run: the first may compile the closed
     # loop (a cold cache), and moments drawn over that longer span would mostly fall after
@@ -546,7 +551,13 @@ def test_interrupts_at_random_moments_end_cleanly(tmp_path):
         if got is None:  # this run was faster than the first: it ended, remove it
             shutil.rmtree(tmp_path / "D")
             continue
-        delivered += 1
         code, lines = got
+        if code == 0 and not lines:  # it landed after the results were in place, as the
+            # process ended: the run is whole (its directory marked as complete)
+            assert (tmp_path / "D" / MARKER).is_file(), delay
+            assert (tmp_path / "D" / "summary.json").is_file(), delay
+            shutil.rmtree(tmp_path / "D")
+            continue
+        delivered += 1
         assert code == 130 and lines == ["slungload: interrupted"], (delay, code, lines)
         assert list(tmp_path.iterdir()) == [], delay
