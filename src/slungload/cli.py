@@ -873,10 +873,9 @@ def _cmd_bound(args: argparse.Namespace) -> int:
     if args.json:
         out = main_bound.summary()
         if sweep:
-            out["sweep"] = [{k: b.summary()[k] for k in ("zeta_max_deg", "t_star_s", "t_m_s",
-                             "floor_s", "active_constraints", "exceeded_constraints",
-                                                 "success")}
-                            for b in bounds_sorted]  # fmt: skip
+            keys = ("zeta_max_deg", "t_star_s", "t_m_s", "floor_s", "active_constraints",
+                    "exceeded_constraints", "success")
+            out["sweep"] = [{k: b.summary()[k] for k in keys} for b in bounds_sorted]
         print(json_text(out))
         return 0 if main_bound.solution.success else 1
     b = main_bound

@@ -107,8 +107,8 @@ class Comparison:
         for b in self.bounds or []:
             failed = "; IPOPT did not converge" if b.get("success") is False else ""
             lines.append(f"| {b['scenario']} | bound (T* {b['t_star_s']:.4g} s + hold{failed}) "
-                         "| - | - "
-                         f"| {b['t_m_s']:.4g} | - | - | {b['zeta_max_deg']:.4g} (limit) | - |")
+                         f"| - | - | {b['t_m_s']:.4g} | - | - | {b['zeta_max_deg']:.4g} (limit) "
+                         "| - |")
         if self.solver_stats:
             lines.append("")
         for controller, st in (self.solver_stats or {}).items():
