@@ -20,7 +20,11 @@ time goes: ``gap_ms`` is the median MPC run's wall time less the median PD run's
 ``solve_total_ms`` the median over the MPC runs of the sum of their solve ticks' C calls
 (so ``gap_ms - solve_total_ms`` is what the rest of the MPC build costs beyond PD's:
 the Python around each solve, the ticks), and ``ratio_without_solves`` PD's wall time
-over the MPC run's less its solves. ``--json`` prints one JSON object.
+over the MPC run's less its solves. ``iterations_total`` is the run's ADMM iterations;
+``budget_solves`` the solves that ended at the ``mpc.swing_max_iter`` budget, with their
+share of the iterations (``budget_iteration_share``) and their C calls' time
+(``budget_solve_ms``, from ``solve_ms``'s per-solve minima). ``--json`` prints one JSON
+object.
 """
 
 from __future__ import annotations
@@ -84,12 +88,17 @@ def main() -> None:
     cpu_rtf = {c: simulated / float(np.median(w)) for c, w in cpus.items()}
     best = np.min(np.vstack(solves), axis=0) * 1e3
     ind = first.indicators
+    iterations = np.asarray(mpc.stats.iterations)
+    at_budget = iterations >= scenario.mpc.swing_max_iter
     zeta = np.degrees(np.abs(first.series["zeta_rad"]))
     out = {"mode": args.mode, "engine": first.summary["engine"], "solves": int(best.size),
            "ticks": int(first.series["t_s"].size), "repeats": args.repeats,
            "solve_ms": _stats(best), "solve_ms_live": _stats(solves[0] * 1e3),
            "iterations_median": float(np.median(mpc.stats.iterations)),
            "iterations_max": int(max(mpc.stats.iterations)),
+           "iterations_total": int(iterations.sum()), "budget_solves": int(at_budget.sum()),
+           "budget_iteration_share": float(iterations[at_budget].sum() / iterations.sum()),
+           "budget_solve_ms": float(best[at_budget].sum()),
            "inexact_solves": len(mpc.inexact_ticks), "fallbacks": mpc.fallback_count,
            "setup_s": setup, "closed_loop_wall_s": float(np.median(walls["mpc"])),
            "pd_wall_s": float(np.median(walls["pd"])),
@@ -111,7 +120,9 @@ def main() -> None:
           f"over {out['ticks']} ticks: solve tick (min of {args.repeats} runs) median "
           f"{s['median']:.3f} ms, p99 {s['p99']:.3f} ms, max {s['max']:.3f} ms; iterations "
           f"median {out['iterations_median']:.0f}, max {out['iterations_max']}; inexact "
-          f"{out['inexact_solves']}, fallbacks {out['fallbacks']}; closed loop "
+          f"{out['inexact_solves']}, fallbacks {out['fallbacks']}; {out['budget_solves']} "
+          f"solves at the iteration budget: {100 * out['budget_iteration_share']:.0f} % of "
+          f"the iterations, {out['budget_solve_ms']:.1f} ms; closed loop "
           f"{rtf['mpc']:.0f}x real time, PD {rtf['pd']:.0f}x in the same call: "
           f"{100 * out['ratio_to_pd']:.0f} % of PD's (CPU time: "
           f"{100 * out['ratio_to_pd_cpu']:.0f} %; target 80 %); MPC run {out['gap_ms']:.0f} "
