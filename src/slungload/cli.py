@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from slungload.jsonout import json_text
-from slungload.limits import LIMITS, OneLineParser
+from slungload.limits import LIMITS, OneLineParser, one_line
 from slungload.params import (
     Formation,
     ParameterError,
@@ -27,9 +27,6 @@ from slungload.studies.campaign.command import add_campaign_arguments
 __all__ = ["main", "build_parser", "add_campaign_arguments"]
 
 PAPER_CASE2_PAYLOAD_KG = 99.76  # the paper's Case 1 estimate, used for Eqs. 50-53
-
-
-_Parser = OneLineParser  # usage errors in one line, exit 2
 
 
 def _add_pointmass_args(p: argparse.ArgumentParser, payload_default: float | None) -> None:
@@ -310,7 +307,8 @@ def _calibrate_parser(sub) -> None:
 def _model_parser(sub) -> None:
     model = sub.add_parser("model", help="the symbolic model",
                            description="The point-mass model's symbolic matrices.")
-    model_sub = model.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
+    model_sub = model.add_subparsers(dest="model_command", required=True,
+                                     parser_class=OneLineParser)
     export = model_sub.add_parser("export", help="write M, C*mu and G as LaTeX, C or CasADi",
                                   description="Writes the point-mass model's mass matrix M, "
                                   "Coriolis term C*mu and gravity G.")
@@ -324,7 +322,8 @@ def _model_parser(sub) -> None:
 def _export_parser(sub) -> None:
     exp = sub.add_parser("export", help="export on-board code",
                          description="Code for the vehicles' on-board computers.")
-    exp_sub = exp.add_subparsers(dest="export_command", required=True, parser_class=_Parser)
+    exp_sub = exp.add_subparsers(dest="export_command", required=True,
+                                 parser_class=OneLineParser)
     onboard = exp_sub.add_parser(
         "onboard", help="agent 1's estimation and payload control as dependency-free C99",
         description="Writes C99 of agent 1's on-board chain (Eq. 38, the estimator, the "
@@ -392,12 +391,12 @@ def version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``slungload`` argument parser: every command's from :data:`COMMAND_PARSERS`."""
-    parser = _Parser(prog="slungload", description="Cooperative transport of a slung "
+    parser = OneLineParser(prog="slungload", description="Cooperative transport of a slung "
                      "payload by two rotorcraft: model, linear analysis, estimation, "
                      "closed-loop simulation and the paper's reproduction.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}",
                         help="print the version and exit")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser,
                                 metavar="COMMAND")
     for add in COMMAND_PARSERS:
         add(sub)
@@ -1044,12 +1043,8 @@ def _progress(args: argparse.Namespace) -> bool:
             and not getattr(args, "quiet", False))
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def _report(message: str) -> None:
-    print(f"slungload: {_one_line(message)}", file=sys.stderr)
+    print(f"slungload: {one_line(message)}", file=sys.stderr)
 
 
 def _failure(exc: Exception) -> tuple[str, int]:

@@ -13,8 +13,8 @@ import os
 import re
 from dataclasses import dataclass
 
-__all__ = ["LIMITS", "Limit", "OneLineParser", "MAX_DURATION_S", "RUN_BYTES_PER_TICK",
-           "CAMPAIGN_BYTES_PER_RUN", "memory_budget_bytes", "memory_problem",
+__all__ = ["LIMITS", "Limit", "OneLineParser", "one_line", "MAX_DURATION_S",
+           "RUN_BYTES_PER_TICK", "CAMPAIGN_BYTES_PER_RUN", "memory_budget_bytes", "memory_problem",
            "format_bytes"]  # fmt: skip
 
 MAX_DURATION_S = 86400.0
@@ -66,13 +66,18 @@ class Limit:
         return value
 
 
+def one_line(text) -> str:
+    """``text`` with its white space (newlines included) folded to single spaces."""
+    return " ".join(str(text).split())
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line (``PROG: error: ...``, a
     :class:`Limit`'s as ``--option = value: ...``) and exits 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse API
         message = re.sub(r"^argument ([^:]+): = ", r"\1 = ", message)  # a Limit's message
-        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def memory_budget_bytes() -> int:
