@@ -9,8 +9,9 @@ pairs of full runs, MPC then PD (Eq. 47 compiled into the tick), are timed side 
 in this one call, so both see the same load on the machine:
 ``closed_loop_real_time_factor`` and ``pd_real_time_factor`` are simulated / median wall
 time of ``run_scenario`` (construction of the run's controller included),
-``ratio_to_pd`` their ratio (target >= 0.8) and ``ratio_to_pd_cpu`` the same from the
-process's CPU time (less sensitive to other processes on the machine).
+``ratio_to_pd`` their ratio (target >= 0.8; default 9 pairs, as the machine's load moves
+single runs by 10-20 %) and ``ratio_to_pd_cpu`` the same from the process's CPU time
+(less sensitive to other processes on the machine).
 
 ``solve_ms``: the wall time of each solve tick's C call (everything of the solve, not
 only OSQP's iterations), the per-solve minimum over the repeats (the runs are
@@ -23,8 +24,9 @@ the Python around each solve, the ticks), and ``ratio_without_solves`` PD's wall
 over the MPC run's less its solves. ``iterations_total`` is the run's ADMM iterations;
 ``budget_solves`` the solves that ended at the ``mpc.swing_max_iter`` budget, with their
 share of the iterations (``budget_iteration_share``) and their C calls' time
-(``budget_solve_ms``, from ``solve_ms``'s per-solve minima). ``--json`` prints one JSON
-object.
+(``budget_solve_ms``, from ``solve_ms``'s per-solve minima). ``embedded_flags``: the
+compiler flags of the embedded solver (with ``-march=native -ffp-contract=off`` where the
+compiler takes them). ``--json`` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import time
 
 import numpy as np
 
+from slungload.control.mpc_codegen import default_flags
 from slungload.jsonout import json_text
 from slungload.limits import Limit, OneLineParser
 from slungload.sim.runner import run_scenario
@@ -61,7 +64,7 @@ def main() -> None:
     ap.add_argument("--mode", choices=("transport", "regulate"), default="transport")
     ap.add_argument("--duration", type=DURATION, default=None,
                     help="simulated s (default all)")
-    ap.add_argument("--repeats", type=REPEATS, default=3,
+    ap.add_argument("--repeats", type=REPEATS, default=9,
                     help="timed pairs of runs (MPC, PD)")
     args = ap.parse_args()
     logging.getLogger("slungload.control").setLevel(logging.ERROR)
@@ -93,6 +96,7 @@ def main() -> None:
     zeta = np.degrees(np.abs(first.series["zeta_rad"]))
     out = {"mode": args.mode, "engine": first.summary["engine"], "solves": int(best.size),
            "ticks": int(first.series["t_s"].size), "repeats": args.repeats,
+           "embedded_flags": " ".join(default_flags()),
            "solve_ms": _stats(best), "solve_ms_live": _stats(solves[0] * 1e3),
            "iterations_median": float(np.median(iterations)),
            "iterations_max": int(iterations.max()),

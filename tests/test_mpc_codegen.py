@@ -15,10 +15,17 @@ import pytest
 
 from slungload.control.cascade import CascadeGains
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
-from slungload.control.mpc_codegen import compile_embedded, write_sources
+from slungload.control.mpc_codegen import (
+    EMBEDDED_FLAGS,
+    NATIVE_FLAGS,
+    _host_target,
+    compile_embedded,
+    write_sources,
+)
 from slungload.control.mpc_component import MPC_PARAMS, MPC_STATE, mpc_component
 from slungload.control.setpoint import SetpointSmoother
 from slungload.control.swing_mpc import PYTHON_MPC_PLUGIN, SwingMPC
+from slungload.core.codegen import _compiler
 from slungload.core.component import Stepper
 from slungload.params import ParameterError
 from slungload.sim.mpc_prediction import prediction_for
@@ -96,6 +103,25 @@ def test_embedded_solver_equals_python_osqp_and_resets(case2, model):
         assert np.max(np.abs(x - xe)) <= 1e-6
         assert (it, st) == (ite, ste)
     for (x1, i1, s1), (x2, i2, s2) in zip(*runs, strict=True):
+        assert np.array_equal(x1, x2) and (i1, s1) == (i2, s2)
+
+
+@needs_gcc
+def test_native_build_computes_the_portable_builds_bits(case2, model):
+    """The default build adds the host's instructions (-march=native) but no fused
+    multiply-adds (-ffp-contract=off), so its solutions equal the portable build's bit for
+    bit, with the same iterations; the two are separate libraries (the host is in the
+    native one's cache key)."""
+    if _host_target(tuple(_compiler())) is None:
+        pytest.skip(f"the compiler does not take {' '.join(NATIVE_FLAGS)}")
+    mpc = make(case2, model)
+    qps = qp_sequence(mpc, 6, seed=11)
+    mpc._setup_solver()
+    native = compile_embedded(mpc.solver)
+    portable = compile_embedded(mpc.solver, flags=EMBEDDED_FLAGS)
+    assert native.path != portable.path
+    for qp in qps:
+        (x1, i1, s1), (x2, i2, s2) = native.solve(*qp), portable.solve(*qp)
         assert np.array_equal(x1, x2) and (i1, s1) == (i2, s2)
 
 

@@ -28,9 +28,10 @@ embedded mode 2 (matrices updatable; only vectors are updated here); mode 1 cann
 change rho and would run another iteration sequence.
 
 :func:`compile_embedded` compiles the double-precision sources with ``gcc`` (``$CC``;
-flags :data:`EMBEDDED_FLAGS`) into the compile cache of :mod:`slungload.core.codegen` (a
-file named by a hash of the sources and the command, written atomically under a
-per-library lock) and loads it with ctypes as an :class:`EmbeddedQP`. Each library holds
+flags :data:`EMBEDDED_FLAGS`, with :data:`NATIVE_FLAGS` where the compiler takes them)
+into the compile cache of :mod:`slungload.core.codegen` (a file named by a hash of the
+sources, the command and, for a native build, the host's target; written atomically under
+a per-library lock) and loads it with ctypes as an :class:`EmbeddedQP`. Each library holds
 one solver state: the process keeps one :class:`EmbeddedQP` per library and callers
 :meth:`EmbeddedQP.reset` it when a run starts.
 """
@@ -56,8 +57,8 @@ import osqp
 from slungload.core.cache import BoundedCache
 from slungload.core.codegen import _compile_lock, _compiler, _resolve_cache_dir
 
-__all__ = ["EmbeddedQP", "EMBEDDED_FLAGS", "compile_embedded", "embedded_settings_problem",
-           "write_sources", "PREFIX"]
+__all__ = ["EmbeddedQP", "EMBEDDED_FLAGS", "NATIVE_FLAGS", "compile_embedded",
+           "default_flags", "embedded_settings_problem", "write_sources", "PREFIX"]
 
 PREFIX = "slmpc_"
 """Prefix of the generated workspace's symbols and of the wrapper's functions."""
@@ -231,11 +232,36 @@ class _Library:
     compile_time_s: float
 
 
+def _host_target(command: tuple[str, ...]) -> str | None:
+    """What ``-march=native`` means to the compiler ``command`` on this machine (its
+    subcommands with the host's target and features, from ``-###``), or None if it does
+    not take :data:`NATIVE_FLAGS`. Part of a native library's cache key, so a cache shared
+    by machines of different processors never hands one another's code."""
+    if command not in _HOSTS:
+        proc = subprocess.run([*command, *NATIVE_FLAGS, "-###", "-E", "-x", "c", os.devnull],
+                              capture_output=True, text=True, check=False, timeout=60)  # fmt: skip
+        _HOSTS[command] = proc.stderr if proc.returncode == 0 else None
+    return _HOSTS[command]
+
+
+_HOSTS: dict[tuple[str, ...], str | None] = {}
+
+
+def default_flags() -> tuple[str, ...]:
+    """:func:`compile_embedded`'s default flags for the compiler found (``$CC``, default
+    ``gcc``): :data:`EMBEDDED_FLAGS`, and :data:`NATIVE_FLAGS` if it takes them."""
+    command = _compiler()
+    native = command is not None and _host_target(tuple(command)) is not None
+    return (*EMBEDDED_FLAGS, *(NATIVE_FLAGS if native else ()))
+
+
 def _build(folder: Path, flags, cache_dir, prefix: str) -> _Library:
     command = _compiler()
     if command is None:
         raise RuntimeError(f"no C compiler: {os.environ.get('CC') or 'gcc'!r} not found (the "
                            "compiled MPC needs one; the stepped engine runs the Python MPC)")
+    if flags is None:
+        flags = default_flags()
     version = subprocess.run([*command, "--version"], capture_output=True, text=True,
                              check=True, timeout=60).stdout.splitlines()  # fmt: skip
     unity = folder / f"{prefix}unity.c"
@@ -245,9 +271,10 @@ def _build(folder: Path, flags, cache_dir, prefix: str) -> _Library:
     cmd = [*command, *flags, "-shared", "-fPIC", "-fvisibility=hidden", "-Wl,-Bsymbolic"]
     digest = hashlib.sha256()
     parts = [p for p in sorted(folder.rglob("*")) if p.is_file() and p.suffix in (".c", ".h")]
+    host = _host_target(tuple(command)) if "-march=native" in flags else ""
     for part in [*(p.relative_to(folder).as_posix().encode() + p.read_bytes() for p in parts),
                  shlex.join(cmd).encode(), (version[0] if version else "").encode(),
-                 osqp.__version__.encode()]:  # fmt: skip
+                 osqp.__version__.encode(), (host or "").encode()]:  # fmt: skip
         digest.update(len(part).to_bytes(8, "little"))
         digest.update(part)
     directory = Path(cache_dir) if cache_dir is not None else _resolve_cache_dir()
@@ -379,16 +406,24 @@ iterations are short loops of data-dependent lengths (the LDL factor's columns, 
 sparse products' rows). Unrolling keeps every operation and its order, so the results
 are the same bit for bit; the library's code grows from about 60 to 220 kB."""
 
+NATIVE_FLAGS = ("-march=native", "-ffp-contract=off")
+"""Added to :data:`EMBEDDED_FLAGS` by default where the compiler takes them: the host's
+vector instructions take about 10 % off a Case 2 run's solve ticks. ``-ffp-contract=off``
+keeps every multiplication and addition apart (no fused multiply-add, which gcc would
+otherwise form wherever the host has one), so a native library computes the same bits as
+the portable one and as on any other machine."""
 
-def compile_embedded(solver: osqp.OSQP, *, mpc=None, flags=EMBEDDED_FLAGS,
+
+def compile_embedded(solver: osqp.OSQP, *, mpc=None, flags=None,
                      cache_dir=None) -> EmbeddedQP:  # fmt: skip
     """The :class:`EmbeddedQP` of the set-up ``solver`` (double precision; with ``mpc``,
     the SwingMPC it belongs to, also its solve tick: :meth:`EmbeddedQP.mpc_solve`):
     sources written to a temporary folder, compiled into the cache once per problem and
-    command, loaded once per process (reset to the generated state on every call)."""
+    command, loaded once per process (reset to the generated state on every call).
+    ``flags``: the compiler's optimisation flags (default :func:`default_flags`)."""
     with tempfile.TemporaryDirectory(prefix="slungload-osqp-") as work:
         folder = write_sources(solver, Path(work) / "osqp", mpc=mpc)
-        library = _build(folder, tuple(flags), cache_dir, PREFIX)
+        library = _build(folder, None if flags is None else tuple(flags), cache_dir, PREFIX)
     key = str(library.path)  # one state per library: loaded once, reset by every caller
     hit = _LOADED.get(key)
     if hit is None:
