@@ -23,6 +23,7 @@ from slungload.control.mpc_codegen import (
     write_sources,
 )
 from slungload.control.mpc_component import MPC_PARAMS, MPC_STATE, mpc_component
+from slungload.control.mpc_solve_tick import needed_states
 from slungload.control.setpoint import SetpointSmoother
 from slungload.control.swing_mpc import PYTHON_MPC_PLUGIN, SwingMPC
 from slungload.core.codegen import _compiler
@@ -207,6 +208,20 @@ def test_c_solve_tick_equals_the_numpy_one(case2, model, mode):
                                    atol=1e-6)  # fmt: skip
         assert c_mpc.stats.iterations[-1] == py.stats.iterations[-1]
         assert c_mpc.stats.status[-1] == py.stats.status[-1]
+
+
+def test_the_solve_tick_keeps_exactly_the_states_the_qp_sees(case2, model):
+    """needed_states: every state the QP vectors' maps or the measurements read is kept,
+    no kept state's propagation reads a dropped one (so the C computes the kept states
+    as the whole model would), and the linearised tick has states that never reach the
+    QP (its other vehicles' and filters' internals)."""
+    mpc = make(case2, model)
+    keep = np.zeros(mpc.model.n_states, bool)
+    keep[needed_states(mpc)] = True
+    for reader in (mpc._qx, mpc._fb, mpc._obs_c):
+        assert not np.any(reader[:, ~keep])
+    assert not np.any(mpc._a_n[np.ix_(keep, ~keep)])
+    assert 0 < keep.sum() < keep.size
 
 
 @needs_gcc

@@ -38,7 +38,7 @@ import numpy as np
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.control.mpc_component import MPC_STATE
 
-__all__ = ["OUT_FIELDS", "solve_tick_source", "OSQP_INFINITY"]
+__all__ = ["OUT_FIELDS", "needed_states", "solve_tick_source", "OSQP_INFINITY"]
 
 OSQP_INFINITY = 1e30
 OUT_FIELDS = ("u_1", 2), ("u2_new", 2), ("u2_old", 2), ("status", 1), ("iterations", 1), \
@@ -283,15 +283,35 @@ static OSQPInt @P@warmed;
 """
 
 
+def needed_states(mpc) -> np.ndarray:
+    """The indices of the model states that a solve tick needs (ascending): those the
+    QP vectors' maps and the measurements read, and those the observer's propagation
+    carries into them. The other states (in the linearised Case 2 tick 123 of 229) never
+    reach the QP, so the C leaves them out; it computes the needed ones with the same
+    products in the same order (only terms that are exactly zero are dropped)."""
+    need = np.zeros(mpc.model.n_states, bool)
+    for reader in (mpc._qx, mpc._fb, mpc._obs_c):
+        need |= np.any(reader != 0.0, axis=0)
+    while True:
+        more = need | np.any(mpc._a_n[need] != 0.0, axis=0)
+        if np.array_equal(more, need):
+            return np.flatnonzero(need)
+        need = more
+
+
 def solve_tick_source(mpc, prefix: str) -> str:
-    """The C of the module docstring for ``mpc`` (a constructed SwingMPC); it calls
-    ``<prefix>solve`` of the wrapper (:mod:`slungload.control.mpc_codegen`)."""
+    """The C of the module docstring for ``mpc`` (a constructed SwingMPC), on the states
+    of :func:`needed_states`; it calls ``<prefix>solve`` of the wrapper
+    (:mod:`slungload.control.mpc_codegen`)."""
     npnt = len(mpc.points)
     p = prefix
-    arrays = {"a_n": mpc._a_n, "m1": mpc._m1, "m2a": mpc._m2a, "m2b": mpc._m2b,
-              "obs_c": mpc._obs_c, "obs_gain": mpc._obs_gain, "c_values": mpc._c_values,
-              "pinv_c": np.linalg.pinv(mpc._obs_c), "qx": mpc._qx, "qu2": mpc._qu2,
-              "qt": mpc._qt, "q0": mpc._q0, "fb": mpc._fb, "fxb": mpc._fxb, "vb": mpc._vb,
+    keep = needed_states(mpc)
+    arrays = {"a_n": mpc._a_n[np.ix_(keep, keep)], "m1": mpc._m1[keep],
+              "m2a": mpc._m2a[keep], "m2b": mpc._m2b[keep], "obs_c": mpc._obs_c[:, keep],
+              "obs_gain": mpc._obs_gain[keep], "c_values": mpc._c_values,
+              "pinv_c": np.linalg.pinv(mpc._obs_c)[keep], "qx": mpc._qx[:, keep],
+              "qu2": mpc._qu2, "qt": mpc._qt, "q0": mpc._q0, "fb": mpc._fb[:, keep],
+              "fxb": mpc._fxb, "vb": mpc._vb,
               "tau": np.asarray(mpc._tau_list), "offset_1": mpc._offsets[1],
               "offset_2": mpc._offsets[2],
               "lo_c": np.clip(mpc._lo_c, -OSQP_INFINITY, OSQP_INFINITY),
@@ -306,7 +326,7 @@ def solve_tick_source(mpc, prefix: str) -> str:
     if mpc.spec.mode == "transport":  # the reference path's rows at the points
         ints["points"] = mpc.points
     text += "".join(_array(f"{p}{k}", v, "OSQPInt") for k, v in ints.items())
-    sub = {"@P@": p, "@N@": str(mpc.model.n_states), "@NZM@": str(mpc._c_values.size),
+    sub = {"@P@": p, "@N@": str(keep.size), "@NZM@": str(mpc._c_values.size),
            "@NPNT@": str(npnt), "@NU@": str(mpc._nu), "@NS@": str(mpc._ns),
            "@NZ@": str(mpc._nu + mpc._ns), "@M@": str(mpc._n_rows), "@NY@": str(mpc._vb.size),
            "@NDYN@": str(mpc._rows_dyn.size), "@NB@": str(len(mpc.blocks)),
