@@ -6,7 +6,8 @@ from its last plan shifted by one solve period, solves and takes the plan's firs
 (clipped to the box; on a failed solve the last plan's next block). The Python MPC does
 it with numpy (:meth:`SwingMPC._solve_tick`); :func:`solve_tick_source` writes the same
 arithmetic as C (matrices as ``static const`` arrays of their nonzero columns, the run's
-state in one static struct; no heap), compiled with the QP's solver
+state in one static struct; no heap; the observer only on the states that reach the QP,
+:func:`needed_states`), compiled with the QP's solver
 (:mod:`slungload.control.mpc_codegen`), so a solve tick is one C call::
 
     int <prefix>mpc_tick(OSQPInt k, const OSQPFloat *pc_in, const OSQPFloat *state,
