@@ -20,6 +20,7 @@ from slungload.control.mpc_codegen import (
     NATIVE_FLAGS,
     _host_target,
     compile_embedded,
+    default_flags,
     write_sources,
 )
 from slungload.control.mpc_component import MPC_PARAMS, MPC_STATE, mpc_component
@@ -124,6 +125,21 @@ def test_native_build_computes_the_portable_builds_bits(case2, model):
     for qp in qps:
         (x1, i1, s1), (x2, i2, s2) = native.solve(*qp), portable.solve(*qp)
         assert np.array_equal(x1, x2) and (i1, s1) == (i2, s2)
+
+
+def test_a_compiler_without_native_flags_gets_the_portable_build(monkeypatch, tmp_path):
+    """default_flags: a compiler that refuses -march=native (here one that fails every
+    call) gets EMBEDDED_FLAGS alone; gcc gets NATIVE_FLAGS too exactly when it compiles a
+    file with them."""
+    monkeypatch.setenv("CC", "false")
+    assert default_flags() == EMBEDDED_FLAGS
+    if GCC is not None:
+        monkeypatch.setenv("CC", "gcc")
+        src = tmp_path / "t.c"
+        src.write_text("double f(double a, double b) { return a * b + 1.0; }\n")
+        takes = subprocess.run(["gcc", *NATIVE_FLAGS, "-c", str(src), "-o",
+                                str(tmp_path / "t.o")], capture_output=True).returncode == 0
+        assert default_flags() == (*EMBEDDED_FLAGS, *(NATIVE_FLAGS if takes else ()))
 
 
 def test_options_without_an_embedded_form_are_errors(case2, model):

@@ -238,9 +238,13 @@ def _host_target(command: tuple[str, ...]) -> str | None:
     not take :data:`NATIVE_FLAGS`. Part of a native library's cache key, so a cache shared
     by machines of different processors never hands one another's code."""
     if command not in _HOSTS:
-        proc = subprocess.run([*command, *NATIVE_FLAGS, "-###", "-E", "-x", "c", os.devnull],
-                              capture_output=True, text=True, check=False, timeout=60)  # fmt: skip
-        _HOSTS[command] = proc.stderr if proc.returncode == 0 else None
+        try:
+            proc = subprocess.run([*command, *NATIVE_FLAGS, "-###", "-E", "-x", "c",
+                                   os.devnull], capture_output=True, text=True, check=False,
+                                  timeout=60)  # fmt: skip
+            _HOSTS[command] = proc.stderr if proc.returncode == 0 else None
+        except (OSError, subprocess.SubprocessError):  # no answer: the portable build
+            _HOSTS[command] = None
     return _HOSTS[command]
 
 
