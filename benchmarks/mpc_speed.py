@@ -11,7 +11,9 @@ in this one call, so both see the same load on the machine:
 time of ``run_scenario`` (construction of the run's controller included),
 ``ratio_to_pd`` their ratio (target >= 0.8; default 9 pairs, as the machine's load moves
 single runs by 10-20 %) and ``ratio_to_pd_cpu`` the same from the process's CPU time
-(less sensitive to other processes on the machine).
+(less sensitive to other processes on the machine); ``ratio_to_pd_pairs`` the ratio of
+each pair's two runs (median, min, max), which a load that changes within the call moves
+less than it moves the two medians.
 
 ``solve_ms``: the wall time of each solve tick's C call (everything of the solve, not
 only OSQP's iterations), the per-solve minimum over the repeats (the runs are
@@ -88,6 +90,7 @@ def main() -> None:
     simulated = first.series["t_s"].size * scenario.sensors.dt_s
     mpc = first.plugins["payload_controller"]
     rtf = {c: simulated / float(np.median(w)) for c, w in walls.items()}
+    pairs = np.asarray(walls["pd"]) / np.asarray(walls["mpc"])
     cpu_rtf = {c: simulated / float(np.median(w)) for c, w in cpus.items()}
     best = np.min(np.vstack(solves), axis=0) * 1e3
     ind = first.indicators
@@ -109,6 +112,8 @@ def main() -> None:
            "closed_loop_real_time_factor": rtf["mpc"], "pd_real_time_factor": rtf["pd"],
            "ratio_to_pd": rtf["mpc"] / rtf["pd"],
            "ratio_to_pd_cpu": cpu_rtf["mpc"] / cpu_rtf["pd"],
+           "ratio_to_pd_pairs": {"median": float(np.median(pairs)), "min": float(pairs.min()),
+                                 "max": float(pairs.max())},
            "gap_ms": 1e3 * (float(np.median(walls["mpc"])) - float(np.median(walls["pd"]))),
            "solve_total_ms": 1e3 * float(np.median(solve_totals)),
            "ratio_without_solves": float(np.median(walls["pd"])) / (
