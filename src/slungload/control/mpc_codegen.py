@@ -232,6 +232,10 @@ class _Library:
     compile_time_s: float
 
 
+_HOSTS: dict[tuple[str, ...], str | None] = {}
+"""compiler command -> :func:`_host_target`'s answer (asked once per process)."""
+
+
 def _host_target(command: tuple[str, ...]) -> str | None:
     """What ``-march=native`` means to the compiler ``command`` on this machine (its
     subcommands with the host's target and features, from ``-###``), or None if it does
@@ -246,9 +250,6 @@ def _host_target(command: tuple[str, ...]) -> str | None:
         except (OSError, subprocess.SubprocessError):  # no answer: the portable build
             _HOSTS[command] = None
     return _HOSTS[command]
-
-
-_HOSTS: dict[tuple[str, ...], str | None] = {}
 
 
 def default_flags() -> tuple[str, ...]:
@@ -412,7 +413,8 @@ are the same bit for bit; the library's code grows from about 60 to 220 kB."""
 
 NATIVE_FLAGS = ("-march=native", "-ffp-contract=off")
 """Added to :data:`EMBEDDED_FLAGS` by default where the compiler takes them: the host's
-vector instructions take about 10 % off a Case 2 run's solve ticks. ``-ffp-contract=off``
+vector instructions take about 20 % off a Case 2 run's solve ticks (median 0.053 against
+0.067 ms on an x86-64 with AVX-512). ``-ffp-contract=off``
 keeps every multiplication and addition apart (no fused multiply-add, which gcc would
 otherwise form wherever the host has one), so a native library computes the same bits as
 the portable one and as on any other machine."""
