@@ -230,7 +230,7 @@ def test_the_solve_tick_keeps_exactly_the_states_the_qp_sees(case2, model):
     """needed_states: every state the QP vectors' maps or the measurements read is kept,
     no kept state's propagation reads a dropped one (so the C computes the kept states
     as the whole model would), and the linearised tick has states that never reach the
-    QP (its other vehicles' and filters' internals)."""
+    QP (in Case 2, 123 of its 229)."""
     mpc = make(case2, model)
     keep = np.zeros(mpc.model.n_states, bool)
     keep[needed_states(mpc)] = True
