@@ -12,9 +12,10 @@ import scipy.optimize
 
 from slungload.analysis.closed_loop import build_closed_loop, closed_loop_modes, law_parameters
 from slungload.control.cascade import CascadeGains
+from slungload.control.closing import fastest_closing
 from slungload.control.payload_mpc import MPCSpec, TransportSettings
 from slungload.control.setpoint import SetpointSmoother
-from slungload.control.swing_mpc import SwingMPC, _closing, block_lengths
+from slungload.control.swing_mpc import SwingMPC, block_lengths
 from slungload.params import ParameterError
 from slungload.sim.mpc_prediction import prediction_for
 from slungload.sim.onboard_model import onboard_model
@@ -63,7 +64,7 @@ def test_block_lengths_fill_the_horizon():
 def test_closing_profile_is_the_trapezoid():
     """20 m at 0.5 m/s^2 and 2 m/s: 4 s up, 6 s cruise, 4 s down (14 s)."""
     tau = [0.0, 2.0, 4.0, 7.0, 10.0, 12.0, 14.0, 20.0]
-    d, rate = _closing(20.0, 0.0, 0.5, 2.0, tau)
+    d, rate = fastest_closing(20.0, 0.0, 0.5, 2.0, tau)
     np.testing.assert_allclose(d, [20.0, 19.0, 16.0, 10.0, 4.0, 1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(rate, [0.0, -1.0, -2.0, -2.0, -2.0, -1.0, 0.0, 0.0], atol=1e-12)
 

@@ -95,7 +95,7 @@ static void @P@mv_cols(const OSQPFloat *restrict a, const OSQPInt *j, const OSQP
 #define @P@MV(name, x, y) @P@mv_cols(name##_x, name##_j, name##_r, name##_n, name##_NJ, x, y)
 
 #if @TRANSPORT@
-/* the fastest closing of a gap d0 >= 0 at rate0 <= 0 (SwingMPC's _closing) at the points */
+/* the fastest closing of a gap d0 >= 0 at rate0 <= 0 (closing.fastest_closing) at the points */
 static void @P@closing(OSQPFloat d0, OSQPFloat rate0, OSQPFloat acc, OSQPFloat v_max,
                        OSQPFloat *dist, OSQPFloat *speed) {
   OSQPInt p;

@@ -81,6 +81,7 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from slungload.control.closing import fastest_closing
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.control.mpc_codegen import EmbeddedQP, compile_embedded, embedded_settings_problem
 from slungload.control.mpc_component import MPC_STATE, mpc_component
@@ -189,38 +190,6 @@ def _with_wind_load_cached(model: PredictionModel) -> PredictionModel:
     if hit is None or hit[0] is not model:
         hit = _LOADED_MODELS.put(id(model), (model, with_wind_load(model)))
     return hit[1]
-
-
-def _closing(d0: float, rate0: float, acc: float, v_max: float, tau: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """Distance d(tau) >= 0 and its rate of the fastest closing of a gap d0 (m) starting at
-    rate0 <= 0 (m/s) with |d''| <= acc (m/s^2), |d'| <= v_max (m/s), at rest at 0."""
-    v0 = min(-rate0, v_max)  # closing speed, >= 0
-    # peak speed: accelerate from v0 to vp, decelerate to 0 within d0
-    vp = min(v_max, math.sqrt(max(acc * d0 + 0.5 * v0 * v0, 0.0)))
-    if v0 * v0 / (2 * acc) >= d0:  # already braking: decelerate at once
-        vp, t1 = v0, 0.0
-    else:
-        t1 = (vp - v0) / acc
-    d1 = (v0 + vp) / 2 * t1
-    t3 = vp / acc
-    d3 = vp * t3 / 2
-    t2 = max(d0 - d1 - d3, 0.0) / vp if vp > 0 else 0.0
-    t_b, t_c = t1 + t2, t1 + t2 + t3
-    dist, speed = [], []
-    for t in tau:  # a few dozen points: plain floats beat small-array numpy here
-        if t < t1:
-            sp_, dd = v0 + acc * t, v0 * t + 0.5 * acc * t * t
-        elif t < t_b:
-            sp_, dd = vp, d1 + vp * (t - t1)
-        elif t < t_c:
-            tc = t - t_b
-            sp_, dd = vp - acc * tc, d1 + vp * t2 + vp * tc - 0.5 * acc * tc * tc
-        else:
-            sp_, dd = 0.0, d0
-        dist.append(max(d0 - dd, 0.0))
-        speed.append(-sp_)
-    return np.array(dist), np.array(speed)
 
 
 @dataclass(frozen=True)
@@ -707,7 +676,7 @@ class SwingMPC:
         acc = self.spec.transport.closing_accel_m_s2
         v_ref = float(np.max(np.hypot(v_path[:, 0], v_path[:, 1])))
         v_max = max(min(self.speed_limit_m_s, 1e3) - v_ref, 0.5)
-        d, rt = _closing(d0, min(float(ev @ n), 0.0), acc, v_max, self._tau_list)
+        d, rt = fastest_closing(d0, min(float(ev @ n), 0.0), acc, v_max, self._tau_list)
         return r_path + d[:, None] * n, v_path + rt[:, None] * n
 
     def _measure(self, inputs) -> np.ndarray:

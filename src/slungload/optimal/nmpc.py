@@ -44,9 +44,9 @@ import time
 
 import numpy as np
 
+from slungload.control.closing import fastest_closing
 from slungload.control.interface import PAYLOAD_CONTROL_INPUTS
 from slungload.control.payload_mpc import MPCStats
-from slungload.control.swing_mpc import _closing
 from slungload.core.cache import BoundedCache
 from slungload.core.plugin import Plugin
 from slungload.optimal.controller import ProblemKey, next_tick, place_setpoint, run_problem
@@ -181,7 +181,7 @@ class NmpcController:
             if v_max <= 0.0:  # no margin: the offset held
                 r += d0 * n
                 continue
-            d, rate = _closing(d0, min(float(ev @ n), 0.0), self._closing_accel, v_max,
+            d, rate = fastest_closing(d0, min(float(ev @ n), 0.0), self._closing_accel, v_max,
                                self._tau_list)  # fmt: skip
             r += d[:, None] * n
             v += rate[:, None] * n
