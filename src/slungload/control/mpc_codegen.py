@@ -276,10 +276,10 @@ def _build(folder: Path, flags, cache_dir, prefix: str) -> _Library:
     cmd = [*command, *flags, "-shared", "-fPIC", "-fvisibility=hidden", "-Wl,-Bsymbolic"]
     digest = hashlib.sha256()
     parts = [p for p in sorted(folder.rglob("*")) if p.is_file() and p.suffix in (".c", ".h")]
-    host = _host_target(tuple(command)) if "-march=native" in flags else ""
+    host = (_host_target(tuple(command)) or "") if "-march=native" in flags else ""
     for part in [*(p.relative_to(folder).as_posix().encode() + p.read_bytes() for p in parts),
                  shlex.join(cmd).encode(), (version[0] if version else "").encode(),
-                 osqp.__version__.encode(), (host or "").encode()]:  # fmt: skip
+                 osqp.__version__.encode(), host.encode()]:  # fmt: skip
         digest.update(len(part).to_bytes(8, "little"))
         digest.update(part)
     directory = Path(cache_dir) if cache_dir is not None else _resolve_cache_dir()
