@@ -80,6 +80,39 @@ def test_an_interrupt_inside_a_finaliser_ends_interrupted_without_noise():
     assert got.stderr.splitlines() == ["went on", "slungload: interrupted"]
 
 
+_AN_ERROR_LEFT_BY_AN_INTERRUPT = """
+import os, signal, sys
+from slungload import interrupts
+guard = interrupts.install()
+registry = {0: "callback"}
+class Half:  # a library's bookkeeping that the interrupt cut off half-way
+    def __del__(self):
+        del registry[0]
+try:
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(10000):
+        pass
+except KeyboardInterrupt:
+    registry.clear()
+first, second = Half(), Half()
+del first, second  # the second finaliser raises KeyError: 0
+code = interrupts.finish(guard, 130, lambda m: print("slungload:", m, file=sys.stderr),
+                         exiting=True)
+print("slungload: interrupted", file=sys.stderr)
+interrupts.exit_now(code)
+"""
+
+
+def test_an_error_left_by_an_interrupt_in_a_finaliser_is_quiet():
+    """After a Ctrl-C, a finaliser that fails on the state the interrupt left (as
+    matplotlib's callback registry does when a figure is collected) prints nothing: the
+    command ends interrupted, with one line."""
+    got = subprocess.run([sys.executable, "-c", _AN_ERROR_LEFT_BY_AN_INTERRUPT],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert got.returncode == 130
+    assert got.stderr.splitlines() == ["slungload: interrupted"]
+
+
 def test_other_unraisable_exceptions_still_reach_the_previous_hook(guard):
     seen = []
     hook = interrupts._quiet_about_interrupts(seen.append)
@@ -91,6 +124,10 @@ def test_other_unraisable_exceptions_still_reach_the_previous_hook(guard):
     hook(Unraisable(KeyboardInterrupt()))
     hook(Unraisable(ValueError("a real error")))
     assert [type(u.exc_value) for u in seen] == [ValueError]
+    guard.count = 1  # interrupted: the command ends 130, later library errors are its echo
+    hook(Unraisable(KeyError(0)))
+    assert [type(u.exc_value) for u in seen] == [ValueError]
+    guard.count = 0
     assert interrupts.finish(guard, 0, print) == 0
     assert sys.unraisablehook is not hook  # the hook before install() is back
 

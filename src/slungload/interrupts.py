@@ -6,7 +6,9 @@ SIGINT and, while armed, raises :class:`KeyboardInterrupt` in the main thread, a
 own handler does. It also remembers what the command committed (results directories
 renamed into place, :func:`committed`): an interrupt that a library swallowed (one raised
 inside a weakref callback or a finaliser, which Python drops; the guard's
-:func:`sys.unraisablehook` keeps it from printing "Exception ignored in ..."), or one that
+:func:`sys.unraisablehook` keeps it from printing "Exception ignored in ...", and keeps
+quiet too about the errors that follow it in finalisers and callbacks, such as a library
+whose bookkeeping the interrupt cut short), or one that
 comes after the results were renamed into place, still ends the command as interrupted,
 and the commits are rolled back (the new directory removed, the replaced one restored),
 so exit 130 always means nothing was written. :func:`finish` decides the exit status with
@@ -79,10 +81,16 @@ def install() -> InterruptGuard:
 def _quiet_about_interrupts(previous):
     """An unraisable-exception hook that drops the guard's own KeyboardInterrupt raised
     inside a finaliser or a weakref callback (the guard has counted it, so the command
-    still ends as interrupted) and passes every other one to ``previous``."""
+    still ends as interrupted), and once an interrupt is counted every other unraisable
+    exception too: the command ends as interrupted with its results rolled back, and an
+    error in a finaliser or callback after that is the interrupt's doing (e.g. matplotlib's
+    callback registry, cut off half-way by the KeyboardInterrupt, raising KeyError when a
+    figure is collected). Before any interrupt, every other one goes to ``previous``."""
 
     def hook(unraisable) -> None:
-        if isinstance(unraisable.exc_value, KeyboardInterrupt) and current() is not None:
+        guard = current()
+        if guard is not None and (guard.count
+                                  or isinstance(unraisable.exc_value, KeyboardInterrupt)):
             return
         previous(unraisable)
 
