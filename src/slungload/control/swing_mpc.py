@@ -38,7 +38,9 @@ horizontal components, |.| <= sin(tilt_max)) and the input box |u| <= a_max are 
 in transport the set points' speed per axis is held below the generator's limit (and its
 norm clipped to it when applied), every ``hard_every_s``. OSQP is set up once per run;
 each solve updates q, l and u only (precomputed affine maps of the state and the
-target) and warm-starts from the last plan shifted by one solve period. Each solve has a
+target) and warm-starts from the last plan shifted by one solve period. A solve ends
+when its primal and dual residuals meet ``eps_abs`` and ``eps_rel`` (checked every fifth
+iteration; OSQP's duality-gap test is off), or at its
 budget of ``swing_max_iter`` ADMM iterations (default 100, about 1 ms); an iterate that
 reaches it is used all the same (the box is clipped) and counted in
 :attr:`SwingMPC.inexact_ticks`.
@@ -452,9 +454,13 @@ class SwingMPC:
         sp_ = self.spec
         nz, npnt = self._nu + self._ns, len(self.points)
         self._solver = osqp.OSQP()
+        # Termination on the primal and dual residuals alone: OSQP 1.x's extra duality-gap
+        # test kept warm-started solves going a third longer (Case 2: 8,890 iterations
+        # against 5,780) for plans that fly the same transfer (t_m 24.63 s both ways).
         settings = dict(verbose=False, warm_starting=True, polishing=sp_.polishing,
                         max_iter=sp_.swing_max_iter, eps_abs=sp_.eps_abs, eps_rel=sp_.eps_rel,
-                        check_termination=5, rho=0.1, adaptive_rho=True)
+                        check_termination=5, check_dualgap=False, rho=0.1,
+                        adaptive_rho=True)
         if sp_.time_limit_s > 0:
             settings["time_limit"] = sp_.time_limit_s
         q0 = np.zeros(nz)
