@@ -88,7 +88,8 @@ class MPCSpec(Record):
     tilt_max_deg : bound on each vehicle's predicted tilt (the thrust axis's horizontal
         components, |.| <= sin(tilt_max)), hard; the cascade's 35 deg stays its own.
     sigma_accel_m_s2 : process noise of the observer (vehicle accelerations), m/s^2.
-    eps_abs, eps_rel : OSQP tolerances.
+    eps_abs, eps_rel : OSQP tolerances on the primal and dual residuals (a solve ends when
+        both hold; OSQP's duality-gap test is not used).
     time_limit_s : OSQP time limit per solve, s (0: none).
     polishing : OSQP's solution polishing (off: it costs time; on for exact tests).
     transport : :class:`TransportSettings`, ``[mpc.transport]``, read in transport only
