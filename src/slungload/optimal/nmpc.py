@@ -181,8 +181,8 @@ class NmpcController:
             if v_max <= 0.0:  # no margin: the offset held
                 r += d0 * n
                 continue
-            d, rate = fastest_closing(d0, min(float(ev @ n), 0.0), self._closing_accel, v_max,
-                               self._tau_list)  # fmt: skip
+            d, rate = fastest_closing(d0, min(float(ev @ n), 0.0), self._closing_accel,
+                                      v_max, self._tau_list)  # fmt: skip
             r += d[:, None] * n
             v += rate[:, None] * n
         return r, v
