@@ -19,8 +19,9 @@ from slungload.params import ParameterError
 from slungload.sim.scenario import load_scenario
 
 SHORT = NMPCSpec(horizon_s=4.0, interval_s=0.25, qp_max_iter=20000, eps_abs=1e-8,
-                 eps_rel=1e-8)  # fmt: skip
-"""A short horizon solved tightly: what the convergence tests need."""
+                 eps_rel=1e-8, along_swing=False)  # fmt: skip
+"""A short horizon solved tightly: what the convergence tests need, on the model's NX
+states (the along-track swing's two are added where a test says so)."""
 
 
 @pytest.fixture(scope="module")
@@ -256,6 +257,7 @@ def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     x_est = np.zeros(NX)
     x_est[0:2] = r_ref[0] + np.array([-0.6, 0.8])  # 1 m off the reference
     x_est[2:4] = v_ref[0]
+    c.spec = c.spec.model_copy(update={"closing": "none"})
     raw = c._target(t_s, x_est)
     assert np.allclose(raw[0], r_ref) and np.allclose(raw[1], v_ref)
     c.spec = c.spec.model_copy(update={"closing": "offset"})

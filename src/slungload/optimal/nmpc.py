@@ -153,7 +153,7 @@ class NmpcController:
         (none when the reference moves at the limit: a plan behind it cannot catch up),
         the part across at that margin but no less than ``closing_speed_min_m_s`` (it
         closes at the cost of falling a little further behind). Both at
-        ``closing_accel_m_s2`` (default the run's horizontal acceleration limit)."""
+        ``closing_accel_m_s2`` (None: the run's horizontal acceleration limit)."""
         t = t_s + self._tau_nodes
         r_path = self._reference.position(t)[:, 0:2]
         v_path = self._reference.velocity(t)[:, 0:2]

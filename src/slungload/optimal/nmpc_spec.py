@@ -59,13 +59,16 @@ class NMPCSpec(Record):
         ``closing_speed_min_m_s`` (m/s; at 0 an offset is held while the reference moves at
         the limit); ``"split"``, the offset's parts along and across the reference's
         velocity closed apart (along at the bare speed margin, held when there is none;
-        across at least ``closing_speed_min_m_s``). Off by default (docs/optimal.md: none
-        made Cases 2 and 3 faster while still closing the offset).
+        across at least ``closing_speed_min_m_s``). The default is ``"split"`` at
+        0.25 m/s^2, whose quasi-static swing (1.5 deg) stays inside the plan's 2 deg at
+        the default swing limit: the cost alone closed a step across a moving reference
+        with a 4-7 s time constant. A reference at rest is closed as by ``"offset"``.
     along_swing : add the payload's swing along the formation's axis to the model (a
         pendulum of its depth below the vehicles), its swing about the quasi-static angle
         costed at ``along_swing_scale_deg`` and ``along_swing_rate_scale_deg_s`` (deg,
-        deg/s). Off by default: it quietened Case 3's along-track swing but alone did not
-        make it faster.
+        deg/s). On by default: without it the vehicles swing along a moving reference
+        after a change of its speed (the rigid-body loop's heights give under the
+        changing cable tensions), which the plan's rigid, level formation cannot see.
     """
 
     horizon_s: Annotated[float, Field(ge=1.0, le=30.0, allow_inf_nan=False)] = 10.0
@@ -73,8 +76,8 @@ class NMPCSpec(Record):
     substeps: Annotated[int, Field(ge=1, le=8)] = 2
     lead_s: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
     swing_fraction: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.8
-    position_scale_m: Positive = 2.0
-    velocity_scale_m_s: Positive = 0.5
+    position_scale_m: Positive = 0.75
+    velocity_scale_m_s: Positive = 0.6
     accel_scale_m_s2: Positive = 1.0
     jerk_scale_m_s3: Positive = 2.0
     zeta_scale_deg: Positive = 1.0
@@ -84,14 +87,14 @@ class NMPCSpec(Record):
     qp_max_iter: Annotated[int, Field(ge=1, le=100000)] = 200
     eps_abs: Positive = 1e-4
     eps_rel: Positive = 1e-4
-    swing_feedback: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
+    swing_feedback: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.15
     rate_bias_tau_s: Annotated[float, Field(ge=0.0, le=1000.0, allow_inf_nan=False)] = 10.0
     compiled: bool = True
-    closing: Literal["none", "offset", "split"] = "none"
-    along_swing: bool = False
+    closing: Literal["none", "offset", "split"] = "split"
+    along_swing: bool = True
     along_swing_scale_deg: Positive = 1.0
     along_swing_rate_scale_deg_s: Positive = 1.0
-    closing_accel_m_s2: Positive | None = None
+    closing_accel_m_s2: Positive | None = 0.25
     closing_speed_min_m_s: NonNegative = 0.5
 
     @model_validator(mode="after")
