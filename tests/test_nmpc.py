@@ -241,6 +241,34 @@ def test_transfer_ends_at_rest_on_its_target(case2):
     assert r.indicators.t_m_s is not None and r.indicators.t_m_s < 25.0
 
 
+@pytest.mark.slow
+def test_along_track_swing_model_steadies_the_vehicles_on_a_moving_reference():
+    """Case 3's reference speeds up from 1 to 2 m/s at 20 s along the formation's axis.
+    The payload then swings along that axis (the vehicles' heights give under the changing
+    cable tensions), and the vehicles' along-track speed with it: a mode the plan's rigid,
+    level formation lacks. With the along-track swing in the model (the default) their
+    speed error along the track over 26-30 s stays at a third or less of what it is
+    without; and the split closing target brings the 2 m step across the track to within
+    0.2 m of the reference by 26 s."""
+    from slungload.sim.runner import run_scenario
+
+    case3 = load_scenario("case3")
+
+    def along_rms(run):
+        t = run.series["t_s"]
+        late = (t >= 26.0) & (t < 30.0)
+        v = [np.gradient(run.series[f"r{i}_ned_m"][:, 0], t)[late] - 2.0 for i in (1, 2)]
+        return float(np.sqrt(np.mean(np.square(v))))
+
+    on = run_scenario(case3, True, payload_controller="nmpc", duration_s=30.0)
+    off = run_scenario(case3.updated({"nmpc.along_swing": False}), True,
+                       payload_controller="nmpc", duration_s=30.0)  # fmt: skip
+    assert along_rms(on) < 0.02 and along_rms(off) > 3.0 * along_rms(on)
+    t = on.series["t_s"]
+    mid_y = 0.5 * (on.series["r1_ned_m"][:, 1] + on.series["r2_ned_m"][:, 1])
+    assert abs(mid_y[np.searchsorted(t, 26.0)]) < 0.2  # the reference's y is 0 from 20 s
+
+
 def test_closing_target_starts_at_the_plan_and_ends_on_the_reference():
     """With ``nmpc.closing`` the target starts at the plan's position, closes along the
     offset's direction no faster than the speed bound, and is on the reference path (and
