@@ -101,7 +101,7 @@ def test_compare_runs_every_controller(capsys):
 def test_the_nonlinear_mpc_completes_the_transfer(scenario, runs):
     """The nonlinear MPC on its scaled ``[nmpc]`` table: the 3 m transfer completes (e_r
     below the case's 0.1 for the hold), faster than with no payload controller, and ends
-    on the target (the paper-scale table stopped 12 cm short and never completed)."""
+    on the target (an earlier paper-scale table stopped 12 cm short and never completed)."""
     r = run_scenario(scenario, True, payload_controller="nmpc")
     t = r.series["t_s"]
     mid = 0.5 * (r.series["r1_ned_m"] + r.series["r2_ned_m"])
