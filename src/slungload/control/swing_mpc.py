@@ -457,7 +457,9 @@ class SwingMPC:
         # Termination on the primal and dual residuals alone: OSQP 1.x's extra duality-gap
         # test kept warm-started solves going a third longer (Case 2: 8,890 iterations
         # against 5,780), for plans that differ within the tolerances (the same Case 2
-        # t_m; on a moving reference the formation trails it by some 0.15 m more).
+        # t_m; on a moving reference the formation trails it by some 0.15 m more, and on
+        # one at the set points' speed limit with no wind it can fall metres behind as the
+        # solves stay at the budget: docs/beyond-the-paper.md).
         settings = dict(verbose=False, warm_starting=True, polishing=sp_.polishing,
                         max_iter=sp_.swing_max_iter, eps_abs=sp_.eps_abs, eps_rel=sp_.eps_rel,
                         check_termination=5, check_dualgap=False, rho=0.1,
